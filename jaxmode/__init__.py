@@ -1,0 +1,55 @@
+"""jaxmode: batched McFarlane-Glover H∞ loop shaping tuned by multiobjective differential
+evolution (MODE), with a ν-gap robustness constraint and μ validation, in JAX.
+
+The public API is listed explicitly in ``__all__``; modules whose names start with ``_`` are
+private and may change.
+"""
+
+import jax
+
+# float64 everywhere. The UUV's input matrix has entries ~1e-6 while the weights reach ~1e2,
+# so the shaped plant spans ~10 decades; Riccati solutions, γ_min and ν-gaps computed in
+# float32 are meaningless at those scales. This must run before any array is created.
+jax.config.update("jax_enable_x64", True)
+
+from . import uuv  # noqa: E402
+from ._lti import (  # noqa: E402
+    SS,
+    append,
+    as_ss,
+    c2d_zoh,
+    dcgain,
+    evalfr,
+    feedback,
+    freqresp,
+    is_stable,
+    parallel,
+    poles,
+    series,
+    ss,
+    static_gain,
+)
+from ._weights import CustomWeights, PaperWeights, WeightStructure  # noqa: E402
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "SS",
+    "CustomWeights",
+    "PaperWeights",
+    "WeightStructure",
+    "append",
+    "as_ss",
+    "c2d_zoh",
+    "dcgain",
+    "evalfr",
+    "feedback",
+    "freqresp",
+    "is_stable",
+    "parallel",
+    "poles",
+    "series",
+    "ss",
+    "static_gain",
+    "uuv",
+]
