@@ -29,13 +29,14 @@ from ._lti import (  # noqa: E402
     ss,
     static_gain,
 )
-from ._weights import CustomWeights, PaperWeights, WeightStructure  # noqa: E402
+from ._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
     "SS",
     "CustomWeights",
+    "LeadLagWeights",
     "PaperWeights",
     "WeightStructure",
     "append",

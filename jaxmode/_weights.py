@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 
 from ._lti import SS, freqresp
 
@@ -68,7 +67,101 @@ class CustomWeights(WeightStructure):
 
 
 @dataclass(frozen=True)
-class PaperWeights(WeightStructure):
+class LeadLagWeights(WeightStructure):
+    """Diagonal lead/lag pre-compensator and diagonal gain post-compensator, any size::
+
+        W1 = diag[ k_i (s + z_i) / (s + p_i) ]           (channel i without integrator)
+                   k_i (s + z_i) / (s (s + p_i))          (channel i with integrator)
+        W2 = diag[ g_1, ..., g_p ]
+
+    ``theta = [k_1, z_1, p_1, k_2, z_2, p_2, ..., k_m, z_m, p_m, g_1, ..., g_p]``, so
+    ``n_params = 3 m + p``. The paper's structure (eq. 35) is the case m = p = 3 with an
+    integrator on the third input only (:class:`PaperWeights`).
+
+    States: one per lead/lag channel, two per integrating channel (the integrator first), in
+    channel order.
+
+    Examples
+    --------
+    >>> ws = LeadLagWeights(n_inputs=2, n_outputs=2, integrators=(True, True))
+    >>> ws.n_params
+    8
+    """
+
+    n_inputs: int = 3
+    n_outputs: int = 3
+    integrators: tuple[bool, ...] = (False, False, True)
+
+    def __post_init__(self):
+        if len(self.integrators) != self.n_inputs:
+            raise ValueError(
+                f"integrators has {len(self.integrators)} entries, expected one per input "
+                f"({self.n_inputs})"
+            )
+
+    @property
+    def n_params(self) -> int:  # type: ignore[override]
+        return 3 * self.n_inputs + self.n_outputs
+
+    @property
+    def names(self) -> tuple[str, ...]:  # type: ignore[override]
+        return tuple(f"theta{i}" for i in range(1, self.n_params + 1))
+
+    def __call__(self, theta: Array) -> tuple[SS, SS]:
+        th = jnp.asarray(theta)
+        m, p = self.n_inputs, self.n_outputs
+        n = m + sum(self.integrators)
+        A = jnp.zeros((n, n))
+        B = jnp.zeros((n, m))
+        C = jnp.zeros((m, n))
+        D = jnp.zeros((m, m))
+        j = 0  # first state of channel i
+        for i, integ in enumerate(self.integrators):
+            k, z, pole = th[3 * i], th[3 * i + 1], th[3 * i + 2]
+            if integ:
+                # k (s + z)/(s (s + p)), controllable form with x = [x_int, x_p]:
+                #   dx_int = x_p,  dx_p = -p x_p + u,  y = k z x_int + k x_p
+                A = A.at[j, j + 1].set(1.0).at[j + 1, j + 1].set(-pole)
+                B = B.at[j + 1, i].set(1.0)
+                C = C.at[i, j].set(k * z).at[i, j + 1].set(k)
+                j += 2
+            else:
+                # k (s + z)/(s + p) = k + k (z - p)/(s + p):  a = -p, b = 1, c = k (z - p), d = k
+                A = A.at[j, j].set(-pole)
+                B = B.at[j, i].set(1.0)
+                C = C.at[i, j].set(k * (z - pole))
+                D = D.at[i, i].set(k)
+                j += 1
+        W1 = SS(A, B, C, D)
+        W2 = SS(jnp.zeros((0, 0)), jnp.zeros((0, p)), jnp.zeros((p, 0)), jnp.diag(th[3 * m :]))
+        return W1, W2
+
+    def freqresp_diag(self, theta: Array, omega: Array) -> tuple[Array, Array]:
+        """Closed-form diagonals: ``(w1(jω) [n_ω, m] complex, w2 [p] real)``.
+
+        Cheap elementwise algebra: the ν-gap kernel uses it to shape precomputed plant
+        responses, ``Ps(jω) = w2[:, None] * P(jω) * w1(jω)[None, :]``.
+        """
+        th = jnp.asarray(theta)
+        s = 1j * jnp.asarray(omega)
+        cols = []
+        for i, integ in enumerate(self.integrators):
+            k, z, pole = th[3 * i], th[3 * i + 1], th[3 * i + 2]
+            den = s * (s + pole) if integ else s + pole
+            cols.append(k * (s + z) / den)
+        return jnp.stack(cols, axis=-1), th[3 * self.n_inputs :]
+
+    def freqresp(self, theta: Array, omega: Array) -> tuple[Array, Array]:
+        w1, w2 = self.freqresp_diag(theta, omega)
+        W1 = w1[:, :, None] * jnp.eye(self.n_inputs, dtype=w1.dtype)
+        W2 = jnp.broadcast_to(
+            jnp.diag(w2).astype(w1.dtype), (w1.shape[0], self.n_outputs, self.n_outputs)
+        )
+        return W1, W2
+
+
+@dataclass(frozen=True)
+class PaperWeights(LeadLagWeights):
     """The paper's weight structure (eq. 35) for a 3-input, 3-output plant::
 
         W1 = diag[ θ1 (s+θ2)/(s+θ3),  θ4 (s+θ5)/(s+θ6),  θ7 (s+θ8) / (s (s+θ9)) ]
@@ -86,54 +179,6 @@ class PaperWeights(WeightStructure):
     ((4, 3, 3), (0, 3, 3))
     """
 
-    n_params: int = 12
     n_inputs: int = 3
     n_outputs: int = 3
-    names: tuple[str, ...] = tuple(f"theta{i}" for i in range(1, 13))
-
-    def __call__(self, theta: Array) -> tuple[SS, SS]:
-        th = jnp.asarray(theta)
-        t1, t2, t3, t4, t5, t6, t7, t8, t9, t10, t11, t12 = (th[i] for i in range(12))
-        # k (s + z)/(s + p) = k + k (z - p)/(s + p):  a = -p, b = 1, c = k (z - p), d = k
-        A1 = jnp.array([[-t3]])
-        A2 = jnp.array([[-t6]])
-        # k (s + z)/(s (s + p)), controllable form with x = [x_int, x_p]:
-        #   dx_int = x_p,  dx_p = -p x_p + u,  y = k z x_int + k x_p
-        A3 = jnp.array([[0.0, 1.0], [0.0, -t9]])
-        A = jsl.block_diag(A1, A2, A3)
-        B = jnp.zeros((4, 3)).at[0, 0].set(1.0).at[1, 1].set(1.0).at[3, 2].set(1.0)
-        C = (
-            jnp.zeros((3, 4))
-            .at[0, 0]
-            .set(t1 * (t2 - t3))
-            .at[1, 1]
-            .set(t4 * (t5 - t6))
-            .at[2, 2]
-            .set(t7 * t8)
-            .at[2, 3]
-            .set(t7)
-        )
-        D = jnp.zeros((3, 3)).at[0, 0].set(t1).at[1, 1].set(t4)
-        W1 = SS(A, B, C, D)
-        W2 = SS(jnp.zeros((0, 0)), jnp.zeros((0, 3)), jnp.zeros((3, 0)), jnp.diag(th[9:12]))
-        return W1, W2
-
-    def freqresp_diag(self, theta: Array, omega: Array) -> tuple[Array, Array]:
-        """Closed-form diagonals: ``(w1(jω) [n_ω, 3] complex, w2 [3] real)``.
-
-        Cheap elementwise algebra: the ν-gap kernel uses it to shape precomputed plant
-        responses, ``Ps(jω) = w2[:, None] * P(jω) * w1(jω)[None, :]``.
-        """
-        th = jnp.asarray(theta)
-        s = 1j * jnp.asarray(omega)
-        w11 = th[0] * (s + th[1]) / (s + th[2])
-        w12 = th[3] * (s + th[4]) / (s + th[5])
-        w13 = th[6] * (s + th[7]) / (s * (s + th[8]))
-        return jnp.stack([w11, w12, w13], axis=-1), th[9:12]
-
-    def freqresp(self, theta: Array, omega: Array) -> tuple[Array, Array]:
-        w1, w2 = self.freqresp_diag(theta, omega)
-        eye1 = jnp.eye(3, dtype=w1.dtype)
-        W1 = w1[:, :, None] * eye1
-        W2 = jnp.broadcast_to(jnp.diag(w2).astype(w1.dtype), (w1.shape[0], 3, 3))
-        return W1, W2
+    integrators: tuple[bool, ...] = (False, False, True)

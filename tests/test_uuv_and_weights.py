@@ -95,3 +95,27 @@ def test_custom_weights():
     H1, H2 = ws.freqresp(jnp.array([2.0, 3.0]), OMEGA)
     np.testing.assert_allclose(np.asarray(H1[:, 0, 0]), 2.0 * (1j * OMEGA + 3.0) / (1j * OMEGA))
     np.testing.assert_allclose(np.asarray(H2[:, 0, 0]), 1.0)
+
+
+def test_leadlag_weights_general_size():
+    ws = jm.LeadLagWeights(n_inputs=2, n_outputs=1, integrators=(True, False))
+    th = np.array([2.0, 0.5, 3.0, 4.0, 1.0, 10.0, 7.0])
+    assert ws.n_params == 7
+    W1, W2 = ws(th)
+    assert W1.shape == (3, 2, 2) and W2.shape == (0, 1, 1)
+    s = control.tf("s")
+    refs = [2.0 * (s + 0.5) / (s * (s + 3.0)), 4.0 * (s + 1.0) / (s + 10.0)]
+    H = np.asarray(jm.freqresp(W1, OMEGA))
+    w1d, w2d = ws.freqresp_diag(th, OMEGA)
+    for k, r in enumerate(refs):
+        ref = control.frequency_response(r, OMEGA).complex.ravel()
+        np.testing.assert_allclose(H[:, k, k], ref, rtol=1e-10)
+        np.testing.assert_allclose(np.asarray(w1d[:, k]), ref, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(w2d), [7.0])
+
+
+def test_leadlag_weights_bad_integrators():
+    import pytest
+
+    with pytest.raises(ValueError, match="integrators has 2 entries"):
+        jm.LeadLagWeights(n_inputs=3, n_outputs=3, integrators=(True, False))
