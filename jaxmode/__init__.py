@@ -30,10 +30,39 @@ from ._lti import (  # noqa: E402
     static_gain,
 )
 from ._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
+from ._objectives import (  # noqa: E402
+    OBJECTIVE_NAMES,
+    Objectives,
+    SimSettings,
+    evaluate_objectives,
+    step_objectives,
+)
+from ._signals import (  # noqa: E402
+    current_input_matrix,
+    pitch_step,
+    square_pitch,
+    time_grid,
+    wave_disturbance,
+)
+from ._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "OBJECTIVE_NAMES",
+    "ClosedLoop",
+    "Objectives",
+    "SimResult",
+    "SimSettings",
+    "closed_loop",
+    "current_input_matrix",
+    "evaluate_objectives",
+    "pitch_step",
+    "simulate",
+    "square_pitch",
+    "step_objectives",
+    "time_grid",
+    "wave_disturbance",
     "SS",
     "CustomWeights",
     "LeadLagWeights",
