@@ -45,10 +45,35 @@ from ._signals import (  # noqa: E402
     wave_disturbance,
 )
 from ._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
+from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
+from ._lsdp import (  # noqa: E402
+    LSDPResult,
+    NcfsynInfo,
+    Reason,
+    Synthesis,
+    lsdp,
+    margin_b,
+    ncfsyn,
+    synthesize,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "CareInfo",
+    "CareStatus",
+    "LSDPResult",
+    "NcfsynInfo",
+    "Reason",
+    "Synthesis",
+    "care",
+    "is_hurwitz",
+    "lsdp",
+    "lyap_sign",
+    "margin_b",
+    "matrix_sign",
+    "ncfsyn",
+    "synthesize",
     "OBJECTIVE_NAMES",
     "ClosedLoop",
     "Objectives",
