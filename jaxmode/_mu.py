@@ -1,0 +1,386 @@
+"""The structured singular value μ of a constant complex matrix: upper and lower bounds.
+
+``mussv(M, blk)`` follows MATLAB's block convention. Each row of ``blk`` is one block of
+``Δ = diag(Δ_1, …, Δ_K)``:
+
+* ``[-k, 0]`` a repeated real scalar ``δ I_k`` (δ real),
+* ``[k, 0]`` a repeated complex scalar ``δ I_k``,
+* ``[r, c]`` (``c > 0``) a full complex ``r × c`` block.
+
+``M`` is ``Σc × Σr`` (scalar blocks count ``k`` for both), so ``M Δ`` is square, and
+``μ(M) = 1 / min{ σ̄(Δ) : det(I − M Δ) = 0 }`` (paper eq. 38; Skogestad & Postlethwaite,
+*Multivariable Feedback Control*, 2nd ed., §8.8).
+
+Upper bound — the D,G bound of Fan, Tits & Doyle (IEEE TAC 36(1), 1991): ``μ(M) ≤ β`` when
+structured ``D ≻ 0`` (commuting with Δ) and ``G = G*`` (nonzero on real blocks only) give
+``M* D M + j(G M − M* G) − β² D ⪯ 0``. With ``D = Θ* Θ`` and ``M̂ = Θ M Θ⁻¹`` this reads
+``β² ≥ λ_max(M̂* M̂ + j(Ĝ M̂ − M̂* Ĝ))`` (``Ĝ = Θ⁻* G Θ⁻¹`` is again structured), so the bound is a
+minimum over the unconstrained parameters of ``Θ`` and ``Ĝ``. It is quasi-convex but not
+smooth; we minimize a log-sum-exp smoothing of λ_max with Adam under a decreasing temperature
+and report the EXACT ``λ_max`` of the best iterate, so the returned number is a valid upper
+bound whatever the optimizer does. Balanced D-scaling alone (``G = 0``) is the complex-μ bound
+and is far from tight for real blocks; the G term is what makes real uncertainty cheaper.
+
+Lower bound — a power iteration in the spirit of Young & Doyle (IEEE TAC 42(1), 1997): it
+alternates ``a ← M b``, ``w ← M* z`` with the block-wise alignment ``b = Q a``, ``z = Q* w``
+that maximizes ``Re w* Q a`` over the unit ball of the structure (a rank-one ``Q_i`` for full
+blocks, a phase for complex scalars, a sign for real scalars). It is only a heuristic; the
+bound it returns is made honest afterwards: ``λ`` an eigenvalue of ``M Q`` (real for real
+blocks), ``Δ = Q e^{−j arg λ} / |λ|`` satisfies ``det(I − M Δ) = 0`` to rounding, so
+``μ ≥ |λ| / max_i ‖Q_i‖`` exactly. Several seeded restarts run in parallel (vmap).
+
+Everything is written for one matrix and vmapped over any leading axes (frequencies), jitted,
+without host callbacks.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+Array = jax.Array
+
+# block kinds
+_REAL, _CREP, _FULL = 0, 1, 2
+
+
+class MuBounds(NamedTuple):
+    """Result of :func:`mussv` (leading axes are those of ``M``).
+
+    Attributes
+    ----------
+    upper : Array  # [...], valid upper bound on μ (D,G scalings)
+    lower : Array  # [...], honest lower bound on μ (0 when no destabilizing Δ was found)
+    delta : Array  # [..., Σr, Σc] complex, block-diagonal Δ with det(I − M Δ) = 0 and
+        σ̄(Δ) = 1 / lower (all zeros when lower = 0)
+    """
+
+    upper: Array
+    lower: Array
+    delta: Array
+
+
+class _Struct(NamedTuple):
+    """Static (hashable) description of a block structure."""
+
+    kinds: tuple[int, ...]
+    rows: tuple[int, ...]  # r_i: rows of Δ_i (columns of M)
+    cols: tuple[int, ...]  # c_i: columns of Δ_i (rows of M)
+
+    @property
+    def nr(self) -> int:
+        return sum(self.rows)
+
+    @property
+    def nc(self) -> int:
+        return sum(self.cols)
+
+
+def _parse_blk(blk) -> _Struct:
+    """Validate MATLAB-style ``blk`` and return the static structure."""
+    b = np.asarray(blk)
+    if b.ndim == 1 and b.size == 2:
+        b = b[None, :]
+    if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] == 0:
+        raise ValueError(f"blk must be a (K, 2) integer array, got shape {b.shape}")
+    if not np.all(np.equal(np.mod(b, 1), 0)):
+        raise ValueError("blk entries must be integers")
+    b = b.astype(int)
+    kinds, rows, cols = [], [], []
+    for k, l in b:
+        if k == 0:
+            raise ValueError("blk: a block size of 0 is not allowed")
+        if l == 0:
+            kinds.append(_REAL if k < 0 else _CREP)
+            rows.append(abs(k))
+            cols.append(abs(k))
+        elif k > 0 and l > 0:
+            kinds.append(_FULL)
+            rows.append(int(k))
+            cols.append(int(l))
+        else:
+            raise ValueError(f"blk: invalid block [{k}, {l}] (full blocks need k > 0 and l > 0)")
+    return _Struct(tuple(kinds), tuple(rows), tuple(cols))
+
+
+def _offsets(sizes: tuple[int, ...]) -> list[int]:
+    return list(np.concatenate([[0], np.cumsum(sizes)]).astype(int))
+
+
+# ---------------------------------------------------------------------------------------------
+# upper bound
+
+
+def _n_params(st: _Struct) -> int:
+    n = 0
+    for kind, r in zip(st.kinds, st.rows, strict=True):
+        if kind == _FULL:
+            n += 1  # log d
+        else:
+            n += r * r  # lower-triangular complex Θ_i: r log-diag + 2·r(r−1)/2 off-diagonal
+        if kind == _REAL:
+            n += r * r  # Hermitian G_i: r real diagonal + 2·r(r−1)/2 off-diagonal
+    return n
+
+
+def _scalings(p: Array, st: _Struct) -> tuple[Array, Array, Array]:
+    """Unpack the flat parameters into ``Θ_c [Σc, Σc]``, ``Θ_r [Σr, Σr]`` and ``Ĝ [Σr, Σc]``."""
+    oc, orr = _offsets(st.cols), _offsets(st.rows)
+    Tc = jnp.zeros((st.nc, st.nc), jnp.complex128)
+    Tr = jnp.zeros((st.nr, st.nr), jnp.complex128)
+    G = jnp.zeros((st.nr, st.nc), jnp.complex128)
+    i = 0
+    for b, (kind, r, c) in enumerate(zip(st.kinds, st.rows, st.cols, strict=True)):
+        if kind == _FULL:
+            d = jnp.exp(p[i])
+            i += 1
+            Tc = Tc.at[oc[b] : oc[b] + c, oc[b] : oc[b] + c].set(d * jnp.eye(c))
+            Tr = Tr.at[orr[b] : orr[b] + r, orr[b] : orr[b] + r].set(d * jnp.eye(r))
+            continue
+        L = jnp.diag(jnp.exp(p[i : i + r])).astype(jnp.complex128)
+        i += r
+        lo = np.tril_indices(r, -1)
+        m = len(lo[0])
+        if m:
+            L = L.at[lo].set(p[i : i + m] + 1j * p[i + m : i + 2 * m])
+            i += 2 * m
+        Tc = Tc.at[oc[b] : oc[b] + r, oc[b] : oc[b] + r].set(L)
+        Tr = Tr.at[orr[b] : orr[b] + r, orr[b] : orr[b] + r].set(L)
+        if kind == _REAL:
+            Gi = jnp.diag(p[i : i + r]).astype(jnp.complex128)
+            i += r
+            if m:
+                off = (
+                    jnp.zeros((r, r), jnp.complex128)
+                    .at[lo]
+                    .set(p[i : i + m] + 1j * p[i + m : i + 2 * m])
+                )
+                Gi = Gi + off + off.conj().T
+                i += 2 * m
+            G = G.at[orr[b] : orr[b] + r, oc[b] : oc[b] + r].set(Gi)
+    return Tc, Tr, G
+
+
+def _dg_matrix(p: Array, M: Array, st: _Struct) -> Array:
+    """``H = M̂* M̂ + j(Ĝ M̂ − (Ĝ M̂)*)`` with ``M̂ = Θ_c M Θ_r⁻¹``; ``μ ≤ sqrt(λ_max(H))``."""
+    Tc, Tr, G = _scalings(p, st)
+    Mh = jnp.linalg.solve(Tr.T, (Tc @ M).T).T
+    GM = G @ Mh
+    H = Mh.conj().T @ Mh + 1j * (GM - GM.conj().T)
+    return 0.5 * (H + H.conj().T)
+
+
+@jax.custom_vjp
+def _smax(H: Array, tau: Array) -> Array:
+    lam = jnp.linalg.eigvalsh(H)
+    return tau * jax.nn.logsumexp(lam / tau)
+
+
+def _smax_fwd(H, tau):
+    lam, U = jnp.linalg.eigh(H)
+    wts = jax.nn.softmax(lam / tau)
+    return tau * jax.nn.logsumexp(lam / tau), (U, wts)
+
+
+def _smax_bwd(res, g):
+    # d/dH of τ log Σ exp(λ_i/τ) is U diag(softmax(λ/τ)) U*: no eigenvector derivatives, so no
+    # 1/(λ_i − λ_j) blow-up at the (typical, at the optimum) repeated top eigenvalue.
+    U, wts = res
+    return (g * (U * wts[None, :]) @ U.conj().T).conj(), None
+
+
+_smax.defvjp(_smax_fwd, _smax_bwd)
+
+
+def _upper_one(M: Array, st: _Struct, n_iter: int) -> Array:
+    """D,G upper bound for one matrix, already normalized so that σ̄(M) ≤ 1."""
+    n_p = _n_params(st)
+    opt = optax.adam(0.05)
+
+    def exact(p):
+        return jnp.linalg.eigvalsh(_dg_matrix(p, M, st))[-1]
+
+    def loss(p, tau):
+        return _smax(_dg_matrix(p, M, st), tau)
+
+    def step(carry, t):
+        p, state, best = carry
+        # temperature 3e-2 → 1e-5 (M normalized to σ̄ ≤ 1): smooth early, nearly exact late
+        tau = 3e-2 * (1e-5 / 3e-2) ** (t / (n_iter - 1))
+        val, g = jax.value_and_grad(loss)(p, tau)
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        upd, state = opt.update(g, state, p)
+        p = p + upd
+        best = jnp.minimum(best, exact(p))
+        return (p, state, best), None
+
+    p0 = jnp.zeros(n_p)
+    best0 = exact(p0)
+    (_, _, best), _ = jax.lax.scan(
+        step, (p0, opt.init(p0), best0), jnp.arange(n_iter, dtype=jnp.float64)
+    )
+    return jnp.sqrt(jnp.maximum(best, 0.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# lower bound
+
+
+def _align(a: Array, w: Array, st: _Struct) -> tuple[Array, Array, Array]:
+    """Block-wise ``Q`` maximizing ``Re w* Q a``; returns ``(Q [Σr, Σc], b = Q a, z = Q* w)``."""
+    oc, orr = _offsets(st.cols), _offsets(st.rows)
+    Q = jnp.zeros((st.nr, st.nc), jnp.complex128)
+    tiny = 1e-300
+    for b, (kind, r, c) in enumerate(zip(st.kinds, st.rows, st.cols, strict=True)):
+        ai = a[oc[b] : oc[b] + c]
+        wi = w[orr[b] : orr[b] + r]
+        if kind == _FULL:
+            na, nw = jnp.linalg.norm(ai), jnp.linalg.norm(wi)
+            Qi = jnp.outer(wi, ai.conj()) / jnp.maximum(na * nw, tiny)
+        else:
+            s = jnp.vdot(wi, ai)  # w_i* a_i
+            if kind == _CREP:
+                q = jnp.where(jnp.abs(s) > tiny, s.conj() / jnp.maximum(jnp.abs(s), tiny), 1.0)
+            else:
+                q = jnp.where(jnp.real(s) >= 0, 1.0, -1.0)
+            Qi = q * jnp.eye(r)
+        Q = Q.at[orr[b] : orr[b] + r, oc[b] : oc[b] + c].set(Qi)
+    return Q, Q @ a, Q.conj().T @ w
+
+
+def _struct_norm(Q: Array, st: _Struct) -> Array:
+    oc, orr = _offsets(st.cols), _offsets(st.rows)
+    n = jnp.asarray(0.0)
+    for b, (r, c) in enumerate(zip(st.rows, st.cols, strict=True)):
+        Qi = Q[orr[b] : orr[b] + r, oc[b] : oc[b] + c]
+        n = jnp.maximum(n, jnp.linalg.norm(Qi, 2))
+    return n
+
+
+def _honest(M: Array, Q: Array, st: _Struct) -> tuple[Array, Array]:
+    """The exact lower bound certified by ``Q``: ``(lb, Δ)`` with ``det(I − M Δ) = 0``."""
+    lam = jnp.linalg.eigvals(M @ Q)
+    has_real = _REAL in st.kinds
+    mag = jnp.abs(lam)
+    if has_real:
+        # a real block cannot absorb a phase: only (numerically) real eigenvalues certify μ
+        ok = jnp.abs(jnp.imag(lam)) <= 1e-9 * jnp.maximum(mag, 1e-300)
+        mag = jnp.where(ok, mag, 0.0)
+        k = jnp.argmax(mag)
+        rot = jnp.where(jnp.real(lam[k]) >= 0, 1.0, -1.0)
+    else:
+        k = jnp.argmax(mag)
+        rot = jnp.exp(-1j * jnp.angle(lam[k]))
+    nq = _struct_norm(Q, st)
+    lb = jnp.where(nq > 0, mag[k] / jnp.maximum(nq, 1e-300), 0.0)
+    delta = jnp.where(mag[k] > 0, rot * Q / jnp.where(mag[k] > 0, mag[k], 1.0), 0.0)
+    return lb, delta
+
+
+def _lower_one(M: Array, st: _Struct, n_iter: int, key: Array) -> tuple[Array, Array]:
+    def run(k):
+        k1, k2 = jax.random.split(k)
+        b = jax.random.normal(k1, (st.nr, 2)) @ jnp.array([1.0, 1j])
+        w = jax.random.normal(k2, (st.nr, 2)) @ jnp.array([1.0, 1j])
+
+        def body(_, carry):
+            b, w, best_lb, best_d = carry
+            a = M @ b
+            a = a / jnp.maximum(jnp.linalg.norm(a), 1e-300)
+            Q, _, z = _align(a, w, st)
+            w = M.conj().T @ z
+            w = w / jnp.maximum(jnp.linalg.norm(w), 1e-300)
+            Q, b, _ = _align(a, w, st)
+            lb, d = _honest(M, Q, st)
+            better = lb > best_lb
+            return b, w, jnp.where(better, lb, best_lb), jnp.where(better, d, best_d)
+
+        d0 = jnp.zeros((st.nr, st.nc), jnp.complex128)
+        _, _, lb, d = jax.lax.fori_loop(0, n_iter, body, (b, w, jnp.asarray(0.0), d0))
+        return lb, d
+
+    lbs, ds = jax.vmap(run)(jax.random.split(key, 4))
+    k = jnp.argmax(lbs)
+    return lbs[k], ds[k]
+
+
+@partial(jax.jit, static_argnames=("st", "n_iter_ub", "n_iter_lb"))
+def _mussv_batch(M: Array, st: _Struct, n_iter_ub: int, n_iter_lb: int) -> MuBounds:
+    def one(Mi):
+        Mi = Mi.astype(jnp.complex128)
+        ok = jnp.all(jnp.isfinite(Mi))
+        Mi = jnp.where(ok, Mi, 0.0)
+        s = jnp.linalg.norm(Mi, 2)
+        sc = jnp.where(s > 0, s, 1.0)
+        ub = _upper_one(Mi / sc, st, n_iter_ub) * sc
+        lb, d = _lower_one(Mi / sc, st, n_iter_lb, jax.random.PRNGKey(0))
+        lb, d = lb * sc, d / sc
+        ub = jnp.where(s > 0, ub, 0.0)
+        # rounding can put the certified lower bound a hair above a tight upper bound
+        ub = jnp.maximum(ub, lb)
+        # a non-finite M (a pole on the axis) is an infinite μ, never NaN
+        return MuBounds(
+            jnp.where(ok, ub, jnp.inf), jnp.where(ok, lb, jnp.inf), jnp.where(ok, d, 0.0)
+        )
+
+    lead = M.shape[:-2]
+    flat = M.reshape((-1,) + M.shape[-2:])
+    res = jax.vmap(one)(flat)
+    return MuBounds(
+        res.upper.reshape(lead), res.lower.reshape(lead), res.delta.reshape(lead + (st.nr, st.nc))
+    )
+
+
+def mussv(M, blk, *, n_iter_ub: int = 300, n_iter_lb: int = 60) -> MuBounds:
+    """Upper and lower bounds on the structured singular value of a constant matrix.
+
+    Parameters
+    ----------
+    M : array_like  # [..., Σc, Σr], complex or real; leading axes (e.g. frequencies) batch
+    blk : array_like  # [K, 2] int, MATLAB convention (static)
+        ``[-k, 0]`` repeated real scalar, ``[k, 0]`` repeated complex scalar, ``[r, c]`` full
+        complex ``r × c`` block.
+    n_iter_ub, n_iter_lb : int
+        Optimizer steps of the D,G upper bound and power-iteration steps of the lower bound.
+
+    Returns
+    -------
+    MuBounds
+        ``upper``, ``lower`` and the destabilizing ``delta`` (``det(I − M Δ) = 0``,
+        ``σ̄(Δ) = 1/lower``). A non-finite ``M`` gives ``upper = lower = inf``.
+
+    Raises
+    ------
+    ValueError
+        If ``blk`` is malformed or ``M``'s trailing shape does not match it.
+
+    Notes
+    -----
+    Jittable in ``M`` (``blk`` and the iteration counts are static). Skogestad & Postlethwaite
+    Example 8.5 (§8.8): ``M = [[2, 2], [-1, -1]]`` has μ = σ̄(M) = 3.162 for one full 2×2 block
+    and μ = 3.000 for two complex scalars (M is rank one: μ = Σ|a_i b_i|).
+
+    Examples
+    --------
+    >>> import numpy as np, jaxmode as jm
+    >>> M = np.array([[2.0, 2.0], [-1.0, -1.0]])
+    >>> r = jm.mussv(M, [[1, 0], [1, 0]])
+    >>> round(float(r.upper), 3), round(float(r.lower), 3)
+    (3.0, 3.0)
+    """
+    st = _parse_blk(blk)
+    M = jnp.asarray(M)
+    if M.ndim < 2 or M.shape[-2:] != (st.nc, st.nr):
+        raise ValueError(
+            f"M must have trailing shape {(st.nc, st.nr)} for this blk (Σc × Σr), got {M.shape}"
+        )
+    if not isinstance(n_iter_ub, int) or n_iter_ub < 2:
+        raise ValueError(f"n_iter_ub must be an int ≥ 2, got {n_iter_ub!r}")
+    if not isinstance(n_iter_lb, int) or n_iter_lb < 1:
+        raise ValueError(f"n_iter_lb must be an int ≥ 1, got {n_iter_lb!r}")
+    return _mussv_batch(M, st, n_iter_ub, n_iter_lb)
