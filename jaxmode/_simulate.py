@@ -214,10 +214,15 @@ def _finish(cl: ClosedLoop, t: Array, z: Array, w: Array, abscissa: Array, stab_
     C, D = cl.sys.C, cl.sys.D
     out = z @ C.T + w @ D.T
     n_x, n_y = cl.n_x, cl.n_y
-    finite = jnp.all(jnp.isfinite(out)) & jnp.all(jnp.isfinite(z)) & jnp.isfinite(abscissa)
-    finite = finite | (abscissa == -jnp.inf) & jnp.all(jnp.isfinite(out))
+    finite = jnp.all(jnp.isfinite(out)) & jnp.all(jnp.isfinite(z))
+    # an unstable loop may overflow over the horizon: it is reported as unstable, not as
+    # non-finite, as long as the stability estimate itself is a number (-inf: Ad underflowed)
     status = jnp.where(
-        ~finite, STATUS_NONFINITE, jnp.where(abscissa < -stab_tol, STATUS_OK, STATUS_UNSTABLE)
+        jnp.isnan(abscissa),
+        STATUS_NONFINITE,
+        jnp.where(
+            abscissa >= -stab_tol, STATUS_UNSTABLE, jnp.where(finite, STATUS_OK, STATUS_NONFINITE)
+        ),
     ).astype(jnp.int32)
     clean = lambda a: jnp.where(jnp.isnan(a), jnp.inf, a)  # noqa: E731  (never NaN out)
     return SimResult(
