@@ -267,7 +267,8 @@ def step_objectives(plant: SS, K2dof: SS, settings: SimSettings = DEFAULT_SETTIN
     if settings.offaxis_states:
         idx = jnp.asarray(settings.offaxis_states)
         err = jnp.abs(res.x[:, idx] - x_inf[idx])  # [N, n_off]
-        band = jnp.maximum(settings.settle_frac * jnp.max(err, axis=0), settings.offaxis_atol)
+        peak = jax.vmap(refined_max, in_axes=(None, 1))(res.t, err)
+        band = jnp.maximum(settings.settle_frac * peak, settings.offaxis_atol)
         ts_off, settled_off = jax.vmap(settling_time, in_axes=(None, 1, 0))(res.t, err, band)
         ts_off, settled_off = jnp.max(ts_off), jnp.all(settled_off)
     else:

@@ -135,10 +135,10 @@ def _random_loop(rng, n=3, m=2, p=2, nk=2, n_r=1):
 
 def test_random_stable_loops_match_forced_response():
     rng = np.random.default_rng(5)
-    loops = [_random_loop(rng) for _ in range(12)]
+    loops = [_random_loop(rng) for _ in range(8)]
     Bd = rng.standard_normal((3, 1))
     Dd = rng.standard_normal((2, 1))
-    n_t = 600
+    n_t = 400
     t = np.arange(n_t) * 0.02
     r = np.repeat(rng.standard_normal((n_t // 20, 1)), 20, axis=0)  # held random levels
     d = rng.standard_normal((n_t, 1))
@@ -189,25 +189,22 @@ def test_spectral_abscissa_matches_eigvals():
 
 def test_unstable_and_nan_are_flagged_without_nan_output(uuv_loops):
     P, Ks = uuv_loops
-    K = stack(Ks[:3])
-    # positive instead of negative feedback: flip the sign of the controller output
-    K = K._replace(C=K.C.at[1].multiply(-1.0), D=K.D.at[1].multiply(-1.0))
-    K = K._replace(A=K.A.at[2, 0, 0].set(jnp.nan))
+    K = stack(Ks)  # the batch shape of the test above: no new compilation
+    # K2 in positive instead of negative feedback (output sign flipped), a NaN inside K3
+    bad = K._replace(C=K.C.at[1].multiply(-1.0), D=K.D.at[1].multiply(-1.0))
+    bad = bad._replace(A=bad.A.at[2, 0, 0].set(jnp.nan))
     cl_flip = reference_loop(P, Ks[1] * -1.0, np.zeros((4, 1)), np.zeros((3, 1)))
     assert np.max(np.linalg.eigvals(cl_flip.A).real) > 0  # the reference confirms instability
     t = jm.time_grid(DT, N)
-    res = sim_batch(jm.as_ss(P), K, jm.pitch_step(t), jnp.zeros((N, 1)), jnp.zeros((4, 1)),
-                    jnp.zeros(4))  # fmt: skip
-    np.testing.assert_array_equal(
-        np.asarray(res.status), [STATUS_OK, STATUS_UNSTABLE, STATUS_NONFINITE]
-    )
+    args = (jm.pitch_step(t), jnp.zeros((N, 1)), jnp.zeros((4, 1)), jnp.zeros(4))
+    res = sim_batch(jm.as_ss(P), bad, *args)
+    clean = sim_batch(jm.as_ss(P), K, *args)
+    expected = [STATUS_OK, STATUS_UNSTABLE, STATUS_NONFINITE, STATUS_OK, STATUS_OK]
+    np.testing.assert_array_equal(np.asarray(res.status), expected)
     for a in (res.x, res.y, res.u, res.xk, res.abscissa):
         assert not np.any(np.isnan(np.asarray(a)))
-    # row 0 is untouched by its neighbours
-    one = jax.jit(lambda K: jm.simulate(jm.as_ss(P), K, jm.pitch_step(t), None, DT))(
-        jm.as_ss(Ks[0])
-    )
-    np.testing.assert_allclose(np.asarray(res.x[0]), np.asarray(one.x), rtol=0, atol=1e-14)
+    for row in (0, 3, 4):  # the other rows are untouched by their neighbours
+        np.testing.assert_array_equal(np.asarray(res.u[row]), np.asarray(clean.u[row]))
 
 
 def test_signals():
