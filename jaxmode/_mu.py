@@ -116,54 +116,87 @@ def _offsets(sizes: tuple[int, ...]) -> list[int]:
 # upper bound
 
 
-def _n_params(st: _Struct) -> int:
-    n = 0
-    for kind, r in zip(st.kinds, st.rows, strict=True):
+class _Entries(NamedTuple):
+    """Where flat parameters go in one scaling matrix: ``X[rows, cols] = value``, with value
+    ``exp(p[re])`` (a positive diagonal), ``p[re] + j p[im]``, its conjugate, or ``p[re]``."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    re: np.ndarray
+    im: np.ndarray  # -1: no imaginary part
+    log: np.ndarray  # bool: exp(p[re])
+    conj: np.ndarray  # bool: conjugate
+
+
+def _entries(items) -> _Entries:
+    cols = list(zip(*items, strict=True)) if items else [[]] * 6
+    return _Entries(
+        *(np.asarray(c, dtype=int) for c in cols[:4]),
+        *(np.asarray(c, dtype=bool) for c in cols[4:]),
+    )
+
+
+def _layout(st: _Struct) -> tuple[int, _Entries, _Entries, _Entries]:
+    """Static placement of the parameters into ``Θ_c [Σc, Σc]``, ``Θ_r [Σr, Σr]``, ``Ĝ``.
+
+    One scatter per matrix whatever the number of blocks keeps the traced graph, hence the
+    compile time, small. Full blocks: ``Θ = d I`` (one log-parameter shared by both sides).
+    Scalar blocks: lower-triangular complex ``Θ_i`` with positive diagonal, the same on both
+    sides (it must commute with ``δ I``); real blocks add a Hermitian ``Ĝ_i``.
+    """
+    oc, orr = _offsets(st.cols), _offsets(st.rows)
+    tc, tr, g = [], [], []
+    i = 0
+    for b, (kind, r, c) in enumerate(zip(st.kinds, st.rows, st.cols, strict=True)):
         if kind == _FULL:
-            n += 1  # log d
-        else:
-            n += r * r  # lower-triangular complex Θ_i: r log-diag + 2·r(r−1)/2 off-diagonal
+            tc += [(oc[b] + j, oc[b] + j, i, -1, True, False) for j in range(c)]
+            tr += [(orr[b] + j, orr[b] + j, i, -1, True, False) for j in range(r)]
+            i += 1
+            continue
+        for j in range(r):
+            for k in range(j + 1):
+                if j == k:
+                    e = (i, -1, True, False)
+                    i += 1
+                else:
+                    e = (i, i + 1, False, False)
+                    i += 2
+                tc.append((oc[b] + j, oc[b] + k, *e))
+                tr.append((orr[b] + j, orr[b] + k, *e))
         if kind == _REAL:
-            n += r * r  # Hermitian G_i: r real diagonal + 2·r(r−1)/2 off-diagonal
-    return n
+            for j in range(r):
+                for k in range(j + 1):
+                    if j == k:
+                        g.append((orr[b] + j, oc[b] + j, i, -1, False, False))
+                        i += 1
+                    else:
+                        g.append((orr[b] + j, oc[b] + k, i, i + 1, False, False))
+                        g.append((orr[b] + k, oc[b] + j, i, i + 1, False, True))
+                        i += 2
+    return i, _entries(tc), _entries(tr), _entries(g)
+
+
+def _place(p: Array, e: _Entries, shape: tuple[int, int]) -> Array:
+    if e.rows.size == 0:
+        return jnp.zeros(shape, jnp.complex128)
+    re = p[e.re]
+    im = jnp.where(e.im >= 0, p[np.maximum(e.im, 0)], 0.0)
+    v = jnp.where(e.log, jnp.exp(re), re) + 1j * jnp.where(e.conj, -im, im)
+    return jnp.zeros(shape, jnp.complex128).at[e.rows, e.cols].set(v)
+
+
+def _n_params(st: _Struct) -> int:
+    return _layout(st)[0]
 
 
 def _scalings(p: Array, st: _Struct) -> tuple[Array, Array, Array]:
     """Unpack the flat parameters into ``Θ_c [Σc, Σc]``, ``Θ_r [Σr, Σr]`` and ``Ĝ [Σr, Σc]``."""
-    oc, orr = _offsets(st.cols), _offsets(st.rows)
-    Tc = jnp.zeros((st.nc, st.nc), jnp.complex128)
-    Tr = jnp.zeros((st.nr, st.nr), jnp.complex128)
-    G = jnp.zeros((st.nr, st.nc), jnp.complex128)
-    i = 0
-    for b, (kind, r, c) in enumerate(zip(st.kinds, st.rows, st.cols, strict=True)):
-        if kind == _FULL:
-            d = jnp.exp(p[i])
-            i += 1
-            Tc = Tc.at[oc[b] : oc[b] + c, oc[b] : oc[b] + c].set(d * jnp.eye(c))
-            Tr = Tr.at[orr[b] : orr[b] + r, orr[b] : orr[b] + r].set(d * jnp.eye(r))
-            continue
-        L = jnp.diag(jnp.exp(p[i : i + r])).astype(jnp.complex128)
-        i += r
-        lo = np.tril_indices(r, -1)
-        m = len(lo[0])
-        if m:
-            L = L.at[lo].set(p[i : i + m] + 1j * p[i + m : i + 2 * m])
-            i += 2 * m
-        Tc = Tc.at[oc[b] : oc[b] + r, oc[b] : oc[b] + r].set(L)
-        Tr = Tr.at[orr[b] : orr[b] + r, orr[b] : orr[b] + r].set(L)
-        if kind == _REAL:
-            Gi = jnp.diag(p[i : i + r]).astype(jnp.complex128)
-            i += r
-            if m:
-                off = (
-                    jnp.zeros((r, r), jnp.complex128)
-                    .at[lo]
-                    .set(p[i : i + m] + 1j * p[i + m : i + 2 * m])
-                )
-                Gi = Gi + off + off.conj().T
-                i += 2 * m
-            G = G.at[orr[b] : orr[b] + r, oc[b] : oc[b] + r].set(Gi)
-    return Tc, Tr, G
+    _, tc, tr, g = _layout(st)
+    return (
+        _place(p, tc, (st.nc, st.nc)),
+        _place(p, tr, (st.nr, st.nr)),
+        _place(p, g, (st.nr, st.nc)),
+    )
 
 
 def _dg_matrix(p: Array, M: Array, st: _Struct) -> Array:
@@ -175,91 +208,102 @@ def _dg_matrix(p: Array, M: Array, st: _Struct) -> Array:
     return 0.5 * (H + H.conj().T)
 
 
-@jax.custom_vjp
-def _smax(H: Array, tau: Array) -> Array:
-    lam = jnp.linalg.eigvalsh(H)
-    return tau * jax.nn.logsumexp(lam / tau)
-
-
-def _smax_fwd(H, tau):
-    lam, U = jnp.linalg.eigh(H)
-    wts = jax.nn.softmax(lam / tau)
-    return tau * jax.nn.logsumexp(lam / tau), (U, wts)
-
-
-def _smax_bwd(res, g):
-    # d/dH of τ log Σ exp(λ_i/τ) is U diag(softmax(λ/τ)) U*: no eigenvector derivatives, so no
-    # 1/(λ_i − λ_j) blow-up at the (typical, at the optimum) repeated top eigenvalue.
-    U, wts = res
-    return (g * (U * wts[None, :]) @ U.conj().T).conj(), None
-
-
-_smax.defvjp(_smax_fwd, _smax_bwd)
-
-
 def _upper_one(M: Array, st: _Struct, n_iter: int) -> Array:
     """D,G upper bound for one matrix, already normalized so that σ̄(M) ≤ 1."""
     n_p = _n_params(st)
     opt = optax.adam(0.05)
 
-    def exact(p):
-        return jnp.linalg.eigvalsh(_dg_matrix(p, M, st))[-1]
-
-    def loss(p, tau):
-        return _smax(_dg_matrix(p, M, st), tau)
-
     def step(carry, t):
         p, state, best = carry
         # temperature 3e-2 → 1e-5 (M normalized to σ̄ ≤ 1): smooth early, nearly exact late
         tau = 3e-2 * (1e-5 / 3e-2) ** (t / (n_iter - 1))
-        val, g = jax.value_and_grad(loss)(p, tau)
+        H, pullback = jax.vjp(lambda q: _dg_matrix(q, M, st), p)
+        lam, U = jnp.linalg.eigh(H)
+        # every iterate certifies μ ≤ sqrt(λ_max): keep the best one seen
+        best = jnp.minimum(best, lam[-1])
+        # gradient of the smoothed max τ log Σ exp(λ_i/τ): U diag(softmax(λ/τ)) U*, which
+        # needs no eigenvector derivatives (no 1/(λ_i − λ_j) at a repeated top eigenvalue)
+        wts = jax.nn.softmax(lam / tau)
+        (g,) = pullback(((U * wts[None, :]) @ U.conj().T).conj())
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         upd, state = opt.update(g, state, p)
-        p = p + upd
-        best = jnp.minimum(best, exact(p))
-        return (p, state, best), None
+        return (p + upd, state, best), None
 
     p0 = jnp.zeros(n_p)
-    best0 = exact(p0)
-    (_, _, best), _ = jax.lax.scan(
-        step, (p0, opt.init(p0), best0), jnp.arange(n_iter, dtype=jnp.float64)
+    (p, _, best), _ = jax.lax.scan(
+        step, (p0, opt.init(p0), jnp.inf), jnp.arange(n_iter, dtype=jnp.float64)
     )
+    best = jnp.minimum(best, jnp.linalg.eigvalsh(_dg_matrix(p, M, st))[-1])
     return jnp.sqrt(jnp.maximum(best, 0.0))
+
+
+def _upper_kernel(M: Array, st: _Struct, n_iter: int) -> Array:
+    """Upper bound of one raw matrix: normalization, M = 0 and non-finite M (→ inf)."""
+    M = M.astype(jnp.complex128)
+    ok = jnp.all(jnp.isfinite(M))
+    M = jnp.where(ok, M, 0.0)
+    s = jnp.linalg.norm(M, 2)
+    sc = jnp.where(s > 0, s, 1.0)
+    ub = _upper_one(M / sc, st, n_iter) * sc
+    return jnp.where(ok, jnp.where(s > 0, ub, 0.0), jnp.inf)
 
 
 # ---------------------------------------------------------------------------------------------
 # lower bound
 
 
-def _align(a: Array, w: Array, st: _Struct) -> tuple[Array, Array, Array]:
-    """Block-wise ``Q`` maximizing ``Re w* Q a``; returns ``(Q [Σr, Σc], b = Q a, z = Q* w)``."""
+class _Groups(NamedTuple):
+    """Static index maps of a structure for the vectorized power iteration."""
+
+    cid: np.ndarray  # [Σc] block of each column-side index
+    rid: np.ndarray  # [Σr] block of each row-side index
+    full_mask: np.ndarray  # [Σr, Σc] bool, the full blocks' positions
+    pr: np.ndarray  # scalar blocks: paired (row, col) diagonal positions and their block
+    pc: np.ndarray
+    pb: np.ndarray
+    is_real: np.ndarray  # [K] bool
+    is_crep: np.ndarray  # [K] bool
+
+
+def _groups(st: _Struct) -> _Groups:
     oc, orr = _offsets(st.cols), _offsets(st.rows)
-    Q = jnp.zeros((st.nr, st.nc), jnp.complex128)
-    tiny = 1e-300
+    K = len(st.kinds)
+    cid = np.repeat(np.arange(K), st.cols)
+    rid = np.repeat(np.arange(K), st.rows)
+    mask = np.zeros((st.nr, st.nc), bool)
+    pr, pc, pb = [], [], []
     for b, (kind, r, c) in enumerate(zip(st.kinds, st.rows, st.cols, strict=True)):
-        ai = a[oc[b] : oc[b] + c]
-        wi = w[orr[b] : orr[b] + r]
         if kind == _FULL:
-            na, nw = jnp.linalg.norm(ai), jnp.linalg.norm(wi)
-            Qi = jnp.outer(wi, ai.conj()) / jnp.maximum(na * nw, tiny)
+            mask[orr[b] : orr[b] + r, oc[b] : oc[b] + c] = True
         else:
-            s = jnp.vdot(wi, ai)  # w_i* a_i
-            if kind == _CREP:
-                q = jnp.where(jnp.abs(s) > tiny, s.conj() / jnp.maximum(jnp.abs(s), tiny), 1.0)
-            else:
-                q = jnp.where(jnp.real(s) >= 0, 1.0, -1.0)
-            Qi = q * jnp.eye(r)
-        Q = Q.at[orr[b] : orr[b] + r, oc[b] : oc[b] + c].set(Qi)
+            pr += range(orr[b], orr[b] + r)
+            pc += range(oc[b], oc[b] + r)
+            pb += [b] * r
+    kinds = np.asarray(st.kinds)
+    a = lambda x: np.asarray(x, dtype=int)  # noqa: E731
+    return _Groups(cid, rid, mask, a(pr), a(pc), a(pb), kinds == _REAL, kinds == _CREP)
+
+
+def _align(a: Array, w: Array, st: _Struct) -> tuple[Array, Array, Array]:
+    """Block-wise ``Q`` maximizing ``Re w* Q a``; returns ``(Q [Σr, Σc], b = Q a, z = Q* w)``.
+
+    Full block: the rank-one ``w_i a_i* / (‖w_i‖ ‖a_i‖)``; complex scalar: the phase of
+    ``(w_i* a_i)*``; real scalar: the sign of ``Re w_i* a_i``. Every block has norm ≤ 1.
+    """
+    gr = _groups(st)
+    K = len(st.kinds)
+    tiny = 1e-300
+    na = jnp.sqrt(jax.ops.segment_sum(jnp.abs(a) ** 2, gr.cid, K))
+    nw = jnp.sqrt(jax.ops.segment_sum(jnp.abs(w) ** 2, gr.rid, K))
+    scale = 1.0 / jnp.maximum(nw[gr.rid][:, None] * na[gr.cid][None, :], tiny)
+    Q = jnp.where(gr.full_mask, jnp.outer(w, a.conj()) * scale, 0.0)
+    if gr.pb.size:
+        s = jax.ops.segment_sum(w[gr.pr].conj() * a[gr.pc], gr.pb, K)  # w_i* a_i
+        q_c = jnp.where(jnp.abs(s) > tiny, s.conj() / jnp.maximum(jnp.abs(s), tiny), 1.0)
+        q_r = jnp.where(jnp.real(s) >= 0, 1.0, -1.0)
+        q = jnp.where(gr.is_real, q_r, jnp.where(gr.is_crep, q_c, 0.0))
+        Q = Q.at[gr.pr, gr.pc].set(q[gr.pb].astype(jnp.complex128))
     return Q, Q @ a, Q.conj().T @ w
-
-
-def _struct_norm(Q: Array, st: _Struct) -> Array:
-    oc, orr = _offsets(st.cols), _offsets(st.rows)
-    n = jnp.asarray(0.0)
-    for b, (r, c) in enumerate(zip(st.rows, st.cols, strict=True)):
-        Qi = Q[orr[b] : orr[b] + r, oc[b] : oc[b] + c]
-        n = jnp.maximum(n, jnp.linalg.norm(Qi, 2))
-    return n
 
 
 def _honest(M: Array, Q: Array, st: _Struct) -> tuple[Array, Array]:
@@ -276,8 +320,8 @@ def _honest(M: Array, Q: Array, st: _Struct) -> tuple[Array, Array]:
     else:
         k = jnp.argmax(mag)
         rot = jnp.exp(-1j * jnp.angle(lam[k]))
-    nq = _struct_norm(Q, st)
-    lb = jnp.where(nq > 0, mag[k] / jnp.maximum(nq, 1e-300), 0.0)
+    # every block of Q has norm ≤ 1, so σ̄(Δ) ≤ 1/|λ|: μ ≥ |λ| is certified
+    lb = mag[k]
     delta = jnp.where(mag[k] > 0, rot * Q / jnp.where(mag[k] > 0, mag[k], 1.0), 0.0)
     return lb, delta
 
@@ -309,24 +353,24 @@ def _lower_one(M: Array, st: _Struct, n_iter: int, key: Array) -> tuple[Array, A
     return lbs[k], ds[k]
 
 
+def _lower_kernel(M: Array, st: _Struct, n_iter: int) -> tuple[Array, Array]:
+    """Lower bound and Δ of one raw matrix (non-finite M → inf, Δ = 0)."""
+    M = M.astype(jnp.complex128)
+    ok = jnp.all(jnp.isfinite(M))
+    M = jnp.where(ok, M, 0.0)
+    s = jnp.linalg.norm(M, 2)
+    sc = jnp.where(s > 0, s, 1.0)
+    lb, d = _lower_one(M / sc, st, n_iter, jax.random.PRNGKey(0))
+    return jnp.where(ok, lb * sc, jnp.inf), jnp.where(ok, d / sc, 0.0)
+
+
 @partial(jax.jit, static_argnames=("st", "n_iter_ub", "n_iter_lb"))
 def _mussv_batch(M: Array, st: _Struct, n_iter_ub: int, n_iter_lb: int) -> MuBounds:
     def one(Mi):
-        Mi = Mi.astype(jnp.complex128)
-        ok = jnp.all(jnp.isfinite(Mi))
-        Mi = jnp.where(ok, Mi, 0.0)
-        s = jnp.linalg.norm(Mi, 2)
-        sc = jnp.where(s > 0, s, 1.0)
-        ub = _upper_one(Mi / sc, st, n_iter_ub) * sc
-        lb, d = _lower_one(Mi / sc, st, n_iter_lb, jax.random.PRNGKey(0))
-        lb, d = lb * sc, d / sc
-        ub = jnp.where(s > 0, ub, 0.0)
+        ub = _upper_kernel(Mi, st, n_iter_ub)
+        lb, d = _lower_kernel(Mi, st, n_iter_lb)
         # rounding can put the certified lower bound a hair above a tight upper bound
-        ub = jnp.maximum(ub, lb)
-        # a non-finite M (a pole on the axis) is an infinite μ, never NaN
-        return MuBounds(
-            jnp.where(ok, ub, jnp.inf), jnp.where(ok, lb, jnp.inf), jnp.where(ok, d, 0.0)
-        )
+        return MuBounds(jnp.maximum(ub, lb), lb, d)
 
     lead = M.shape[:-2]
     flat = M.reshape((-1,) + M.shape[-2:])
@@ -336,7 +380,7 @@ def _mussv_batch(M: Array, st: _Struct, n_iter_ub: int, n_iter_lb: int) -> MuBou
     )
 
 
-def mussv(M, blk, *, n_iter_ub: int = 300, n_iter_lb: int = 60) -> MuBounds:
+def mussv(M, blk, *, n_iter_ub: int = 200, n_iter_lb: int = 60) -> MuBounds:
     """Upper and lower bounds on the structured singular value of a constant matrix.
 
     Parameters

@@ -185,3 +185,124 @@ def nominal_plant() -> control.StateSpace:
 def paper_candidates() -> np.ndarray:
     """Table III as a ``(5, 12)`` array, rows K1..K5 (names in :data:`CANDIDATE_NAMES`)."""
     return _TABLE_III.copy()
+
+
+# --- uncertainty model (issue 7; used by μ validation and by the ν-gap perturbed-plant set) -----
+
+#: Entries of A that are exact: the kinematic θ' = q (row 4 of eq. 19).
+EXACT_A = ((3, 2),)
+
+#: How B is perturbed. "shared": one factor per thruster, thrusters 2 and 3 share one (their
+#: identical columns come from one geometry, so B keeps rank 2); "columns": one factor per
+#: thruster (B becomes rank 3); "entries": every nonzero entry on its own (rank 3, the most
+#: pessimistic). DESIGN.md measured the ν-gap effect of the choice.
+B_MODELS = ("shared", "columns", "entries")
+
+
+def uncertain_plant(percent: float = 30.0, b_model: str = "shared"):
+    """The UUV with real parametric uncertainty: ±``percent`` % on each physical coefficient.
+
+    The paper varies "the nominal parameters" by δ = 0.3 without saying which. Here every
+    hydrodynamic entry of A (the ten nonzero entries except the exact kinematic 1 of θ' = q)
+    is an independent ``ureal`` named ``a_ij`` (1-based row/column), and B is perturbed by
+    multiplicative thruster factors: with the default ``b_model="shared"`` one factor ``b_T1``
+    for thruster 1 and one ``b_T23`` shared by thrusters 2 and 3, whose columns are identical
+    because they share geometry — perturbing them separately would invent an independent third
+    input direction (B rank 3) that the vehicle does not have, and makes the set needlessly
+    pessimistic (../shared/DESIGN.md). ``"columns"`` (``b_T1, b_T2, b_T3``) and ``"entries"``
+    (``b_ij``) are offered for comparison. A ``b_T`` factor has nominal 1 and range
+    ``1 ± percent/100``.
+
+    Returns
+    -------
+    USS
+        States (u, w, q, θ), inputs (δT1, δT2, δT3), outputs y = (u, q, θ); 12 parameters
+        with the default model, each entering once (affine, one Δ channel each).
+
+    Raises
+    ------
+    ValueError
+        For a non-positive ``percent`` or an unknown ``b_model``.
+
+    Examples
+    --------
+    >>> from jaxmode import uuv
+    >>> P = uuv.uncertain_plant()
+    >>> len(P.blocks), P.nominal.nstates
+    (12, 4)
+    """
+    from ._uncertain import ureal, uss
+
+    pct = float(percent)
+    if not (np.isfinite(pct) and pct > 0):
+        raise ValueError(f"percent must be a positive number, got {percent!r}")
+    if b_model not in B_MODELS:
+        raise ValueError(f"b_model must be one of {B_MODELS}, got {b_model!r}")
+    n, m = B_PAPER.shape
+    A = np.empty((n, n), dtype=object)
+    for i in range(n):
+        for j in range(n):
+            a = A_PAPER[i, j]
+            exact = a == 0.0 or (i, j) in EXACT_A
+            A[i, j] = float(a) if exact else ureal(f"a_{i + 1}{j + 1}", a, percent=pct)
+    B = np.empty((n, m), dtype=object)
+    if b_model == "entries":
+        for i in range(n):
+            for j in range(m):
+                b = B_PAPER[i, j]
+                B[i, j] = 0.0 if b == 0.0 else ureal(f"b_{i + 1}{j + 1}", b, percent=pct)
+    else:
+        groups = ((0,), (1, 2)) if b_model == "shared" else ((0,), (1,), (2,))
+        for g in groups:
+            f = ureal("b_T" + "".join(str(j + 1) for j in g), 1.0, percent=pct)
+            for j in g:
+                for i in range(n):
+                    B[i, j] = 0.0 if B_PAPER[i, j] == 0.0 else float(B_PAPER[i, j]) * f
+    return uss(A, B, C_PAPER, np.zeros((3, 3)))
+
+
+def perturbed_plants(
+    n: int,
+    seed: int = 0,
+    percent: float = 30.0,
+    corners: float = 0.5,
+    b_model: str = "shared",
+    as_control: bool = False,
+):
+    """``n`` perturbed UUV models drawn from :func:`uncertain_plant` (host side, seeded).
+
+    A fraction ``corners`` of them sits at random vertices of the parameter box (where the
+    worst case of a multi-affine dependence tends to lie), the rest is uniform inside.
+
+    Returns
+    -------
+    (A, B) : (np.ndarray [n, 4, 4], np.ndarray [n, 4, 3])
+        Or, with ``as_control=True``, a list of ``control.StateSpace`` (C, D nominal).
+
+    Examples
+    --------
+    >>> from jaxmode import uuv
+    >>> A, B = uuv.perturbed_plants(8, seed=1)
+    >>> A.shape, B.shape
+    ((8, 4, 4), (8, 4, 3))
+    """
+    if not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"n must be a positive int, got {n!r}")
+    if not 0.0 <= float(corners) <= 1.0:
+        raise ValueError(f"corners must be a fraction in [0, 1], got {corners!r}")
+    P = uncertain_plant(percent, b_model)
+    names = [b[0] for b in P.blocks]
+    rng = np.random.default_rng(seed)
+    n_c = int(round(float(corners) * n))
+    D = np.concatenate(
+        [
+            rng.choice([-1.0, 1.0], size=(n_c, len(names))),
+            rng.uniform(-1.0, 1.0, size=(n - n_c, len(names))),
+        ]
+    )
+    nx = A_PAPER.shape[0]
+    S = np.stack([P.S.evaluate(dict(zip(names, d, strict=True))) for d in D])
+    A, B = S[:, :nx, :nx], S[:, :nx, nx:]
+    if as_control:
+        return [control.ss(a, b, C_PAPER, np.zeros((3, 3))) for a, b in zip(A, B, strict=True)]
+    return A, B
