@@ -43,11 +43,13 @@ a batch are not affected. For every stable, finite response the objectives are f
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import control
 import jax
 import jax.numpy as jnp
+from jax import lax
 
 from ._lti import SS, as_ss
 from ._simulate import (
@@ -114,7 +116,7 @@ class SimSettings(NamedTuple):
 
     def validated(self, n_states: int | None = None, n_ref: int | None = None) -> SimSettings:
         """Return ``self`` after checking every field (raises ``ValueError`` naming it)."""
-        if not self.r_amplitude != 0 or not jnp.isfinite(self.r_amplitude):
+        if not self.r_amplitude != 0 or not math.isfinite(self.r_amplitude):
             raise ValueError(f"r_amplitude must be finite and nonzero, got {self.r_amplitude}")
         if len(self.segments) == 0:
             raise ValueError("segments must hold at least one (step, count) pair")
@@ -305,14 +307,25 @@ def _coerce(sys, name: str) -> SS:
 _evaluate_one = jax.jit(step_objectives, static_argnames=("settings",))
 
 
-def _evaluate_batched(plant, K2dof, settings, plant_axis):
-    return jax.vmap(step_objectives, in_axes=(plant_axis, 0, None))(plant, K2dof, settings)
+def _evaluate_batched(plant, K2dof, settings, plant_axis, batch_size):
+    if batch_size is None:
+        return jax.vmap(step_objectives, in_axes=(plant_axis, 0, None))(plant, K2dof, settings)
+    # lax.map over chunks of vmapped candidates: memory ~ batch_size trajectories, not pop
+    if plant_axis is None:
+        return lax.map(lambda K: step_objectives(plant, K, settings), K2dof, batch_size=batch_size)
+    return lax.map(
+        lambda PK: step_objectives(PK[0], PK[1], settings), (plant, K2dof), batch_size=batch_size
+    )
 
 
-_evaluate_batched_jit = jax.jit(_evaluate_batched, static_argnames=("settings", "plant_axis"))
+_evaluate_batched_jit = jax.jit(
+    _evaluate_batched, static_argnames=("settings", "plant_axis", "batch_size")
+)
 
 
-def evaluate_objectives(plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS) -> Objectives:
+def evaluate_objectives(
+    plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS, batch_size: int | None = None
+) -> Objectives:
     """Objectives of one controller or a batch (jitted; the batch is one vmapped call).
 
     Parameters
@@ -323,6 +336,10 @@ def evaluate_objectives(plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS) 
         One 2-DOF controller (inputs ``[y; r]``, output ``u``) or a batch ``[pop, ...]``.
     settings : SimSettings
         Static; a new value compiles a new kernel.
+    batch_size : int, optional
+        Evaluate a batch in vmapped chunks of this size (``lax.map``) to bound memory: the
+        kernel keeps every trajectory of a chunk, ``batch_size * n_samples * n_states``
+        floats (the UUV's 16-state loop: 1000 candidates take ~0.3 GB). Default: all at once.
 
     Returns
     -------
@@ -354,6 +371,8 @@ def evaluate_objectives(plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS) 
         return _evaluate_one(plant, K2dof, settings)
     if K2dof.A.ndim != 3:
         raise ValueError(f"K2dof must be one system or a 1-D batch, got A of shape {K2dof.A.shape}")
+    if batch_size is not None and (int(batch_size) != batch_size or batch_size < 1):
+        raise ValueError(f"batch_size must be a positive integer, got {batch_size}")
     plant_axis = None
     if plant.A.ndim == 3:
         if plant.A.shape[0] != K2dof.A.shape[0]:
@@ -361,4 +380,4 @@ def evaluate_objectives(plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS) 
                 f"plant batch ({plant.A.shape[0]}) and K2dof batch ({K2dof.A.shape[0]}) differ"
             )
         plant_axis = 0
-    return _evaluate_batched_jit(plant, K2dof, settings, plant_axis)
+    return _evaluate_batched_jit(plant, K2dof, settings, plant_axis, batch_size)

@@ -101,6 +101,8 @@ def test_batched_equals_loop_and_failures_are_isolated(batch):
     np.testing.assert_array_equal(np.asarray(obj.feasible), [True] * n_good + [False] * 2)
     F = np.asarray(obj.F)
     assert np.all(np.isposinf(F[n_good:])) and not np.any(np.isnan(F))
+    chunked = jm.evaluate_objectives(stack(Ps), stack(Ks), SETTINGS, batch_size=4)  # lax.map
+    np.testing.assert_allclose(np.asarray(chunked.F), F, rtol=1e-12)
     for row in (0, 3, 5, n_good, n_good + 1):
         one = _evaluate_one(Ps[row], Ks[row], SETTINGS)  # the single-candidate kernel
         np.testing.assert_allclose(np.asarray(one.F), F[row], rtol=1e-12)
@@ -109,7 +111,7 @@ def test_batched_equals_loop_and_failures_are_isolated(batch):
 
 def test_paper_candidates_bad_rows_do_not_leak():
     P = uuv.nominal_plant()
-    Ks = [uuv_k2dof(th, P) for th in uuv.paper_candidates()]
+    Ks = uuv_k2dof()
     good = stack(Ks + Ks[:2])
     bad = good._replace(C=good.C.at[5].multiply(-1.0), A=good.A.at[6, 3, 3].set(jnp.nan))
     both = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), good, bad)

@@ -7,15 +7,17 @@ held inputs with ``forced_response`` of python-control's own ZOH discretization 
 ``cont2discrete``), since the continuous path interpolates inputs linearly between samples.
 """
 
+import functools
+
 import control
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import scipy.linalg as sl
 
 import jaxmode as jm
 from jaxmode import uuv
+from jaxmode._lsdp import synthesize
 from jaxmode._simulate import STATUS_NONFINITE, STATUS_OK, STATUS_UNSTABLE, spectral_abscissa_zoh
 from tests.conftest import random_stable_ss
 
@@ -24,26 +26,16 @@ DT = 0.01
 N = 2001  # 20 s
 
 
-def uuv_k2dof(theta, P, factor=1.1):
-    """An independent 2-DOF LSDP controller for the UUV (scipy CAREs, S&P eq. 9.80).
-
-    ``u = Ks (y - e_θ k_r r)`` with ``Ks = W1 K∞ W2`` in positive feedback and ``k_r`` the
-    inverse of the nominal closed-loop DC gain from the injected reference to θ.
-    """
-    W1, W2 = jm.PaperWeights()(theta)
-    Gs = jm.series(jm.series(W1, jm.as_ss(P)), W2)
-    A, B, C = (np.asarray(M) for M in (Gs.A, Gs.B, Gs.C))
-    X = sl.solve_continuous_are(A, B, C.T @ C, np.eye(B.shape[1]))
-    Z = sl.solve_continuous_are(A.T, C.T, B @ B.T, np.eye(C.shape[0]))
-    g = factor * np.sqrt(1.0 + np.max(np.linalg.eigvals(X @ Z).real))
-    Lt_inv = np.linalg.inv(((1 - g**2) * np.eye(len(A)) + X @ Z).T)
-    Kinf = control.ss(A - B @ B.T @ X + g**2 * Lt_inv @ Z @ C.T @ C, g**2 * Lt_inv @ Z @ C.T,
-                      B.T @ X, 0)  # fmt: skip
-    Ks = W1.to_control() * Kinf * W2.to_control()
-    e3 = np.array([[0.0], [0.0], [1.0]])
-    T = control.feedback(P * Ks, np.eye(3), sign=+1) * control.ss([], [], [], -e3)
-    kr = 1.0 / control.dcgain(T)[2]
-    return Ks * control.ss([], [], [], np.hstack([np.eye(3), -kr * e3]))
+@functools.cache
+def uuv_k2dof():
+    """K1-K5 (Table III) from the synthesis kernel (``_lsdp.synthesize``, γ = 1.1 γ_min), one
+    vmapped call per test process, as a list of ``control.StateSpace`` 2-DOF controllers."""
+    P, ws = jm.as_ss(uuv.nominal_plant()), jm.PaperWeights()
+    syn = jax.jit(jax.vmap(synthesize, in_axes=(None, None, 0)), static_argnums=1)(
+        P, ws, jnp.asarray(uuv.paper_candidates())
+    )
+    assert np.all(np.asarray(syn.ok))
+    return [syn.K2dof[k].to_control() for k in range(5)]
 
 
 def stack(systems):
@@ -84,8 +76,7 @@ def assert_traj_close(res, ref_out, n, p, k=None):
 @pytest.fixture(scope="module")
 def uuv_loops():
     P = uuv.nominal_plant()
-    Ks = [uuv_k2dof(th, P) for th in uuv.paper_candidates()]
-    return P, Ks
+    return P, uuv_k2dof()
 
 
 sim_batch = jax.jit(
