@@ -23,7 +23,7 @@ Method (Byers 1987; Gardiner & Laub 1986; Higham, *Functions of Matrices*, 2008,
    ``H ← (μH + (μH)^{-1})/2``, ``μ = |det H|^{-1/2n}`` (switched off near convergence so the
    final steps are quadratic), in a ``lax.while_loop`` with a fixed maximum iteration count.
 4. ``(W + I)[I; X] = 0`` gives the overdetermined ``[W12; W22 + I] X = -[W11 + I; W21]``,
-   solved by least squares; its conditioning tells whether the stable subspace is a graph
+   solved by least squares (QR); its conditioning tells whether the stable subspace is a graph
    (i.e. whether a stabilizing solution exists).
 5. Newton/Kleinman refinement (Kleinman 1968): with ``Ac = Ã - GX`` solve the Lyapunov
    equation ``Ac'Δ + ΔAc + R(X) = 0`` (R the CARE residual) and set ``X ← X + Δ``; a step is
@@ -274,7 +274,8 @@ def care(
     -------
     (X, info) : (Array [n, n], CareInfo)
         ``X`` symmetric. Where ``info.converged`` is False, X may be inaccurate (status
-        INACCURATE) or zeros (other statuses) — never NaN.
+        INACCURATE) or zeros (other statuses) — never NaN. A stable subspace that is not a
+        graph is reported as NO_STABILIZING_SOLUTION before any non-finite numbers.
 
     Examples
     --------
@@ -342,9 +343,13 @@ def care(
     rhs = -jnp.concatenate([W[:n, :n] + eye, W[n:, :n]], axis=0)
     lhs = jnp.where(jnp.isfinite(lhs), lhs, 0.0)
     rhs = jnp.where(jnp.isfinite(rhs), rhs, 0.0)
-    Xs, _, _, sv = jnp.linalg.lstsq(lhs, rhs)
-    # [W12; W22 + I] = -2 [I; X̂] (·) has full column rank iff the stable subspace is a graph
-    graph = sv[-1] > 1e3 * 2 * n * _EPS * jnp.maximum(sv[0], 1.0)
+    # least squares by QR (the system is consistent up to round-off): [W12; W22 + I] has full
+    # column rank iff the stable subspace is a graph; |diag(R)| tells (W is ±I-like, ‖W‖ ~ 1)
+    Qf, Rf = jnp.linalg.qr(lhs)
+    rdiag = jnp.abs(jnp.diag(Rf))
+    graph = jnp.min(rdiag) > 1e3 * 2 * n * _EPS * jnp.maximum(jnp.max(rdiag), 1.0)
+    Rf = Rf + jnp.diag(jnp.where(rdiag > 0, 0.0, 1.0))  # no division by an exact zero
+    Xs = jax.scipy.linalg.solve_triangular(Rf, Qf.T @ rhs, lower=False)
     Xs = 0.5 * (Xs + Xs.T)
     X = alpha * Xs / (d[:, None] * d[None, :])
 
@@ -371,18 +376,15 @@ def care(
     )
 
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(rel)
-    status = jnp.where(
-        ~sign_ok,
-        CareStatus.IMAGINARY_AXIS,
-        jnp.where(
-            ~finite,
+    status = jnp.select(
+        [~sign_ok, ~graph | ~stabilizing, ~finite, rel > tol],
+        [
+            CareStatus.IMAGINARY_AXIS,
+            CareStatus.NO_STABILIZING_SOLUTION,
             CareStatus.NON_FINITE,
-            jnp.where(
-                ~graph | ~stabilizing,
-                CareStatus.NO_STABILIZING_SOLUTION,
-                jnp.where(rel > tol, CareStatus.INACCURATE, CareStatus.OK),
-            ),
-        ),
+            CareStatus.INACCURATE,
+        ],
+        CareStatus.OK,
     ).astype(jnp.int32)
     usable = (status == CareStatus.OK) | (status == CareStatus.INACCURATE)
     X = jnp.where(usable & finite, X, 0.0)

@@ -11,8 +11,9 @@ from jaxmode import uuv
 from jaxmode._riccati import CareStatus, care, is_hurwitz, lyap_sign, matrix_sign
 
 # (n, m, p) groups: 3 compiled shapes (compilation dominates the test time), 70 seeded systems
-# each -> 210 systems of orders 2, 9 and 16
-GROUPS = [(2, 1, 1), (9, 3, 2), (16, 4, 5)]
+# each -> 210 systems of orders 2, 8 and 16; order 8 with 3 inputs is the UUV shaped plant's
+# shape, so the UUV and bad-scaling tests below reuse those compilations
+GROUPS = [(2, 1, 1), (8, 3, 2), (16, 4, 5)]
 N_PER_GROUP = 70
 
 _care_batched = jax.jit(jax.vmap(care))
@@ -67,7 +68,7 @@ def test_random_systems_match_scipy(solved):
 
 
 def test_unbatched_equals_batched_and_jit_equals_eager(solved):
-    # one unbatched shape (order 9) keeps compilation short
+    # one unbatched shape (order 8) keeps compilation short
     (A, B, Q, R, S), X, _ = solved[1]
     for k in (0, 1, 3):  # k = 0: rank-deficient B and no cross term
         Xk, info = _care_single(A[k], B[k], Q[k], R[k], S[k])
@@ -79,28 +80,25 @@ def test_unbatched_equals_batched_and_jit_equals_eager(solved):
     assert bool(info.converged)
 
 
-def test_badly_scaled_with_integrators():
-    # UUV-like scales, order 9 (reuses the order-9 compilation): three weight channels, each a
-    # lag (gains ~1e2, one with an integrator), driving a 3-state plant through B ~ 1e-6 of rank 2
-    Aw = [np.array([[-a, 1.0], [0.0, -50.0]]) for a in (2.0, 3.0, 0.0)]  # integrator on ch. 3
-    Ap = np.array([[-0.6, 0.0, 0.3], [0.0, -0.5, 0.1], [0.06, 2.4, -0.45]])
-    Bp = np.array([[1.7e-3, 1.7e-3, 1.7e-3], [8.9e-6, -1.9e-6, -1.9e-6], [-2.7e-4, 5.9e-5, 5.9e-5]])
-    A = sl.block_diag(*Aw, Ap)
-    Cw = np.zeros((3, 6))
-    for i, (kz, k) in enumerate([(200.0, 20.0), (150.0, 40.0), (300.0, 90.0)]):
-        Cw[i, 2 * i : 2 * i + 2] = (kz, k)
-    A[6:, :6] = Bp @ Cw
-    B = np.zeros((9, 3))
-    B[[1, 3, 5], [0, 1, 2]] = 1.0
-    C = np.concatenate([np.zeros((3, 6)), np.diag([80.0, 300.0, 400.0])], axis=1)  # W2 gains
+def test_badly_scaled_with_integrator():
+    # UUV-like scales, order 8: two lead/lag weight channels and one integrator channel
+    # (gains ~1e2) driving a 4-state plant through B ~ 1e-6 of rank 2 (paper eqs. 19-20, 35)
+    Aw = sl.block_diag([[-50.0]], [[-90.0]], [[0.0, 1.0], [0.0, -40.0]])
+    Cw = np.zeros((3, 4))
+    Cw[0, 0], Cw[1, 1], Cw[2, 2:] = -2000.0, -900.0, (300.0 * 60.0, 300.0)
+    Dw = np.diag([40.0, 25.0, 0.0])
+    A = sl.block_diag(Aw, uuv.A_PAPER)
+    A[4:, :4] = uuv.B_PAPER @ Cw
+    B = np.concatenate([np.eye(4)[:, [0, 1, 3]], uuv.B_PAPER @ Dw], axis=0)
+    C = np.concatenate([np.zeros((3, 4)), np.diag([80.0, 300.0, 400.0]) @ uuv.C_PAPER], axis=1)
     Q, R = C.T @ C, np.eye(3)
-    X, info = _care_single(A, B, Q, R, np.zeros((9, 3)))
+    X, info = _care_single(A, B, Q, R, np.zeros((8, 3)))
     Xr = sl.solve_continuous_are(A, B, Q, R)
     assert bool(info.converged) and float(info.residual) <= 1e-10
     np.testing.assert_allclose(X, Xr, rtol=1e-7, atol=1e-9 * np.abs(Xr).max())
 
 
-def test_uuv_shaped_plants_rank_deficient_b():
+def test_uuv_shaped_plants_rank_deficient_b(solved):
     P, ws = jm.as_ss(uuv.nominal_plant()), jm.PaperWeights()
     probs = []
     for th in uuv.paper_candidates():
@@ -109,7 +107,11 @@ def test_uuv_shaped_plants_rank_deficient_b():
         A, B, C = np.asarray(Gs.A), np.asarray(Gs.B), np.asarray(Gs.C)
         probs += [(A, B, C.T @ C), (A.T, C.T, B @ B.T)]  # control and filter CAREs
     A, B, Q = (np.stack(x) for x in zip(*probs, strict=True))
-    R, S = np.broadcast_to(np.eye(3), (10, 3, 3)), np.zeros((10, 8, 3))
+    # padded into the order-8 batch of the random test (same compiled solver)
+    (Ar, Br, Qr, Rr, Sr), _, _ = solved[1]
+    A, B, Q = (np.concatenate([x, y[10:]]) for x, y in ((A, Ar), (B, Br), (Q, Qr)))
+    R = np.concatenate([np.broadcast_to(np.eye(3), (10, 3, 3)), Rr[10:]])
+    S = np.concatenate([np.zeros((10, 8, 3)), Sr[10:]])
     X, info = _care_batched(A, B, Q, R, S)
     assert np.max(info.residual) <= 1e-10
     for k in range(10):
