@@ -46,6 +46,9 @@ from ._signals import (  # noqa: E402
 )
 from ._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
 from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
+from ._mu import MuBounds, mussv  # noqa: E402
+from ._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
+from ._uncertain import USS, UMat, UReal, ureal, uss  # noqa: E402
 from ._lsdp import (  # noqa: E402
     LSDPResult,
     NcfsynInfo,
@@ -60,6 +63,16 @@ from ._lsdp import (  # noqa: E402
 __version__ = "0.1.0"
 
 __all__ = [
+    "MuBounds",
+    "RobStabResult",
+    "UMat",
+    "UReal",
+    "USS",
+    "mussv",
+    "plot_mu",
+    "robstab",
+    "ureal",
+    "uss",
     "CareInfo",
     "CareStatus",
     "LSDPResult",

@@ -195,8 +195,14 @@ def _scalings(p: Array, st: _Struct) -> tuple[Array, Array, Array]:
     return (
         _place(p, tc, (st.nc, st.nc)),
         _place(p, tr, (st.nr, st.nr)),
-        _place(p, g, (st.nr, st.nc)),
+        _G_SCALE * _place(p, g, (st.nr, st.nc)),
     )
+
+
+# The optimal Ĝ of a normalized problem is often O(10) while Θ's log-entries are O(1); Adam's
+# steps are about the learning rate in every coordinate, so G gets a 10× gain to reach its
+# optimum within the budget (measured: 3.8 % → 0.3 % from AB13MD on a hard mixed case).
+_G_SCALE = 10.0
 
 
 def _dg_matrix(p: Array, M: Array, st: _Struct) -> Array:
@@ -208,10 +214,34 @@ def _dg_matrix(p: Array, M: Array, st: _Struct) -> Array:
     return 0.5 * (H + H.conj().T)
 
 
+def _balanced_start(M: Array, st: _Struct, n_p: int, n_sweeps: int = 30) -> Array:
+    """Initial log-D from Osborne balancing at block level (equal row and column norms of
+    ``D M D⁻¹`` per block, Osborne, J. ACM 7, 1960). Plants mixing 1e-6 and 1e2 gains need
+    D spanning many decades; Adam from D = I would spend its whole budget getting there."""
+    K = len(st.kinds)
+    cid = np.repeat(np.arange(K), st.cols)  # row index of M -> block
+    rid = np.repeat(np.arange(K), st.rows)  # column index of M -> block
+    A2 = jnp.abs(M) ** 2
+
+    def sweep(_, d):
+        S = A2 * jnp.exp(2 * (d[cid][:, None] - d[rid][None, :]))
+        R = jax.ops.segment_sum(jnp.sum(S, axis=1), cid, K)
+        C = jax.ops.segment_sum(jnp.sum(S, axis=0), rid, K)
+        ok = (R > 1e-300) & (C > 1e-300)
+        step = 0.25 * (jnp.log(jnp.maximum(C, 1e-300)) - jnp.log(jnp.maximum(R, 1e-300)))
+        return jnp.clip(d + jnp.where(ok, step, 0.0), -300.0, 300.0)
+
+    d = jax.lax.fori_loop(0, n_sweeps, sweep, jnp.zeros(K))
+    _, tc, _, _ = _layout(st)
+    idx = tc.re[tc.log]
+    return jnp.zeros(n_p).at[idx].set(d[cid[tc.rows[tc.log]]])
+
+
 def _upper_one(M: Array, st: _Struct, n_iter: int) -> Array:
     """D,G upper bound for one matrix, already normalized so that σ̄(M) ≤ 1."""
     n_p = _n_params(st)
-    opt = optax.adam(0.05)
+    # step 0.3 → 1e-3: large moves in log D early, fine convergence of the nonsmooth λ_max late
+    opt = optax.adam(optax.cosine_decay_schedule(0.3, n_iter, alpha=0.003))
 
     def step(carry, t):
         p, state, best = carry
@@ -229,7 +259,7 @@ def _upper_one(M: Array, st: _Struct, n_iter: int) -> Array:
         upd, state = opt.update(g, state, p)
         return (p + upd, state, best), None
 
-    p0 = jnp.zeros(n_p)
+    p0 = _balanced_start(M, st, n_p)
     (p, _, best), _ = jax.lax.scan(
         step, (p0, opt.init(p0), jnp.inf), jnp.arange(n_iter, dtype=jnp.float64)
     )

@@ -203,7 +203,7 @@ def _zoom(fn, grid: np.ndarray, vals: np.ndarray, peaks: list[int], rounds: int 
 # host-side driver
 
 
-def _default_grid(A0: np.ndarray, n: int = 160) -> np.ndarray:
+def _default_grid(A0: np.ndarray, n: int = 96) -> np.ndarray:
     mags = np.abs(np.linalg.eigvals(A0))
     mags = mags[mags > 1e-9]
     lo = 1e-3 if mags.size == 0 else max(1e-5, 0.01 * mags.min())
@@ -226,9 +226,9 @@ def robstab(
     omega=None,
     *,
     complexify: float = 0.01,
-    n_directions: int = 1024,
+    n_directions: int = 256,
     k_max: float = 1e4,
-    n_iter: int = 200,
+    n_iter: int = 150,
     seed: int = 0,
 ) -> RobStabResult:
     """Robust stability margin of an uncertain closed loop (bounds, critical frequency, values).
@@ -238,7 +238,7 @@ def robstab(
     sys : USS
         The uncertain CLOSED loop (e.g. ``plant.feedback(K)``), real parameters only.
     omega : array_like, optional  # [n_ω] rad/s, positive
-        Frequency grid for the μ upper bound; ω = 0 and ω = ∞ are always added. Default: 160
+        Frequency grid for the μ upper bound; ω = 0 and ω = ∞ are always added. Default: 96
         log-spaced points spanning the nominal closed-loop poles (×0.01 … ×100).
     complexify : float
         ε of the complexification of the real blocks in the upper bound (0 disables it; then

@@ -1,0 +1,97 @@
+"""mussv against slycot's AB13MD (Fan-Tits-Doyle upper bound) and S&P Example 8.5."""
+
+import numpy as np
+import pytest
+import slycot
+
+import jaxmode as jm
+
+# (MATLAB blk, AB13MD nblock, AB13MD itype). AB13MD takes square complex blocks and real
+# scalars; a non-repeated complex scalar is a 1x1 full block.
+STRUCTURES = [
+    ([[2, 2]], [2], [2]),
+    ([[1, 0], [1, 0]], [1, 1], [2, 2]),
+    ([[-1, 0], [-1, 0], [2, 2]], [1, 1, 2], [1, 1, 2]),
+    ([[-1, 0], [1, 1], [-1, 0], [2, 2]], [1, 1, 1, 2], [1, 2, 1, 2]),
+]
+SP_EXAMPLE_8_5 = np.array([[2.0, 2.0], [-1.0, -1.0]])
+
+
+@pytest.fixture(scope="module")
+def results():
+    """13 seeded random complex matrices per structure (52 in all), one batched call each;
+    the first matrix of the two complex structures is S&P Example 8.5."""
+    rng = np.random.default_rng(7)
+    out = []
+    for blk, nblock, itype in STRUCTURES:
+        n = sum(nblock)
+        Ms = rng.normal(size=(13, n, n)) + 1j * rng.normal(size=(13, n, n))
+        Ms *= rng.uniform(0.1, 10.0, size=(13, 1, 1))  # scale does not matter to μ
+        if n == 2:
+            Ms[0] = SP_EXAMPLE_8_5
+        r = jm.mussv(Ms, blk)
+        ref = np.array([slycot.ab13md(M, np.array(nblock), np.array(itype))[0] for M in Ms])
+        out.append((blk, Ms, r, ref))
+    return out
+
+
+def test_upper_bound_matches_ab13md(results):
+    for blk, _, r, ref in results:
+        ub = np.asarray(r.upper)
+        np.testing.assert_allclose(ub, ref, rtol=1e-2, err_msg=f"blk={blk}")
+
+
+def test_lower_never_above_upper_and_honest(results):
+    for blk, Ms, r, _ in results:
+        lb, ub, D = np.asarray(r.lower), np.asarray(r.upper), np.asarray(r.delta)
+        assert np.all(lb >= 0) and np.all(lb <= ub * (1 + 1e-9)), blk
+        for M, l, d in zip(Ms, lb, D, strict=True):
+            if l > 0:  # det(I - M Δ) = 0 with σ̄(Δ) = 1/lb: the bound is certified
+                s = np.linalg.svd(np.eye(M.shape[0]) - M @ d, compute_uv=False)
+                assert s[-1] < 1e-9 * s[0], blk
+                assert np.linalg.norm(d, 2) <= (1 + 1e-9) / l
+        if all(b[1] != 0 for b in blk):  # purely complex: the power iteration is reliable
+            assert np.all(lb >= 0.9 * ub), blk
+
+
+def test_skogestad_postlethwaite_example_8_5(results):
+    # S&P, Multivariable Feedback Control (2nd ed.), Example 8.5 / eq. (8.97)-(8.98):
+    # full block μ = σ̄(M) = sqrt(10) = 3.162, two complex scalars μ = 3 (rank-one M)
+    full, scalars = results[0][2], results[1][2]
+    assert float(full.upper[0]) == pytest.approx(np.sqrt(10.0), abs=1e-6)
+    assert float(full.lower[0]) == pytest.approx(np.sqrt(10.0), abs=1e-6)
+    assert float(scalars.upper[0]) == pytest.approx(3.0, abs=1e-4)
+    assert float(scalars.lower[0]) == pytest.approx(3.0, abs=1e-6)
+
+
+def test_real_scalar_is_exact_on_real_matrices():
+    # M rank one and real: real μ = Σ|a_i b_i| is reached at a vertex (det(I - MΔ) is
+    # multi-affine); with the same structure as STRUCTURES[2] this reuses its compilation
+    a, b = np.array([1.0, -2.0, 0.5, 1.0]), np.array([0.5, 1.0, -1.0, 2.0])
+    M = np.broadcast_to(np.outer(a, b), (13, 4, 4)).astype(complex)  # same dtype: no recompile
+    r = jm.mussv(M, STRUCTURES[2][0])
+    assert float(r.lower[0]) == pytest.approx(np.sum(np.abs(a * b)), rel=1e-9)
+    assert float(r.upper[0]) == pytest.approx(np.sum(np.abs(a * b)), rel=1e-3)
+
+
+def test_nonfinite_matrix_is_infinite_not_nan():
+    M = np.tile(np.eye(2), (13, 1, 1)).astype(complex)
+    M[0, 0, 0] = np.inf
+    r = jm.mussv(M, STRUCTURES[0][0])
+    assert np.isinf(float(r.upper[0])) and np.isinf(float(r.lower[0]))
+    assert np.all(np.asarray(r.delta[0]) == 0)
+    assert float(r.upper[1]) == pytest.approx(1.0)  # the finite neighbours are unaffected
+
+
+@pytest.mark.parametrize(
+    "blk, M",
+    [
+        ([[0, 0]], np.eye(1)),
+        ([[-1, 2]], np.eye(2)),
+        ([[1.5, 0]], np.eye(1)),
+        ([[1, 0], [1, 0]], np.eye(3)),
+    ],
+)
+def test_bad_input_raises(blk, M):
+    with pytest.raises(ValueError, match="blk|M must"):
+        jm.mussv(M, blk)
