@@ -230,6 +230,7 @@ def robstab(
     k_max: float = 1e4,
     n_iter: int = 150,
     seed: int = 0,
+    lower_curve: bool = True,
 ) -> RobStabResult:
     """Robust stability margin of an uncertain closed loop (bounds, critical frequency, values).
 
@@ -251,6 +252,8 @@ def robstab(
     n_iter : int
         Optimizer steps of each D,G upper bound.
     seed : int
+    lower_curve : bool
+        Also compute the power-iteration μ lower bound on the grid (for the plot only).
 
     Returns
     -------
@@ -383,7 +386,11 @@ def robstab(
     k_lower = 1.0 / mu_peak if mu_peak > 0 else np.inf
     k_lower = min(k_lower, float(k_best))  # rounding only: μ̄(ω_crit) ≥ 1/k_best
     st_real = _Struct(st.kinds[:K], st.rows[:K], st.cols[:K])
-    mu_low = _chunked(lambda w: _mu_lower_chunk(L, w, st_real), grid)
+    mu_low = (
+        _chunked(lambda w: _mu_lower_chunk(L, w, st_real), grid)
+        if lower_curve
+        else np.zeros_like(grid)
+    )
 
     dn = {n: float(k_best * v) for n, v in zip(names, v_best, strict=True)}
     dp = {n: float(params[n].value(dn[n])) for n in names} if np.isfinite(k_best) else {}

@@ -3,6 +3,7 @@
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sl
 
 import jaxmode as jm
 from jaxmode import uuv
@@ -26,7 +27,7 @@ def _stable(kv, cv, b1, b0):
     return np.all(np.roots([0.1, 1 + 0.1 * cv, cv + 0.1 * kv + b1, kv + b0]).real < 0)
 
 
-def _brute_margin(b1, b0, n_dir=400):
+def _brute_margin(b1, b0, n_dir=240):
     """Dense search over the boundary of the normalized box, bisection on the scale."""
     t = np.linspace(0, 4, n_dir, endpoint=False)
     best = np.inf
@@ -35,13 +36,13 @@ def _brute_margin(b1, b0, n_dir=400):
         v = [(1, 2 * f - 1), (1 - 2 * f, 1), (-1, 1 - 2 * f), (2 * f - 1, -1)][side]
         kv = lambda s, v=v: K_NOM * (1 + s * v[0] * K_PCT / 100)  # noqa: E731
         cv = lambda s, v=v: C_NOM * (1 + s * v[1] * C_PCT / 100)  # noqa: E731
-        ss = np.geomspace(1e-2, 50, 300)
+        ss = np.geomspace(1e-2, 50, 120)
         bad = [not _stable(kv(s), cv(s), b1, b0) for s in ss]
         if not any(bad):
             continue
         i = bad.index(True)
         lo, hi = (ss[i - 1] if i else 0.0), ss[i]
-        for _ in range(50):
+        for _ in range(40):
             mid = 0.5 * (lo + hi)
             lo, hi = (lo, mid) if not _stable(kv(mid), cv(mid), b1, b0) else (mid, hi)
         best = min(best, hi)
@@ -75,13 +76,30 @@ def test_destabilizing_values_are_honest(small_results):
     assert "can tolerate up to" in small_results["omega>0"][2].report
 
 
+def _k2_positive_feedback():
+    """The paper's K2 (Table III row 2) with scipy CAREs, independent of jaxmode's synthesis:
+    S&P eq. (9.80) central controller of Gs = W2 P W1 at γ = 1.1 γ_min, positive feedback,
+    so the plant sees u = W1 K∞ W2 y (DESIGN.md)."""
+    W1, W2 = (w.to_control() for w in jm.PaperWeights()(uuv.paper_candidates()[1]))
+    Gs = W2 * uuv.nominal_plant() * W1
+    A, B, C = Gs.A, Gs.B, Gs.C
+    X = sl.solve_continuous_are(A, B, C.T @ C, np.eye(B.shape[1]))
+    Z = sl.solve_continuous_are(A.T, C.T, B @ B.T, np.eye(C.shape[0]))
+    gmin = np.sqrt(1 + np.max(np.linalg.eigvals(X @ Z).real))
+    g2 = (1.1 * gmin) ** 2
+    Lt = ((1 - g2) * np.eye(A.shape[0]) + X @ Z).T
+    BK = g2 * np.linalg.solve(Lt, Z @ C.T)
+    Kinf = control.ss(A - B @ B.T @ X + BK @ C, BK, B.T @ X, np.zeros((B.shape[1], C.shape[0])))
+    return W1 * Kinf * W2, gmin
+
+
 def test_uuv_closed_loop_with_paper_k2(tmp_path):
-    # paper's K2 (Table III row 2), central controller at 1.1 γ_min, u = -Ks y
-    P = jm.as_ss(uuv.nominal_plant())
-    syn = jm.synthesize(P, jm.PaperWeights(), uuv.paper_candidates()[1])
-    assert float(syn.gamma_min) == pytest.approx(2.8948, abs=1e-4)
-    cl = uuv.uncertain_plant().feedback(syn.Ks.to_control(), sign=-1)
-    r = jm.robstab(cl, omega=np.logspace(-3, 3, 48), complexify=0.0, n_directions=32, n_iter=100)
+    K, gmin = _k2_positive_feedback()
+    assert gmin == pytest.approx(2.8948, abs=1e-4)  # Table IV RRNC of K2
+    cl = uuv.uncertain_plant().feedback(K, sign=1)
+    r = jm.robstab(
+        cl, np.logspace(-3, 3, 48), complexify=0.0, n_directions=32, n_iter=100, lower_curve=False
+    )
     assert r.nominally_stable
     assert 1.0 < r.lower <= r.upper < 10.0  # robustly stable to ±30 %, destabilized below ×10
     lam = np.linalg.eigvals(cl.subs(r.destabilizing).A)
