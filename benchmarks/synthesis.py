@@ -6,8 +6,9 @@ Run ``python -m benchmarks.synthesis [--quick] [--json OUT]``.
   for 80, 1 000 and 10 000 candidates drawn uniformly from the default bounds [0, 500]^12
   (``--quick``: 80 only). Batches above 1 000 run as consecutive calls of the compiled
   1 000-candidate function (bounded memory: the margin's frequency grid is 181 points per
-  candidate). Compile time (``lower().compile()``) is reported apart; run times are the
-  minimum of repeats after a warm-up, with ``block_until_ready``.
+  candidate), each finished before the next starts. Compile time (``lower().compile()``) is
+  reported apart; run times are the minimum of repeats after a warm-up, with
+  ``block_until_ready``.
 * Baseline, same process: per candidate, python-control builds Gs = W2·P·W1, scipy's
   ``solve_continuous_are`` solves both Riccati equations, numpy forms γ_min and the central
   controller (S&P eq. 9.80), python-control/slycot (``ab13dd``) computes the margin of the
@@ -125,7 +126,8 @@ def run(quick: bool) -> dict:
         chunks = [th[i : i + b] for i in range(0, N, b)]
 
         def call(f=f, chunks=chunks):
-            return [f(P, c).gamma_min for c in chunks]
+            # one chunk at a time: many in-flight CPU executions can stall XLA's thread pool
+            return [jax.block_until_ready(f(P, c).gamma_min) for c in chunks]
 
         t = _timeit(call, repeats=3 if N <= 1000 else 1)
         res = f(P, chunks[0])

@@ -8,9 +8,10 @@ Riccati equations, with ``R = I + DD'``, ``S = I + D'D``::
 
     X:  (A - B S⁻¹D'C)'X + X(A - B S⁻¹D'C) - X B S⁻¹B' X + C'R⁻¹C = 0      (control CARE)
     Z:  (A - B S⁻¹D'C) Z + Z(A - B S⁻¹D'C)' - Z C'R⁻¹C Z + B S⁻¹B' = 0      (filter CARE)
-    γ_min = sqrt(1 + λ_max(XZ))                                              (S&P eq. 9.69)
+    γ_min = sqrt(1 + λ_max(XZ))                                              (S&P §9.4.1)
 
-and the central controller at ``γ = factor·γ_min`` (S&P eq. 9.80 and its D ≠ 0 form),
+and the central controller at ``γ = factor·γ_min`` (S&P eq. 9.80; its D ≠ 0 form is checked
+against the published SLICOT SB10ID example in the tests),
 ``F = -S⁻¹(D'C + B'X)``, ``L = (1 - γ²)I + XZ``::
 
     K∞ = [ A + BF + γ² L'⁻¹ Z C'(C + DF) | γ² L'⁻¹ Z C' ]
@@ -179,7 +180,7 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     """Generalized stability margin ``b(G, K)`` for POSITIVE feedback ``u = K y``.
 
     ``b = 1 / sup_ω σ_max([I; K](I - G K)⁻¹[I  G])(jω)`` if the loop is internally stable,
-    else 0 (S&P eq. 9.66 with the sign of positive feedback; McFarlane & Glover 1992).
+    else 0 (S&P §9.4.1, written for positive feedback; McFarlane & Glover 1992).
     Stability is tested eigenvalue-free (:func:`jaxmode._riccati.is_hurwitz`), the supremum
     by grid + golden section (:func:`jaxmode._peak.sup_over_frequency`).
 
@@ -189,9 +190,9 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
 
     Examples
     --------
-    >>> import jaxmode as jm
+    >>> import jax.numpy as jnp, jaxmode as jm
     >>> G = jm.ss([[-1.0]], [[1.0]], [[1.0]])
-    >>> b, _ = margin_b(G, jm.static_gain(jnp.array([[-1.0]])))
+    >>> b, _ = jm.margin_b(G, jm.static_gain(jnp.array([[-1.0]])))
     >>> round(float(b), 4)  # 1/‖[1; -1](1 + G)^-1 [1 G]‖∞ at ω = 0
     0.7071
     """
@@ -255,8 +256,32 @@ def lsdp(Gs: SS, factor: float = 1.1, omega: Array | None = None) -> LSDPResult:
 
     # control CARE in scipy's form: A'X + XA - (XB + C'D) S⁻¹ (B'X + D'C) + C'C = 0, which
     # expands to the X equation of the module docstring (I - D S⁻¹ D' = R⁻¹); filter dually.
-    X, xi = care(A, B, C.T @ C, Sm, C.T @ D)
-    Z, zi = care(A.T, C.T, B @ B.T, Rm, B @ D.T)
+    # Both are solved by ONE vmapped call (half the compiled code, twice the batch width): the
+    # input dimension is padded to q = max(m, p) with zero columns of B (C') and identity
+    # blocks of R, which leaves the equations unchanged (they add nothing to B R⁻¹ B').
+    q = max(m, p)
+
+    def pad(Bq, Rq, Sq):
+        k = Bq.shape[1]
+        Rp = jnp.eye(q, dtype=A.dtype).at[:k, :k].set(Rq)
+        return (
+            jnp.pad(Bq, ((0, 0), (0, q - k))),
+            Rp,
+            jnp.pad(Sq, ((0, 0), (0, q - k))),
+        )
+
+    Bx, Rx, Sx = pad(B, Sm, C.T @ D)
+    Bz, Rz, Sz = pad(C.T, Rm, B @ D.T)
+    XZ, infos = jax.vmap(care)(
+        jnp.stack([A, A.T]),
+        jnp.stack([Bx, Bz]),
+        jnp.stack([C.T @ C, B @ B.T]),
+        jnp.stack([Rx, Rz]),
+        jnp.stack([Sx, Sz]),
+    )
+    X, Z = XZ[0], XZ[1]
+    xi = jax.tree_util.tree_map(lambda v: v[0], infos)
+    zi = jax.tree_util.tree_map(lambda v: v[1], infos)
     riccati_ok = xi.converged & zi.converged
 
     # λ_max(XZ) as the top eigenvalue of the symmetric Zh' X Zh, Z = Zh Zh' (DESIGN.md)
@@ -372,21 +397,23 @@ def synthesize(
 
           u = W1 ( K∞ W2 y  -  K∞(0) W2(0) E S r ),     Kff = K∞(0) W2(0) E S
 
-      ``E`` [p, len(track)] places the references on the tracked outputs ``y[track]`` and
-      ``S = T0⁻¹``, where ``T0`` is the nominal closed-loop DC gain from ``r̃ = S r`` to
-      ``y[track]`` with ``S = I``.
+      ``E`` [p, len(track)] places the references on the tracked outputs ``y[track]``;
+      ``S = T0⁻¹``, where ``T0`` is the nominal closed-loop DC gain from ``r̃`` to ``y[track]``
+      of the loop ``u = W1 (K∞ W2 y - K∞(0) W2(0) E r̃)``; with ``r̃ = S r`` the nominal DC
+      gain from ``r`` to ``y[track]`` is exactly ``I``.
 
     Why this feedforward. Paper eq. 33, ``K_ff = lim_{s→0} K_s W_2``, is garbled: it mixes the
     final and the shaped controller and, with ``Ks = W2 K∞ W1``, cannot even be formed for
     non-square weights. What it is for is stated beside it: tracking. With the reference fed
     through the whole loop the UUV's θ does not track (DC gains 0.22 … 1.00 for K1–K5, because
     W1's only integrator sits on a thruster channel, not on the θ error; DESIGN.md). The
-    Hyde / S&P (§9.4.3, Fig. 9.21) implementation injects the reference through the constant
-    ``K∞(0) W2(0)`` instead of the dynamic ``K∞ W2`` (no derivative kick from the weights'
-    dynamics), and the static scaling ``S`` makes the nominal steady-state tracking error
-    exactly zero. It stays meaningful: for a perturbed plant or under a disturbance the
-    steady-state error is no longer zero, so e_ss still ranks candidates. The feedback part,
-    hence stability and robustness, is untouched by ``Kff`` and ``S``.
+    Hyde (1991) scheme described by S&P (§9.4, implementation of loop-shaping controllers)
+    injects the reference through the constant ``K∞(0) W2(0)`` instead of the dynamic
+    ``K∞ W2``, so it does not excite the controller's fast modes directly; the static scaling
+    ``S`` then makes the nominal steady-state tracking error exactly zero. It stays
+    meaningful: for a perturbed plant or under a disturbance the steady-state error is no
+    longer zero, so e_ss still ranks candidates. The feedback part, hence stability and
+    robustness, is untouched by ``Kff`` and ``S``.
 
     Parameters
     ----------
