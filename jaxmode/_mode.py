@@ -47,6 +47,22 @@ from ._hypervolume import hypervolume, hypervolume_mc
 
 Array = jax.Array
 
+__all__ = [
+    "PAPER_N_GEN",
+    "PAPER_N_REDUCED",
+    "GenerationInfo",
+    "MODEConfig",
+    "MODEMetrics",
+    "MODEParams",
+    "MODERun",
+    "MODEState",
+    "ask",
+    "init",
+    "run",
+    "run_scan",
+    "tell",
+]
+
 PAPER_N_GEN = 10  # paper Section IV: "generation size G = 10"
 PAPER_N_REDUCED = 5  # "the final fifty non-dominated solutions ... reduced to five"
 
@@ -565,7 +581,7 @@ def run_scan(
     Examples
     --------
     >>> import jax
-    >>> from jaxmode import MODEConfig, run_scan
+    >>> from jaxmode import MODEConfig, mode_run_scan as run_scan
     >>> from jaxmode.problems import zdt1
     >>> p = zdt1(5)
     >>> cfg = MODEConfig(n_var=5, n_obj=2, pop_size=8, archive_size=8, hv_ref=(1.1, 1.1))
@@ -641,7 +657,7 @@ def run(
     Examples
     --------
     >>> import jax
-    >>> from jaxmode import MODEConfig, run
+    >>> from jaxmode import MODEConfig, mode_run as run
     >>> from jaxmode.problems import zdt1
     >>> p = zdt1(5)
     >>> cfg = MODEConfig(n_var=5, n_obj=2, pop_size=8, archive_size=8, hv_ref=(1.1, 1.1))
