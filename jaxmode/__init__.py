@@ -59,10 +59,47 @@ from ._lsdp import (  # noqa: E402
     ncfsyn,
     synthesize,
 )
+from . import _mode as mode  # noqa: E402  (evosax-style namespace: mode.init/ask/tell/run)
+from . import problems  # noqa: E402
+from ._archive import reduce_front  # noqa: E402
+from ._hypervolume import hypervolume, hypervolume_mc  # noqa: E402
+from ._mode import (  # noqa: E402
+    PAPER_N_GEN,
+    PAPER_N_REDUCED,
+    GenerationInfo,
+    MODEConfig,
+    MODEMetrics,
+    MODEParams,
+    MODERun,
+    MODEState,
+)
+from ._mode import ask as mode_ask  # noqa: E402
+from ._mode import init as mode_init  # noqa: E402
+from ._mode import run as mode_run  # noqa: E402
+from ._mode import run_scan as mode_run_scan  # noqa: E402
+from ._mode import tell as mode_tell  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "PAPER_N_GEN",
+    "PAPER_N_REDUCED",
+    "GenerationInfo",
+    "MODEConfig",
+    "MODEMetrics",
+    "MODEParams",
+    "MODERun",
+    "MODEState",
+    "hypervolume",
+    "hypervolume_mc",
+    "mode",
+    "mode_ask",
+    "mode_init",
+    "mode_run",
+    "mode_run_scan",
+    "mode_tell",
+    "problems",
+    "reduce_front",
     "MuBounds",
     "RobStabResult",
     "UMat",

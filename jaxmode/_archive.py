@@ -95,6 +95,9 @@ def nondominated_mask(F: Array, mask: Array, tradeoff: float = 0.0) -> Array:
         d = Fn[:, None, :] - Fn[None, :, :]  # d[j, i] = F_j - F_i
         g = (1.0 - tradeoff) * d + tradeoff * jnp.sum(d, axis=-1, keepdims=True)
         dom = jnp.all(g <= 0.0, axis=-1) & jnp.any(g < 0.0, axis=-1)
+        # under jit XLA may recompute Fn per use, so d[i, i] can be ±1e-17 instead of 0: a
+        # point must never dominate itself
+        dom = dom & ~jnp.eye(F.shape[0], dtype=bool)
     return mask & ~jnp.any(dom & mask[:, None], axis=0)
 
 
@@ -241,6 +244,7 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha) -> Array:
     idx = jnp.arange(Fn.shape[0])
     same = jnp.all(sec[:, None, :] == sec[None, :, :], axis=-1)  # same[j, i]
     better = (r[:, None] < r[None, :]) | ((r[:, None] == r[None, :]) & (idx[:, None] < idx))
+    better = better & (idx[:, None] != idx)  # never beaten by itself (r may be recomputed)
     return (mask & ~jnp.any(same & better & mask[:, None], axis=0)) | _extremes(Fn, mask)
 
 

@@ -314,10 +314,11 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
     else:
         lo, hi = (jnp.asarray(b) for b in _check_bounds(bounds, config.n_var))
     cfg = config
-    k_pop, k_hv = jax.random.split(key)
-    x = lo + jax.random.uniform(k_pop, (cfg.pop_size, cfg.n_var)) * (hi - lo)
     n_mc = cfg.n_mc if cfg.hv_ref is not None else 0
-    hv_u = jax.random.uniform(k_hv, (n_mc, cfg.n_obj))
+    # one uniform draw for the population and the Monte Carlo samples (see ask)
+    u = jax.random.uniform(key, (cfg.pop_size * cfg.n_var + n_mc * cfg.n_obj,))
+    x = lo + u[: cfg.pop_size * cfg.n_var].reshape(cfg.pop_size, cfg.n_var) * (hi - lo)
+    hv_u = u[cfg.pop_size * cfg.n_var :].reshape(n_mc, cfg.n_obj)
     archive = archive_empty(cfg.archive_size, cfg.n_var, cfg.n_obj, cfg.n_con)
     zero = jnp.zeros((), jnp.int32)
     metrics = MODEMetrics(
@@ -349,18 +350,32 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
     )
 
 
-def _draw_excluding(key: Array, n: int, excluded: list[Array]) -> Array:
-    """Uniform integer in ``{0..n-1}`` minus the distinct values ``excluded`` (no rejection).
-
-    Draw ``u`` in ``[0, n - k)`` and step it over the excluded values in increasing order.
-    """
-    u = jax.random.randint(key, (), 0, n - len(excluded))
-    for s in jnp.sort(jnp.stack(excluded)):
+def _draw_excluding(u: Array, excluded: list[Array]) -> Array:
+    """Map ``u``, uniform in ``[0, n - k)``, to a uniform integer of ``{0..n-1}`` minus the
+    ``k`` distinct values ``excluded``: step it over them in increasing order (no rejection)."""
+    ex = list(excluded)
+    # sorting network for k <= 3 (cheaper to compile than a sort op under vmap)
+    for i in range(len(ex)):
+        for j in range(len(ex) - 1 - i):
+            ex[j], ex[j + 1] = jnp.minimum(ex[j], ex[j + 1]), jnp.maximum(ex[j], ex[j + 1])
+    for s in ex:
         u = u + (u >= s)
     return u
 
 
-def _de_trial(key: Array, i: Array, state: MODEState) -> Array:
+class _DEDraws(NamedTuple):
+    """Random numbers of one DE/rand/1/bin trial (drawn for the whole population at once)."""
+
+    u1: Array  # int in [0, pop-1)
+    u2: Array  # int in [0, pop-2)
+    u3: Array  # int in [0, pop-3)
+    slot_u: Array  # uniform [0, 1): which valid archive member
+    arch_u: Array  # uniform [0, 1): archive base vector if < p_archive
+    j_rand: Array  # int in [0, n_var): the forced gene
+    cross_u: Array  # [n_var] uniform [0, 1)
+
+
+def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
     """DE/rand/1/bin trial vector for target ``i`` (one sample; vmapped over ``i``).
 
     v = x_r1 + F (x_r2 − x_r3) with r1, r2, r3 distinct and ≠ i (Storn & Price 1997); with
@@ -369,21 +384,18 @@ def _de_trial(key: Array, i: Array, state: MODEState) -> Array:
     always, so the trial differs from its parent.
     """
     cfg, p = state.config, state.params
-    n = cfg.pop_size
-    k1, k2, k3, k4, k5, k6, k7 = jax.random.split(key, 7)
-    r1 = _draw_excluding(k1, n, [i])
-    r2 = _draw_excluding(k2, n, [i, r1])
-    r3 = _draw_excluding(k3, n, [i, r1, r2])
+    r1 = _draw_excluding(d.u1, [i])
+    r2 = _draw_excluding(d.u2, [i, r1])
+    r3 = _draw_excluding(d.u3, [i, r1, r2])
     a = state.archive
     n_valid = jnp.sum(a.valid)
     # the u-th valid archive slot (valid slots are packed first, but do not rely on it)
-    u = jax.random.randint(k4, (), 0, jnp.maximum(n_valid, 1))
+    u = jnp.minimum(jnp.floor(d.slot_u * n_valid), jnp.maximum(n_valid - 1, 0))
     slot = jnp.argmax(jnp.cumsum(a.valid) > u)
-    use_arch = (jax.random.uniform(k5) < p.p_archive) & (n_valid > 0)
+    use_arch = (d.arch_u < p.p_archive) & (n_valid > 0)
     base = jnp.where(use_arch, a.x[slot], state.x[r1])
     v = base + p.F * (state.x[r2] - state.x[r3])
-    j_rand = jax.random.randint(k6, (), 0, cfg.n_var)
-    cross = (jax.random.uniform(k7, (cfg.n_var,)) < p.CR) | (jnp.arange(cfg.n_var) == j_rand)
+    cross = (d.cross_u < p.CR) | (jnp.arange(cfg.n_var) == d.j_rand)
     t = jnp.where(cross, v, state.x[i])
     lo, hi, xi = state.lower, state.upper, state.x[i]
     if cfg.bound_rule == "midpoint":
@@ -395,6 +407,7 @@ def _de_trial(key: Array, i: Array, state: MODEState) -> Array:
     return jnp.clip(t, lo, hi)  # also guards rounding at the bounds
 
 
+@jax.jit
 def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
     """Points to evaluate next: the initial population first, then DE/rand/1/bin trials.
 
@@ -408,10 +421,25 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
     -------
     (trials, state) : (Array  # [pop, n_var], MODEState)
         Every trial lies inside the bounds. The state is returned unchanged.
+
+    Jitted (the configuration is static metadata of the state); inside ``lax.scan`` or a
+    larger ``jit`` it is inlined.
     """
-    keys = jax.random.split(key, state.config.pop_size)
-    idx = jnp.arange(state.config.pop_size)
-    trials = jax.vmap(_de_trial, in_axes=(0, 0, None))(keys, idx, state)
+    n, nv = state.config.pop_size, state.config.n_var
+    # a single uniform draw for everything (threefry kernels are slow to compile on CPU);
+    # an integer in [0, m) is floor(m u), whose bias for float64 u is below 2^-52 m
+    u = jax.random.uniform(key, (n, nv + 6))
+    to_int = lambda col, m: jnp.minimum(jnp.floor(u[:, col] * m), m - 1).astype(jnp.int32)  # noqa: E731
+    draws = _DEDraws(
+        u1=to_int(0, n - 1),
+        u2=to_int(1, n - 2),
+        u3=to_int(2, n - 3),
+        slot_u=u[:, 3],
+        arch_u=u[:, 4],
+        j_rand=to_int(5, nv),
+        cross_u=u[:, 6:],
+    )
+    trials = jax.vmap(_de_trial, in_axes=(0, 0, None))(jnp.arange(n), draws, state)
     trials = jnp.where(state.generation == 0, state.x, trials)
     return trials, state
 
@@ -441,6 +469,7 @@ def _select_gde3(x, F, v, tx, tF, tv, pop):
     return px[order], pF[order], pv[order], order
 
 
+@jax.jit
 def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
     """Take the evaluations of the trials: selection, archive update, metrics.
 
