@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 design: $(STAMP)
-	$(BIN)/jaxmode info
+	$(BIN)/jaxmode design
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

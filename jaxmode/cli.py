@@ -1,6 +1,9 @@
-"""The ``jaxmode`` command line (typer)."""
+"""The ``jaxmode`` command line (typer): ``jaxmode design``, ``jaxmode info``."""
 
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 import numpy as np
 import typer
@@ -9,6 +12,7 @@ app = typer.Typer(
     help="jaxmode: H∞ loop shaping tuned by multiobjective differential evolution.",
     no_args_is_help=True,
     add_completion=False,
+    pretty_exceptions_enable=False,
 )
 
 
@@ -17,10 +21,128 @@ def _root() -> None:
     """jaxmode: H∞ loop shaping tuned by multiobjective differential evolution."""
 
 
+def _fail(msg: str) -> None:
+    typer.secho(f"error: {msg}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def design(
+    config: Path | None = typer.Option(
+        None, "--config", "-c", help="TOML design file (default: the paper's UUV case)."
+    ),
+    out: Path | None = typer.Option(
+        None, "--out", "-o", help="Results folder (default: results/<name>/)."
+    ),
+    runs: int | None = typer.Option(None, help="Independent MODE runs (paper: 6)."),
+    generations: int | None = typer.Option(None, help="Generations per run (paper: 10)."),
+    pop_size: int | None = typer.Option(None, "--pop", help="Population size (paper: 80)."),
+    seed: int | None = typer.Option(None, help="Random seed of the MODE runs."),
+    rule: str | None = typer.Option(
+        None, help="Selection rule for the final candidate: 'knee' or 'priorities'."
+    ),
+    priorities: str | None = typer.Option(
+        None,
+        help="Comma-separated weights of the 5 objectives (ts_theta, overshoot, ess, "
+        "ts_offaxis, max_du) for --rule priorities, e.g. '1,1,0.5,0.5,2'.",
+    ),
+    resume: bool = typer.Option(
+        False, help="Continue an interrupted run from the checkpoint in the results folder."
+    ),
+    no_mu: bool = typer.Option(False, "--no-mu", help="Skip the μ (robstab) validation."),
+    quiet: bool = typer.Option(False, help="No progress bar."),
+) -> None:
+    """Run the MODE-based H∞ loop-shaping design and write its report.
+
+    With no options: the paper's UUV pitch-control case with the paper's settings (6 runs ×
+    10 generations × population 80, CR 0.5, α 50, 50 kept, 5 after reduction). The results
+    folder receives results.json, report.md, figures/*.png and checkpoint.npz (saved after
+    every generation; --resume continues from it).
+    """
+    from dataclasses import replace
+
+    from ._config import ConfigError, config_from_dict, default_config, load_config
+
+    try:
+        cfg = load_config(config) if config is not None else default_config()
+        mode_over = {
+            k: v
+            for k, v in {
+                "runs": runs,
+                "generations": generations,
+                "pop_size": pop_size,
+                "seed": seed,
+            }.items()
+            if v is not None
+        }
+        sel_over: dict = {}
+        if rule is not None:
+            sel_over["rule"] = rule
+        if priorities is not None:
+            try:
+                sel_over["priorities"] = [float(v) for v in priorities.split(",")]
+            except ValueError:
+                _fail(f"--priorities: expected comma-separated numbers, got {priorities!r}")
+        if mode_over or sel_over:
+            raw = cfg.to_dict()
+            raw = {
+                "mode": {**raw["mode"], **mode_over},
+                "selection": {**raw["selection"], **sel_over},
+            }
+            merged = config_from_dict({"mode": raw["mode"], "selection": raw["selection"]})
+            cfg = replace(cfg, mode=merged.mode, selection=merged.selection)
+    except (ConfigError, FileNotFoundError) as exc:
+        _fail(str(exc))
+
+    from ._design import design as run_design
+    from ._report import validate_and_report
+
+    out_dir = out or Path("results") / cfg.name
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = out_dir / "checkpoint.npz"
+    if ckpt.exists() and not resume:
+        ckpt.unlink()
+    typer.echo(
+        f"jaxmode design '{cfg.name}': {cfg.mode.runs} runs × {cfg.mode.generations} "
+        f"generations × {cfg.mode.pop_size} → {out_dir}/"
+    )
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.mode.generations + 1, desc="generations", unit="gen", file=sys.stderr)
+
+    def progress(info: dict) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(
+                hv=f"{info['hv']:.4f}", feasible=f"{info['feasible']:.0%}", archive=info["archive"]
+            )
+
+    try:
+        result = run_design(cfg, checkpoint=ckpt, resume=resume, progress=progress)
+    except (ValueError, RuntimeError) as exc:
+        _fail(str(exc))
+    finally:
+        if bar is not None:
+            bar.close()
+    typer.echo("validating the selected design (simulations, Monte Carlo, μ) ...")
+    res = validate_and_report(result, out_dir, robust=not no_mu)
+    sel = res["selected"]
+    typer.echo(
+        f"selected {sel['name']}: γ_min {sel['gamma_min']:.3f}, max ν-gap "
+        f"{sel['nugap_max']:.3f} < margin {sel['margin']:.3f}"
+    )
+    if res.get("paper_candidates"):
+        n = sum(c["weakly_dominated_by_front"] for c in res["paper_candidates"])
+        typer.echo(f"the merged front weakly dominates {n} of the paper's 5 candidates")
+    typer.echo(f"report: {out_dir / 'report.md'}")
+
+
 @app.command()
 def info() -> None:
     """Print the embedded UUV model and the γ_min of the paper's five candidates."""
-    import scipy.linalg as sl
+    import jax
 
     import jaxmode as jm
     from jaxmode import uuv
@@ -32,16 +154,15 @@ def info() -> None:
     typer.echo(f"A =\n{P.A}\nB =\n{P.B}\nC =\n{P.C}")
     typer.echo(f"open-loop poles: {np.linalg.eigvals(P.A)}")
     G = jm.as_ss(P)
-    ws = jm.PaperWeights()
-    typer.echo("\nγ_min of the shaped plant W2·P·W1 (scipy CAREs), paper Table IV RRNC beside it:")
-    for name, th in zip(uuv.CANDIDATE_NAMES, uuv.paper_candidates(), strict=True):
-        W1, W2 = ws(th)
-        Gs = jm.series(jm.series(W1, G), W2)
-        A, B, C = (np.asarray(M) for M in (Gs.A, Gs.B, Gs.C))
-        X = sl.solve_continuous_are(A, B, C.T @ C, np.eye(B.shape[1]))
-        Z = sl.solve_continuous_are(A.T, C.T, B @ B.T, np.eye(C.shape[0]))
-        gmin = np.sqrt(1.0 + np.max(np.linalg.eigvals(X @ Z).real))
-        typer.echo(f"  {name}: γ_min = {gmin:.4f}   (paper {uuv.TABLE_IV[name]['RRNC']:.4f})")
+    out = jax.vmap(jm.synthesize, in_axes=(None, None, 0))(
+        G, jm.PaperWeights(), uuv.paper_candidates()
+    )
+    typer.echo("\nγ_min of the shaped plant W2·P·W1, paper Table IV RRNC beside it:")
+    for k, name in enumerate(uuv.CANDIDATE_NAMES):
+        typer.echo(
+            f"  {name}: γ_min = {float(out.gamma_min[k]):.4f}   (paper "
+            f"{uuv.TABLE_IV[name]['RRNC']:.4f})   margin b(Ps, K∞) = {float(out.margin[k]):.4f}"
+        )
 
 
 def main() -> None:  # pragma: no cover - console entry point
