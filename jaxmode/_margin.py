@@ -28,10 +28,11 @@ import numpy as np
 
 from ._lti import SS, as_ss
 from ._nugap import (
-    _chol_unrolled,
     _ctranspose,
     _entries,
     _forward_unrolled,
+    _graph_factor,
+    _graph_factor_unrolled,
     _lam_max_herm,
     _parabolic_peak,
     _stack,
@@ -157,8 +158,9 @@ def ncfmargin_frd(
     """``b(P, K)`` from frequency responses on a grid, for batched use (jittable; vmap at will).
 
     Pointwise ``b(ω) = σ_min(L_P⁻¹ (I − P K') L_K⁻*)`` with ``L_P L_P* = I + P P*`` and
-    ``L_K L_K* = I + K'* K'`` (``K' = sign K``): the inverse of the four-block gain at ``ω``,
-    since ``L_P⁻¹ [I, P]`` has orthonormal rows and ``[I; −K'] L_K⁻*`` orthonormal columns.
+    ``L_K L_K* = I + K'* K'`` (``K' = sign K``; graph QR factors as in the ν-gap): the
+    inverse of the four-block gain at ``ω``, since ``L_P⁻¹ [I, P]`` has orthonormal rows and
+    ``[I; −K'] L_K⁻*`` orthonormal columns.
     The infimum is the grid minimum refined by a parabola through its neighbours in log ω.
     Internal stability cannot be read off samples: pass it as ``stable`` (e.g. from the
     synthesis' Riccati certificates); ``b`` is 0 where it is False.
@@ -188,16 +190,17 @@ def ncfmargin_frd(
     P_jw = jnp.asarray(P_jw).astype(jnp.complex128)
     Kp = sign * jnp.asarray(K_jw).astype(jnp.complex128)
     p, m = P_jw.shape[-2:]
-    RP = jnp.eye(p) + P_jw @ _ctranspose(P_jw)  # [I, P][I, P]*, p x p
-    RK = jnp.eye(p) + _ctranspose(Kp) @ Kp  # [I; K']*[I; K'], p x p
     X = jnp.eye(p) - P_jw @ Kp
-    if p <= 4:
-        T = _forward_unrolled(_chol_unrolled(_entries(RP)), _entries(X))  # L_P⁻¹ X
+    if max(p, m) <= 4:
+        LP = _graph_factor_unrolled(_entries(_ctranspose(P_jw)))  # LP LP* = I + P P*
+        LK = _graph_factor_unrolled(_entries(Kp))  # LK LK* = I + K'* K'
+        T = _forward_unrolled(LP, _entries(X))  # L_P⁻¹ X
         Th = [[jnp.conj(T[i][j]) for i in range(p)] for j in range(p)]
-        Mh = _stack(_forward_unrolled(_chol_unrolled(_entries(RK)), Th))  # L_K⁻¹ X* L_P⁻* = M*
+        Mh = _stack(_forward_unrolled(LK, Th))  # L_K⁻¹ X* L_P⁻* = M*
     else:
-        T = jax.scipy.linalg.solve_triangular(jnp.linalg.cholesky(RP), X, lower=True)
-        Mh = jax.scipy.linalg.solve_triangular(jnp.linalg.cholesky(RK), _ctranspose(T), lower=True)
+        LP, LK = _graph_factor(_ctranspose(P_jw)), _graph_factor(Kp)
+        T = jax.scipy.linalg.solve_triangular(LP, X, lower=True)
+        Mh = jax.scipy.linalg.solve_triangular(LK, _ctranspose(T), lower=True)
     # b(ω)² = λ_min(M M*); λ_min(H) = −λ_max(−H) reuses the closed form
     lam_min = -_lam_max_herm(-(Mh @ _ctranspose(Mh)))
     b_w = jnp.sqrt(jnp.clip(lam_min, 0.0, 1.0))

@@ -44,15 +44,17 @@ Two implementations of the winding test, one per use:
   the dynamics (phase error under π/2 at each end), resolves the phase (under π per step), and
   every imaginary-axis pole is at ``s = 0`` (:func:`pole_counts` enforces this for plants).
 
-The chordal distance is computed without square roots of matrices: with Cholesky factors
-``L1 L1* = I + G1* G1`` and ``L2 L2* = I + G2 G2*`` (both ``≥ I``, so every pivot is ``≥ 1``),
+The chordal distance is computed without square roots of matrices: with triangular factors
+``L1 L1* = I + G1* G1`` and ``L2 L2* = I + G2 G2*`` (the R factors of QR decompositions of the
+graphs ``[I; G1]`` and ``[I; G2*]``, which stay accurate where ``G`` is huge, near a pole),
 ``L2⁻¹ = U (I + G2 G2*)^(-1/2)`` and ``L1⁻* = (I + G1* G1)^(-1/2) V`` with ``U, V`` unitary, so
 ``κ = σ_max(Y)`` for ``Y = L2⁻¹ (G2 − G1) L1⁻*``, and ``κ² = λ_max`` of the smaller of the
-Hermitian matrices ``Y* Y``, ``Y Y*``. For up to 4×4 plants the factorization and triangular
-solves are unrolled into elementwise arithmetic (cheap batched complex algebra, fused by XLA on
-any backend, no per-point LAPACK call); ``λ_max`` of a Hermitian matrix of size ≤ 3 has a closed
-form (trigonometric solution of the characteristic cubic; absolute error ~1e-16·‖·‖, up to
-~1e-8 relative when the two largest eigenvalues coincide). Larger sizes use ``jnp.linalg``.
+Hermitian matrices ``Y* Y``, ``Y Y*``. For up to 4×4 plants the factorizations (modified
+Gram-Schmidt) and triangular solves are unrolled into elementwise arithmetic (cheap batched
+complex algebra, fused by XLA on any backend, no per-point LAPACK call); ``λ_max`` of a
+Hermitian matrix of size ≤ 3 has a closed form (trigonometric solution of the characteristic
+cubic; absolute error ~1e-16·‖·‖, up to ~1e-8 relative when the two largest eigenvalues
+coincide). Larger sizes use ``jnp.linalg``.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import scipy.linalg
 
 from ._lti import SS, as_ss, evalfr
 from ._peak import sup_over_frequency
@@ -88,22 +91,37 @@ def _abs2(z: Array) -> Array:
     return jnp.real(z) ** 2 + jnp.imag(z) ** 2
 
 
-def _chol_unrolled(R: list[list[Array]]) -> list[list[Array]]:
-    """Lower Cholesky factor of a Hermitian PD matrix given as nested entries (diagonal real)."""
-    n = len(R)
-    L: list[list[Array | None]] = [[None] * n for _ in range(n)]
-    for j in range(n):
-        s = jnp.real(R[j][j])
-        for k in range(j):
-            s = s - _abs2(L[j][k])
-        d = jnp.sqrt(s)
-        L[j][j] = d
-        for i in range(j + 1, n):
-            t = R[i][j]
-            for k in range(j):
-                t = t - L[i][k] * jnp.conj(L[j][k])
-            L[i][j] = t / d
+def _graph_factor_unrolled(G: list[list[Array]]) -> list[list[Array]]:
+    """Lower ``L`` with ``L L* = I + G* G`` for ``G`` [p, m] given as nested entries.
+
+    Modified Gram-Schmidt on the columns of the graph ``[I; G]``: ``L = R*`` for its QR factor.
+    Forming ``I + G* G`` and factoring it would lose the identity to rounding when ``G`` is
+    large (near an integrator, ``|G| ~ 1/ω``); here every column keeps its unit entry, each
+    pivot stays ``≥ 1``, and the factor is as accurate as a Householder QR's.
+    """
+    p, m = len(G), len(G[0])
+    eye = [[1.0 if i == j else 0.0 for i in range(m)] for j in range(m)]
+    cols = [eye[j] + [G[i][j] for i in range(p)] for j in range(m)]
+    Q: list[list[Array]] = []
+    L: list[list[Array | None]] = [[None] * m for _ in range(m)]
+    for j in range(m):
+        v = cols[j]
+        for i in range(j):
+            r = sum(jnp.conj(qk) * vk for qk, vk in zip(Q[i], v, strict=True))
+            v = [vk - r * qk for vk, qk in zip(v, Q[i], strict=True)]
+            L[j][i] = jnp.conj(r)
+        nrm = jnp.sqrt(sum(_abs2(vk) for vk in v))
+        L[j][j] = nrm
+        Q.append([vk / nrm for vk in v])
     return L  # type: ignore[return-value]
+
+
+def _graph_factor(G: Array) -> Array:
+    """``L [..., m, m]`` with ``L L* = I + G* G`` (LAPACK QR of ``[I; G]``, large sizes)."""
+    m = G.shape[-1]
+    eye = jnp.broadcast_to(jnp.eye(m, dtype=G.dtype), (*G.shape[:-2], m, m))
+    R = jnp.linalg.qr(jnp.concatenate([eye, G], axis=-2), mode="r")
+    return _ctranspose(R)
 
 
 def _forward_unrolled(L: list[list[Array]], X: list[list[Array]]) -> list[list[Array]]:
@@ -172,13 +190,14 @@ def _ctranspose(X: Array) -> Array:
     return jnp.conj(jnp.swapaxes(X, -1, -2))
 
 
-def chordal_distance(G1: Array, G2: Array) -> Array:
+def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
     """Pointwise chordal distance κ(G1, G2) of two complex matrices ``[..., p, m]``.
 
     ``κ = σ_max((I + G2 G2*)^(-1/2) (G2 − G1) (I + G1* G1)^(-1/2))`` (Vinnicombe 2001, eq. 3.6),
-    computed through Cholesky factors and a closed-form Hermitian eigenvalue (module notes);
+    computed through QR factors of the graphs and a closed-form Hermitian eigenvalue (module notes);
     leading axes broadcast elementwise. Lies in ``[0, 1]``; non-finite input gives non-finite
-    output (callers decide what that means).
+    output (callers decide what that means). ``unroll`` (static) picks the elementwise
+    arithmetic (fast to run, slower to compile; the default up to 4×4) or LAPACK calls.
 
     Examples
     --------
@@ -190,25 +209,22 @@ def chordal_distance(G1: Array, G2: Array) -> Array:
     G1 = jnp.asarray(G1).astype(jnp.complex128)
     G2 = jnp.asarray(G2).astype(jnp.complex128)
     p, m = G1.shape[-2:]
-    eye_m = jnp.eye(m, dtype=G1.dtype)
-    eye_p = jnp.eye(p, dtype=G1.dtype)
-    R1 = eye_m + _ctranspose(G1) @ G1
-    R2 = eye_p + G2 @ _ctranspose(G2)
     D = G2 - G1
-    if max(p, m) <= _UNROLL_MAX:
-        L1 = _chol_unrolled(_entries(R1))
-        L2 = _chol_unrolled(_entries(R2))
+    if unroll is None:
+        unroll = max(p, m) <= _UNROLL_MAX
+    if unroll:
+        L1 = _graph_factor_unrolled(_entries(G1))  # L1 L1* = I + G1* G1
+        L2 = _graph_factor_unrolled(_entries(_ctranspose(G2)))  # L2 L2* = I + G2 G2*
         T = _forward_unrolled(L2, _entries(D))  # L2⁻¹ Δ  [p, m]
         Th = [[jnp.conj(T[i][j]) for i in range(p)] for j in range(m)]
         W = _stack(_forward_unrolled(L1, Th))  # L1⁻¹ T* = Y*  [m, p]
     else:
-        L1 = jnp.linalg.cholesky(R1)
-        L2 = jnp.linalg.cholesky(R2)
+        L1, L2 = _graph_factor(G1), _graph_factor(_ctranspose(G2))
         T = jax.scipy.linalg.solve_triangular(L2, D, lower=True)
         W = jax.scipy.linalg.solve_triangular(L1, _ctranspose(T), lower=True)
     # κ² = λ_max(Y* Y) = λ_max(W W*) [m, m] or λ_max(Y Y*) = λ_max(W* W) [p, p]
     H = W @ _ctranspose(W) if m <= p else _ctranspose(W) @ W
-    lam = _lam_max_herm(H)
+    lam = _lam_max_herm(H) if unroll else jnp.linalg.eigvalsh(H)[..., -1]
     return jnp.sqrt(jnp.clip(lam, 0.0, 1.0))
 
 
@@ -539,42 +555,82 @@ def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> bool:
     return int(np.sum(z.real > 0)) == n2
 
 
-def _chordal_at(S1: SS, S2: SS, w: Array) -> Array:
-    """κ at ``jω``; at an exact imaginary-axis pole, at a point 1e-7 (relative) beside it."""
-    k = chordal_distance(evalfr(S1, 1j * w), evalfr(S2, 1j * w))
-    w2 = w * (1.0 + 1e-7) + 1e-10
-    k2 = chordal_distance(evalfr(S1, 1j * w2), evalfr(S2, 1j * w2))
-    return jnp.where(jnp.isfinite(k), k, k2)
-
-
 @jax.jit
 def _chordal_sup(S1: SS, S2: SS, omega: Array) -> tuple[Array, Array]:
-    return sup_over_frequency(lambda w: _chordal_at(S1, S2, w), omega)
+    def kappa(w):  # LAPACK path: one call per point is cheap here and compiles fast
+        return chordal_distance(evalfr(S1, 1j * w), evalfr(S2, 1j * w), unroll=False)
+
+    return sup_over_frequency(kappa, omega)
 
 
-def _default_grid(S1: SS, S2: SS, n_base: int = 1000) -> np.ndarray:
-    """Log grid two decades beyond the poles on each side, plus every pole's frequency.
+def _padded(S: SS, n: int, k: int) -> SS:
+    """``S`` with ``n`` states and ``k`` inputs and outputs, padded without changing κ.
 
-    The length depends only on the system orders (one compiled shape per size pair). ω = 0
-    is included when neither system has a pole there.
+    Extra states are decoupled stable modes (``A = −I``, ``B = 0``, ``C = 0``); extra zero
+    input columns and output rows leave the chordal distance unchanged (they add orthogonal
+    directions to both graphs). Padding to a few bucket sizes keeps the number of compiled
+    shapes small.
+    """
+    A, B, C, D = (np.asarray(M, dtype=float) for M in S)
+    n0, (p, m) = A.shape[0], D.shape
+    Ap = -np.eye(n)
+    Ap[:n0, :n0] = A
+    Bp, Cp, Dp = np.zeros((n, k)), np.zeros((k, n)), np.zeros((k, k))
+    Bp[:n0, :m], Cp[:p, :n0], Dp[:p, :m] = B, C, D
+    return SS(*(jnp.asarray(M) for M in (Ap, Bp, Cp, Dp)))
+
+
+def _default_grid(S1: SS, S2: SS, n_extra: int, n_base: int = 1000) -> np.ndarray:
+    """Log grid two decades beyond the poles on each side plus every pole's frequency.
+
+    ``n_base + n_extra + 1`` points (``n_extra ≥`` the total order), so the length depends
+    only on the padded size. ω = 0 is included when neither system has a pole there (else
+    :func:`_kappa_at_zero` supplies the limit ``ω → 0⁺``).
     """
     lam = np.concatenate(
         [np.linalg.eigvals(np.asarray(S.A)) for S in (S1, S2) if S.nstates] + [np.zeros(0, complex)]
     )
     mags = np.abs(lam)
     nz = mags[mags > 1e-9]
+    at_origin = bool(np.any(mags <= 1e-9))
     lo = max(nz.min() / 100.0, 1e-8 * nz.max()) if nz.size else 1e-2
     hi = nz.max() * 100.0 if nz.size else 1e2
-    # resonances sit near |Im λ|: add one point per pole (axis poles: a log point instead)
+    on_axis = np.abs(lam.real) <= 1e-9 * (1.0 + mags)
     extra = np.abs(lam.imag)
-    bad = (extra < lo) | (np.abs(lam.real) <= 1e-9 * (1.0 + mags))
-    base = np.logspace(np.log10(lo), np.log10(hi), n_base + int(np.sum(bad)))
-    grid = np.sort(np.concatenate([base, extra[~bad]]))
-    if not np.any(mags <= 1e-9):
-        grid = np.concatenate([[0.0], grid])
-    else:
-        grid = np.concatenate([[grid[0] / 10.0], grid])
-    return grid
+    extra = extra[(extra >= lo) & ~on_axis]  # resonances sit near |Im λ|
+    base = np.logspace(np.log10(lo), np.log10(hi), n_base + n_extra - extra.size)
+    grid = np.sort(np.concatenate([base, extra]))
+    # never sample exactly at an imaginary-axis pole (G is infinite there)
+    for w0 in np.abs(lam.imag[on_axis & (mags > 1e-9)]):
+        hit = np.abs(grid - w0) <= 1e-9 * w0
+        grid[hit] = w0 * (1.0 + 1e-6)
+    return np.concatenate([[lo / 10.0 if at_origin else 0.0], grid])
+
+
+def _graph_at_zero(S: SS) -> np.ndarray:
+    """Orthonormal basis of the graph of ``G`` at ``s = 0``, also when ``G`` has poles there.
+
+    ``G = N M⁻¹`` with ``M = I + F (sI − A − BF)⁻¹ B``, ``N = (C + DF)(sI − A − BF)⁻¹ B + D`` for a
+    stabilizing ``F`` (the LQR gain of ``|Cx + Du|² + |u|²``, Zhou-Doyle-Glover §13.6), so the
+    graph ``range [I; G(s)] = range [M; N](s)`` has the limit ``range [M(0); N(0)]``. Sampling
+    ``G`` itself near an integrator loses the finite part of ``G`` to rounding (the LU error is
+    ``~eps ‖G‖``), which is why the limit is computed here instead.
+    """
+    A, B, C, D = _numpy_ss(S)
+    m = B.shape[1]
+    R = np.eye(m) + D.T @ D
+    X = scipy.linalg.solve_continuous_are(A, B, C.T @ C, R, s=C.T @ D)
+    F = -np.linalg.solve(R, D.T @ C + B.T @ X)
+    Z = np.linalg.solve(A + B @ F, B)  # −(sI − A − BF)⁻¹ B at s = 0
+    basis = np.vstack([np.eye(m) - F @ Z, D - (C + D @ F) @ Z])
+    return np.linalg.qr(basis)[0]
+
+
+def _kappa_at_zero(S1: SS, S2: SS) -> float:
+    """κ(G1(j0⁺), G2(j0⁺)): the sine of the largest principal angle between the graphs."""
+    Q1, Q2 = _graph_at_zero(S1), _graph_at_zero(S2)
+    E = Q1 - Q2 @ (Q2.T.conj() @ Q1)  # (I − Q2 Q2*) Q1
+    return float(min(np.linalg.svd(E, compute_uv=False)[0], 1.0))
 
 
 def _check_omega(omega) -> np.ndarray:
@@ -637,10 +693,19 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
         )
     if not _winding_exact(S1, S2):
         return 1.0, math.nan
-    grid = _default_grid(S1, S2) if omega is None else _check_omega(omega)
-    v, w = _chordal_sup(S1, S2, jnp.asarray(grid))
+    n_pad = 8 * max(1, -(-max(S1.nstates, S2.nstates) // 8))
+    k_pad = max(S1.noutputs, S1.ninputs)
+    if omega is None:
+        grid = _default_grid(S1, S2, n_extra=2 * n_pad)
+    else:
+        grid = _check_omega(omega)
+    v, w = _chordal_sup(_padded(S1, n_pad, k_pad), _padded(S2, n_pad, k_pad), jnp.asarray(grid))
     v, w = float(v), float(w)
     k_inf = float(chordal_distance(S1.D, S2.D))  # G(j∞) = D
     if k_inf > v:
         v, w = k_inf, math.inf
+    if grid[0] > 0:  # a pole at s = 0: the grid stops short of it, take the limit exactly
+        k_zero = _kappa_at_zero(S1, S2)
+        if k_zero > v:
+            v, w = k_zero, 0.0
     return min(v, 1.0), w
