@@ -245,14 +245,14 @@ def _upper_one(M: Array, st: _Struct, n_iter: int) -> Array:
 
     def step(carry, t):
         p, state, best = carry
-        # temperature 3e-2 → 1e-5 (M normalized to σ̄ ≤ 1): smooth early, nearly exact late
-        tau = 3e-2 * (1e-5 / 3e-2) ** (t / (n_iter - 1))
         H, pullback = jax.vjp(lambda q: _dg_matrix(q, M, st), p)
         lam, U = jnp.linalg.eigh(H)
         # every iterate certifies μ ≤ sqrt(λ_max): keep the best one seen
         best = jnp.minimum(best, lam[-1])
-        # gradient of the smoothed max τ log Σ exp(λ_i/τ): U diag(softmax(λ/τ)) U*, which
-        # needs no eigenvector derivatives (no 1/(λ_i − λ_j) at a repeated top eigenvalue)
+        # temperature RELATIVE to the current spread, 3e-2 → 1e-5: scale-free, so a badly
+        # scaled M (μ ≪ σ̄, as for the UUV) is smoothed as much as a well scaled one
+        rel = 3e-2 * (1e-5 / 3e-2) ** (t / (n_iter - 1))
+        tau = rel * jnp.maximum(jnp.max(jnp.abs(lam)), 1e-300)
         wts = jax.nn.softmax(lam / tau)
         (g,) = pullback(((U * wts[None, :]) @ U.conj().T).conj())
         g = jnp.where(jnp.isfinite(g), g, 0.0)
@@ -260,11 +260,16 @@ def _upper_one(M: Array, st: _Struct, n_iter: int) -> Array:
         return (p + upd, state, best), None
 
     p0 = _balanced_start(M, st, n_p)
+    # rescale by the BALANCED σ̄ (≥ μ, usually close): the G parameters then live at O(1)
+    # even when μ ≪ σ̄(M) (UUV: σ̄ ≈ 5e3, μ ≈ 0.4)
+    sb = jnp.sqrt(jnp.maximum(jnp.linalg.eigvalsh(_dg_matrix(p0, M, st))[-1], 0.0))
+    sb = jnp.where(sb > 0, sb, 1.0)
+    M = M / sb
     (p, _, best), _ = jax.lax.scan(
         step, (p0, opt.init(p0), jnp.inf), jnp.arange(n_iter, dtype=jnp.float64)
     )
     best = jnp.minimum(best, jnp.linalg.eigvalsh(_dg_matrix(p, M, st))[-1])
-    return jnp.sqrt(jnp.maximum(best, 0.0))
+    return jnp.sqrt(jnp.maximum(best, 0.0)) * sb
 
 
 def _upper_kernel(M: Array, st: _Struct, n_iter: int) -> Array:
