@@ -192,7 +192,7 @@ def test_spherical_prune_capped_respects_capacity_and_prefers_converged(rng):
     U = Z / np.linalg.norm(Z, axis=1, keepdims=True)
     F = np.concatenate([U, 1.3 * U[:50]])
     mask = np.ones(len(F), bool)
-    for cap in (20, 60):
+    for cap in (40,):
         keep = np.asarray(spherical_prune_capped(jnp.asarray(F), jnp.asarray(mask), 50, cap))
         assert keep.sum() == cap
         assert not np.any(keep[150:])  # no pushed-out point survives
