@@ -8,7 +8,9 @@ For each candidate θ (one row of ``theta [pop, n_params]``):
 2. robustness (:func:`jaxmode.shaped_nugap_max`): ``max_i δν(W2 P W1, W2 P_i W1)`` over the
    perturbed plant set, from frequency responses precomputed once;
 3. performance (:func:`jaxmode.step_objectives`): the five objectives of eq. 34 from the
-   closed-loop response to the reference step.
+   closed-loop response to the reference step, except the steady-state error, which is the
+   worst over the perturbed plant set (:func:`robust_ess`: nominally it is zero by
+   construction of the 2-DOF reference scaling).
 
 Constraints (``G ≤ 0`` feasible), the paper's E-H∞ LSDP:
 
@@ -37,6 +39,7 @@ from ._lti import SS, freqresp, ss
 from ._nugap import PoleCounts, pole_counts, shaped_nugap_max
 from ._objectives import SimSettings, step_objectives
 from ._perturb import ParametricSet
+from ._simulate import closed_loop
 from ._weights import LeadLagWeights, PaperWeights, WeightStructure
 
 Array = jax.Array
@@ -66,6 +69,8 @@ class ProblemData(NamedTuple):
     Pi_jw : Array  # [n_pert, n_ω, p, m] perturbed frequency responses
     counts_nom : PoleCounts  # pole counts of P
     counts_pert : PoleCounts  # [n_pert] of each P_i
+    pert_A : Array  # [n_pert, n, n] perturbed state matrices (for the steady-state error)
+    pert_B : Array  # [n_pert, n, m]
     """
 
     plant: SS
@@ -74,6 +79,8 @@ class ProblemData(NamedTuple):
     Pi_jw: Array
     counts_nom: PoleCounts
     counts_pert: PoleCounts
+    pert_A: Array
+    pert_B: Array
 
 
 class Evaluation(NamedTuple):
@@ -191,8 +198,9 @@ class Problem:
         )
         nug = jax.jit(jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None)))
         obj = jax.jit(jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None)))
-        merge = jax.jit(jax.vmap(lambda s, n, o: merge_stages(s, n, o, gmax)))
-        return syn, nug, obj, merge
+        ess = jax.jit(jax.vmap(lambda K, data: robust_ess(K, data, sim), in_axes=(0, None)))
+        merge = jax.jit(jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax)))
+        return syn, nug, obj, ess, merge
 
     def evaluate(self, theta) -> Evaluation:
         """Evaluate a population ``theta [pop, n_params]`` (batched, jitted stages).
@@ -207,15 +215,24 @@ class Problem:
             raise ValueError(
                 f"theta must be [pop, {self.n_params}], got shape {tuple(theta.shape)}"
             )
-        return self.evaluate_traced(theta)
+        # pad the batch to a power of two (≥ 8) so populations of nearby sizes share one
+        # compiled kernel; the padding rows repeat the first candidate and are dropped
+        pop = theta.shape[0]
+        size = max(8, 1 << max(pop - 1, 0).bit_length())
+        if pop == 0:
+            raise ValueError("theta must hold at least one candidate")
+        padded = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (size - pop, theta.shape[1]))])
+        ev = self.evaluate_traced(padded)
+        return jax.tree_util.tree_map(lambda a: a[:pop], ev)
 
     def evaluate_traced(self, theta: Array) -> Evaluation:
         """:meth:`evaluate` without the host-side checks (any JAX array ``[pop, n]``)."""
-        syn, nug, obj, merge = self._stages
+        syn, nug, obj, ess, merge = self._stages
         s = syn(theta, self.data.plant)
         n = nug(theta, self.data)
         o = obj(s.K2dof, self.data.plant)
-        return merge(s, n, o)
+        e = ess(s.K2dof, self.data)
+        return merge(s, n, o, e)
 
 
 def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:
@@ -270,6 +287,8 @@ def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> Probl
         Pi_jw=Pi_jw,
         counts_nom=pole_counts(P),
         counts_pert=counts_pert,
+        pert_A=jnp.asarray(Ai),
+        pert_B=jnp.asarray(Bi),
     )
 
 
@@ -284,9 +303,34 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
     )
 
 
-def merge_stages(syn, nug, obj, gamma_max: float) -> Evaluation:
-    """Objectives, constraints and reason codes of ONE candidate from the three stages."""
+def robust_ess(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
+    """Worst steady-state error of the tracked state over the perturbed plant set.
+
+    The 2-DOF reference scaling makes the NOMINAL steady-state error zero by construction
+    (its computed value is rounding noise, ~1e-16, which would make the objective a random
+    tie-breaker). What distinguishes candidates is how much tracking degrades when the plant
+    is off nominal: with W1's single integrator on a thruster channel, perturbed plants track
+    with an offset. So eq. 34's e_ss is taken as ``max_i |r0 − x∞_i|`` over the same perturbed
+    plants as the ν-gap constraint, each final value exact from the closed-loop DC gain
+    (``0 = A_cl z∞ + B_cl r0``). A perturbed loop that is unstable or singular gives +inf.
+    """
+    P = data.plant
+    w = jnp.zeros(K2dof.ninputs - P.noutputs).at[sim.reference_channel].set(sim.r_amplitude)
+
+    def one(A, B):
+        cl = closed_loop(SS(A, B, P.C, P.D), K2dof)
+        z = -jnp.linalg.solve(cl.sys.A, cl.sys.B @ w)
+        x = (cl.sys.C @ z + cl.sys.D @ w)[sim.tracked_state]
+        return jnp.abs(sim.r_amplitude - x)
+
+    e = jnp.max(jax.vmap(one)(data.pert_A, data.pert_B))
+    return jnp.where(jnp.isfinite(e), e, jnp.inf)
+
+
+def merge_stages(syn, nug, obj, ess, gamma_max: float) -> Evaluation:
+    """Objectives, constraints and reason codes of ONE candidate from the stages."""
     nu, nu_idx = nug
+    obj = obj._replace(F=obj.F.at[2].set(ess))
     ok = syn.ok & obj.feasible
     reason = jnp.where(
         ~syn.ok,
