@@ -234,18 +234,30 @@ def _extremes(Fn: Array, mask: Array) -> Array:
     return jnp.zeros(n, bool).at[best].set(True) & mask
 
 
-def _sector_winners(Fn: Array, mask: Array, r: Array, alpha) -> Array:
+def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> Array:
     """Members of ``mask`` of least ``r`` in their sector (ties: lower index), and the extremes.
 
     The best point of each objective is always kept: in its sector a point of smaller norm
-    would otherwise replace it, and the front would shrink away from its ends.
+    would otherwise replace it, and the front would shrink away from its ends. ``alpha`` may
+    be traced; ``alpha_max >= alpha`` (static) sizes the integer sector key.
     """
-    sec = spherical_sectors(Fn, mask, alpha)
-    idx = jnp.arange(Fn.shape[0])
-    same = jnp.all(sec[:, None, :] == sec[None, :, :], axis=-1)  # same[j, i]
-    better = (r[:, None] < r[None, :]) | ((r[:, None] == r[None, :]) & (idx[:, None] < idx))
-    better = better & (idx[:, None] != idx)  # never beaten by itself (r may be recomputed)
-    return (mask & ~jnp.any(same & better & mask[:, None], axis=0)) | _extremes(Fn, mask)
+    n, m = Fn.shape
+    sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
+    if float(alpha_max) ** (m - 1) < 2.0**62:
+        # one int64 key per sector, then a sort: O(n log n) instead of comparing all pairs
+        weights = jnp.asarray([alpha_max**j for j in range(m - 1)], dtype=jnp.int64)
+        key = jnp.where(mask, jnp.sum(sec.astype(jnp.int64) * weights, axis=1), -1)
+        order = jnp.lexsort((jnp.arange(n), r, key))  # by sector, then norm, then index
+        ks = key[order]
+        first = jnp.concatenate([jnp.array([True]), ks[1:] != ks[:-1]]) & (ks >= 0)
+        win = jnp.zeros(n, bool).at[order].set(first)
+    else:  # too many sectors for an int64 key: compare all pairs
+        idx = jnp.arange(n)
+        same = jnp.all(sec[:, None, :] == sec[None, :, :], axis=-1)  # same[j, i]
+        better = (r[:, None] < r[None, :]) | ((r[:, None] == r[None, :]) & (idx[:, None] < idx))
+        better = better & (idx[:, None] != idx)  # never beaten by itself (r may be recomputed)
+        win = mask & ~jnp.any(same & better & mask[:, None], axis=0)
+    return (win & mask) | _extremes(Fn, mask)
 
 
 def spherical_prune(F: Array, mask: Array, alpha: int, norm: float = 2.0) -> Array:
@@ -275,7 +287,7 @@ def spherical_prune(F: Array, mask: Array, alpha: int, norm: float = 2.0) -> Arr
     [True, False, True, True]
     """
     Fn = normalize(F, mask)
-    return _sector_winners(Fn, mask, _pnorm(Fn, norm), alpha)
+    return _sector_winners(Fn, mask, _pnorm(Fn, norm), alpha, alpha)
 
 
 def alpha_ladder(alpha: int, n_obj: int, cap: int) -> np.ndarray:
@@ -315,7 +327,7 @@ def spherical_prune_capped(F: Array, mask: Array, alpha: int, cap: int, norm: fl
     Fn = normalize(F, mask)
     r = _pnorm(Fn, norm)
     ladder = jnp.asarray(alpha_ladder(alpha, m, cap))
-    masks = jax.vmap(lambda a: _sector_winners(Fn, mask, r, a))(ladder)  # [K, n]
+    masks = jax.vmap(lambda a: _sector_winners(Fn, mask, r, a, alpha))(ladder)  # [K, n]
     counts = jnp.sum(masks, axis=1)
     k = jnp.argmax(counts <= cap)  # finest that fits (alpha = 1 always fits: one sector)
     base = masks[k]
@@ -361,8 +373,8 @@ def greedy_maxmin(
         dall = jnp.sqrt(jnp.sum((Fn[:, None, :] - Fn[None, :, :]) ** 2, axis=-1))
         d0 = jnp.min(jnp.where(sel0[:, None], dall, jnp.inf), axis=0)
 
-    def body(t, carry):
-        sel, d = carry
+    def body(carry):
+        t, sel, d = carry
         free = mask & ~sel
         far = jnp.argmax(jnp.where(free, d, -1.0))
         if start == "extremes":
@@ -373,12 +385,15 @@ def greedy_maxmin(
         # a seed already chosen (one point is the best in two objectives) falls back to far
         use_seed = (t < n_seed) & free[seed]
         j = jnp.where(use_seed, seed, far)
-        ok = free[j] & (jnp.sum(sel) < k)
-        sel = sel.at[j].set(sel[j] | ok)
-        d = jnp.where(ok, jnp.minimum(d, dist(j)), d)
-        return sel, d
+        sel = sel.at[j].set(True)
+        return t + 1, sel, jnp.minimum(d, dist(j))
 
-    sel, _ = jax.lax.fori_loop(0, k, body, (sel0, d0))
+    def cond(carry):
+        _, sel, _ = carry
+        # stop at k picks or when nothing is left: as many iterations as picks, not k
+        return (jnp.sum(sel) < k) & jnp.any(mask & ~sel)
+
+    _, sel, _ = jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), sel0, d0))
     return sel
 
 

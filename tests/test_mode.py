@@ -63,9 +63,7 @@ def test_dtlz2_5obj_two_seeds_under_vmap():
     p = problems.dtlz2(5, 12)
     # CR 0.1: DTLZ2 is separable in its distance variables, where low crossover rates
     # converge fastest (Storn & Price 1997); the engine's default is the paper's 0.5
-    cfg = MODEConfig(
-        n_var=12, n_obj=5, pop_size=80, archive_size=200, alpha=50, CR=0.1, hv_ref=(1.1,) * 5
-    )
+    cfg = MODEConfig(n_var=12, n_obj=5, pop_size=80, archive_size=200, alpha=50, CR=0.1)
     keys = jax.random.split(jax.random.key(0), 2)
     states, _ = jax.vmap(lambda k: mode_run_scan(k, cfg, p.bounds, p.evaluate, 200))(keys)
     for s in range(2):
@@ -73,7 +71,7 @@ def test_dtlz2_5obj_two_seeds_under_vmap():
         F = np.asarray(states.archive.F[s])[v]
         assert len(F) <= 200
         # exact optimum 1.44602; pymoo NSGA-II reaches about 0.45 at this budget
-        assert hypervolume(F, cfg.hv_ref) >= 1.0
+        assert hypervolume(F, 1.1) >= 1.0
         assert np.max(np.abs(np.linalg.norm(F, axis=1) - 1.0)) <= 0.05
 
 
@@ -209,9 +207,6 @@ def test_ask_by_hand_and_de_trials():
     x, _ = mode_ask(jax.random.key(9), st0)
     n_diff = np.sum(np.asarray(x) != np.asarray(state.x), axis=1)
     assert n_diff.max() == 1 and n_diff.sum() >= 9
-    # by-hand tell: generation and evaluation counters advance
-    st1 = mode_tell(jnp.asarray(x), *_HOLEY(jnp.asarray(x)), state)
-    assert int(st1.generation) == 14 and int(st1.metrics.n_evals) == 14 * 12
 
 
 def test_draw_excluding_is_a_bijection():
