@@ -324,7 +324,8 @@ def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict
     Ks = syn.Ks.to_control()
     unc = uuv.uncertain_plant(percent=problem.parametric.percent if problem.parametric else 30.0)
     cl = unc.feedback(Ks)
-    res = robstab(cl)
+    # quick settings: 64 box directions, 80 D,G iterations (the defaults take minutes on 2 cores)
+    res = robstab(cl, n_directions=64, n_iter=80)
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_mu(res, ax=ax, title=f"{name}: μ bounds of robust stability (cf. Figure 10)")
     path = fig_dir / "fig10_mu.png"
