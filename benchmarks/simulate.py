@@ -6,9 +6,10 @@ Run ``python -m benchmarks.simulate [--quick] [--json OUT]``.
   (γ = 1.1 γ_min, Hyde 2-DOF form), evaluated by :func:`jaxmode.evaluate_objectives` with the
   default settings, printed beside the paper's Table IV.
 * Throughput: ``simulate`` (square pitch command + eq. 37 wave current, 2000 steps of 10 ms)
-  for 80 and 10 000 controllers (vmapped; ``lax.map`` in chunks of 1000 for 10 000 to bound
+  for 80 and 10 000 controllers (vmapped, in host-looped chunks of 500 to bound
   memory), ``lax.scan`` and ``lax.associative_scan``; the full objective kernel (2181-sample
-  graded grid) for the same counts. Compile time is measured apart (``lower().compile()``);
+  graded grid) for the same counts. Compile time is measured apart (``lower().compile()``;
+  for ``evaluate_objectives``, which jits inside, the first call minus a warm one);
   run times are the minimum of repeats after a warm-up, with ``block_until_ready``.
 * Baseline, in the same process: python-control ``forced_response`` of the same closed loop
   (python-control's ZOH discretization, then its discrete-time simulation), per controller.
@@ -29,7 +30,7 @@ import jaxmode as jm
 from jaxmode import uuv
 from jaxmode._lsdp import synthesize
 
-DT, N_STEPS, CHUNK = 0.01, 2000, 1000
+DT, N_STEPS, CHUNK = 0.01, 2000, 500
 
 
 def _timeit(fn, repeats):
@@ -94,13 +95,16 @@ def _sim_fn(P, Bd):
         res = jm.simulate(P, K, r, d, DT, Bd=Bd)
         return res.x, res.u, res.status
 
-    def batched(K, r, d):
-        n = K.A.shape[0]
-        if n <= CHUNK:
-            return jax.vmap(one, in_axes=(0, None, None))(K, r, d)
-        return jax.lax.map(lambda k: one(k, r, d), K, batch_size=CHUNK)
+    return jax.vmap(one, in_axes=(0, None, None))
 
-    return batched
+
+def _chunks(fn, K, *args):
+    """Host loop over chunks of CHUNK controllers (same shape, one compilation)."""
+    n = K.A.shape[0]
+    if n <= CHUNK:
+        return fn(K, *args)
+    outs = [fn(jax.tree.map(lambda a, i=i: a[i : i + CHUNK], K), *args) for i in range(0, n, CHUNK)]
+    return jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
 
 
 def _sim_fn_assoc(P, Bd):
@@ -111,7 +115,7 @@ def _sim_fn_assoc(P, Bd):
     return jax.vmap(one, in_axes=(0, None, None))
 
 
-def throughput(P, syn, counts, repeats, baseline_count):
+def throughput(P, syn, counts, repeats, baseline_count, big_objectives=False):
     Pc = uuv.nominal_plant()
     Bd = jm.current_input_matrix(P.A)
     t = jm.time_grid(DT, N_STEPS)
@@ -122,12 +126,22 @@ def throughput(P, syn, counts, repeats, baseline_count):
         K = jax.tree.map(
             lambda a, n=n: jnp.tile(a, (-(-n // 5),) + (1,) * (a.ndim - 1))[:n], syn.K2dof
         )
-        sim, c_sim = _compile(jax.jit(_sim_fn(P, Bd)), K, r, d)
-        t_sim = _timeit(lambda sim=sim, K=K: sim(K, r, d), repeats)
-        bs = None if n <= CHUNK else CHUNK
-        obj_jit = jax.jit(lambda K, bs=bs: jm.evaluate_objectives(P, K, batch_size=bs).F)
-        objf, c_obj = _compile(obj_jit, K)
-        t_obj = _timeit(lambda objf=objf, K=K: objf(K), repeats)
+        m = min(n, CHUNK)
+        K0 = jax.tree.map(lambda a, m=m: a[:m], K)
+        sim, c_sim = _compile(jax.jit(_sim_fn(P, Bd)), K0, r, d)
+        t_sim = _timeit(lambda sim=sim, K=K: _chunks(sim, K, r, d), repeats)
+        # evaluate_objectives chunks by itself (batch_size=500) and jits inside: its compile
+        # time is the first call minus a warm call
+        if n > CHUNK and not big_objectives:
+            print(f"  {n:>6d} controllers x {N_STEPS} steps: simulate (scan) {t_sim * 1e3:9.1f} ms "
+                  f"(compile {c_sim:5.1f} s) | objectives skipped (--big-objectives)")  # fmt: skip
+            out[str(n)] = {"simulate_scan_s": t_sim, "simulate_scan_compile_s": c_sim}
+            continue
+        t0 = time.perf_counter()
+        jax.block_until_ready(jm.evaluate_objectives(P, K).F)
+        first = time.perf_counter() - t0
+        t_obj = _timeit(lambda K=K: jm.evaluate_objectives(P, K).F, repeats)
+        c_obj = max(first - t_obj, 0.0)
         row = {
             "simulate_scan_s": t_sim, "simulate_scan_compile_s": c_sim,
             "objectives_s": t_obj, "objectives_compile_s": c_obj,
@@ -183,6 +197,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="80 controllers only, fewer repeats")
     ap.add_argument("--json", metavar="OUT", help="write the results as JSON")
+    ap.add_argument(
+        "--big-objectives",
+        action="store_true",
+        help="also time the objective kernel on 10 000 controllers (hung on XLA CPU here)",
+    )
     args = ap.parse_args(argv)
     print(f"jax {jax.__version__} on {jax.devices()[0].device_kind}, x64={jax.config.x64_enabled}")
     P, syn = paper_candidates()
@@ -190,7 +209,12 @@ def main(argv=None):
     counts = (80,) if args.quick else (80, 10_000)
     print("\nThroughput (square pitch + wave current, dt = 10 ms):")
     results["throughput"] = throughput(
-        P, syn, counts, repeats=1 if args.quick else 3, baseline_count=3 if args.quick else 10
+        P,
+        syn,
+        counts,
+        repeats=1 if args.quick else 3,
+        baseline_count=3 if args.quick else 10,
+        big_objectives=args.big_objectives,
     )
     if args.json:
         with open(args.json, "w") as fh:

@@ -49,7 +49,6 @@ from typing import NamedTuple
 import control
 import jax
 import jax.numpy as jnp
-from jax import lax
 
 from ._lti import SS, as_ss
 from ._simulate import (
@@ -307,24 +306,32 @@ def _coerce(sys, name: str) -> SS:
 _evaluate_one = jax.jit(step_objectives, static_argnames=("settings",))
 
 
-def _evaluate_batched(plant, K2dof, settings, plant_axis, batch_size):
-    if batch_size is None:
-        return jax.vmap(step_objectives, in_axes=(plant_axis, 0, None))(plant, K2dof, settings)
-    # lax.map over chunks of vmapped candidates: memory ~ batch_size trajectories, not pop
-    if plant_axis is None:
-        return lax.map(lambda K: step_objectives(plant, K, settings), K2dof, batch_size=batch_size)
-    return lax.map(
-        lambda PK: step_objectives(PK[0], PK[1], settings), (plant, K2dof), batch_size=batch_size
-    )
+def _evaluate_batched(plant, K2dof, settings, plant_axis):
+    return jax.vmap(step_objectives, in_axes=(plant_axis, 0, None))(plant, K2dof, settings)
 
 
-_evaluate_batched_jit = jax.jit(
-    _evaluate_batched, static_argnames=("settings", "plant_axis", "batch_size")
-)
+_evaluate_batched_jit = jax.jit(_evaluate_batched, static_argnames=("settings", "plant_axis"))
+
+
+def _chunked(plant, K2dof, settings, plant_axis, batch_size):
+    """Host loop over equal chunks (the last one padded by repeating a row): one compiled
+    shape, memory bounded by the chunk."""
+    n = K2dof.A.shape[0]
+    n_pad = -(-n // batch_size) * batch_size
+    pad = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], n_pad - n, axis=0)])  # noqa: E731
+    K2dof = jax.tree.map(pad, K2dof)
+    if plant_axis is not None:
+        plant = jax.tree.map(pad, plant)
+    parts = []
+    for i in range(0, n_pad, batch_size):
+        sl = lambda a, i=i: a[i : i + batch_size]  # noqa: E731
+        P_i = plant if plant_axis is None else jax.tree.map(sl, plant)
+        parts.append(_evaluate_batched_jit(P_i, jax.tree.map(sl, K2dof), settings, plant_axis))
+    return jax.tree.map(lambda *a: jnp.concatenate(a)[:n], *parts)
 
 
 def evaluate_objectives(
-    plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS, batch_size: int | None = None
+    plant, K2dof, settings: SimSettings = DEFAULT_SETTINGS, batch_size: int | None = 500
 ) -> Objectives:
     """Objectives of one controller or a batch (jitted; the batch is one vmapped call).
 
@@ -336,10 +343,11 @@ def evaluate_objectives(
         One 2-DOF controller (inputs ``[y; r]``, output ``u``) or a batch ``[pop, ...]``.
     settings : SimSettings
         Static; a new value compiles a new kernel.
-    batch_size : int, optional
-        Evaluate a batch in vmapped chunks of this size (``lax.map``) to bound memory: the
-        kernel keeps every trajectory of a chunk, ``batch_size * n_samples * n_states``
-        floats (the UUV's 16-state loop: 1000 candidates take ~0.3 GB). Default: all at once.
+    batch_size : int or None
+        Evaluate a batch in vmapped chunks of at most this size (a host loop; one compiled
+        shape, the last chunk padded). It bounds memory, since the kernel keeps every
+        trajectory of a chunk (``batch_size * n_samples * n_states`` floats: 0.14 GB for 500
+        UUV loops). ``None``: the whole batch in one call.
 
     Returns
     -------
@@ -380,4 +388,6 @@ def evaluate_objectives(
                 f"plant batch ({plant.A.shape[0]}) and K2dof batch ({K2dof.A.shape[0]}) differ"
             )
         plant_axis = 0
-    return _evaluate_batched_jit(plant, K2dof, settings, plant_axis, batch_size)
+    if batch_size is not None and K2dof.A.shape[0] > batch_size:
+        return _chunked(plant, K2dof, settings, plant_axis, int(batch_size))
+    return _evaluate_batched_jit(plant, K2dof, settings, plant_axis)

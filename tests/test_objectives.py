@@ -101,7 +101,8 @@ def test_batched_equals_loop_and_failures_are_isolated(batch):
     np.testing.assert_array_equal(np.asarray(obj.feasible), [True] * n_good + [False] * 2)
     F = np.asarray(obj.F)
     assert np.all(np.isposinf(F[n_good:])) and not np.any(np.isnan(F))
-    chunked = jm.evaluate_objectives(stack(Ps), stack(Ks), SETTINGS, batch_size=4)  # lax.map
+    # 3 chunks of 4, the last padded
+    chunked = jm.evaluate_objectives(stack(Ps), stack(Ks), SETTINGS, batch_size=4)
     np.testing.assert_allclose(np.asarray(chunked.F), F, rtol=1e-12)
     for row in (0, 3, 5, n_good, n_good + 1):
         one = _evaluate_one(Ps[row], Ks[row], SETTINGS)  # the single-candidate kernel
