@@ -32,6 +32,7 @@ from ._hypervolume import hypervolume
 from ._mode import MODEConfig, MODEState
 from ._problem import Evaluation, Problem
 from ._select import select
+from ._sharding import evaluate_on_mesh, population_mesh
 
 Array = jax.Array
 
@@ -109,9 +110,10 @@ def _keys(seed: int, runs: int) -> tuple[Array, Array]:
     return pairs[:, 0], pairs[:, 1]
 
 
-def _step_fn(problem: Problem, runs: int, pop: int):
+def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
     """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
-    trials as one population of ``runs · pop``, tell (jitted, vmapped over runs)."""
+    trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
+    :mod:`jaxmode._sharding`), tell (jitted, vmapped over runs)."""
     ask = jax.jit(
         jax.vmap(lambda st, k, g: _mode.ask(jax.random.fold_in(k, g), st), in_axes=(0, 0, None))
     )
@@ -119,7 +121,11 @@ def _step_fn(problem: Problem, runs: int, pop: int):
 
     def step(states, k_loop, g):
         trials, states = ask(states, k_loop, g)
-        ev = problem.evaluate_traced(trials.reshape(runs * pop, -1))
+        flat = trials.reshape(runs * pop, -1)
+        if mesh is None:
+            ev = problem.evaluate_traced(flat)
+        else:
+            ev = evaluate_on_mesh(problem, flat, mesh)
         F = ev.F.reshape(runs, pop, -1)
         G = ev.G.reshape(runs, pop, -1)
         return tell(trials, F, G, states), ev
@@ -133,6 +139,7 @@ def design(
     resume: bool = False,
     progress: Callable[[dict[str, Any]], None] | None = None,
     problem: Problem | None = None,
+    devices: int | None = None,
 ) -> DesignResult:
     """Run the MODE-based E-H∞ LSDP design (paper Section IV) and select a controller.
 
@@ -148,6 +155,10 @@ def design(
         Called after every generation with a dict (generation, hv, feasible, seconds).
     problem : Problem, optional
         A prebuilt problem for ``cfg`` (saves rebuilding it).
+    devices : int, optional
+        Split each generation's population over this many devices (0: all, across hosts
+        under ``jax.distributed``; see :mod:`jaxmode._sharding`). None: one device. The
+        archive is the same either way.
 
     Returns
     -------
@@ -185,7 +196,8 @@ def design(
     timings["setup_s"] = time.perf_counter() - t0
     hv_ref = hv_reference(problem)
 
-    step = _step_fn(problem, runs, cfg.mode.pop_size)
+    mesh = None if devices is None else population_mesh(devices)
+    step = _step_fn(problem, runs, cfg.mode.pop_size, mesh)
     compile_s = 0.0
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()

@@ -51,6 +51,11 @@ def design(
     ),
     no_mu: bool = typer.Option(False, "--no-mu", help="Skip the μ (robstab) validation."),
     quiet: bool = typer.Option(False, help="No progress bar."),
+    devices: int | None = typer.Option(
+        None,
+        help="Split the population over this many devices (0: all, also across hosts "
+        "under jax.distributed). Default: one device.",
+    ),
 ) -> None:
     """Run the MODE-based H∞ loop-shaping design and write its report.
 
@@ -120,7 +125,7 @@ def design(
             )
 
     try:
-        result = run_design(cfg, checkpoint=ckpt, resume=resume, progress=progress)
+        result = run_design(cfg, checkpoint=ckpt, resume=resume, progress=progress, devices=devices)
     except (ValueError, RuntimeError) as exc:
         _fail(str(exc))
     finally:
