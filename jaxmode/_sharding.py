@@ -126,15 +126,19 @@ def shard_population(theta: Array, mesh: Mesh) -> tuple[Array, int]:
 
 
 def gather(x: Array, n: int | None = None) -> Array:
-    """The first ``n`` rows of a (possibly sharded) array, whole, on the default device."""
-    if not x.is_fully_addressable:
+    """The first ``n`` rows of a (possibly sharded) array, whole, on the default device.
+
+    The rows go through host memory (they are the small ``[pop, ...]`` results): slicing the
+    sharded array would be one more SPMD program (see :func:`_per_shard` on CPU meshes).
+    """
+    if x.is_fully_addressable:
+        host = np.asarray(x)
+    else:
         from jax.experimental import multihost_utils
 
-        x = jnp.asarray(multihost_utils.process_allgather(x, tiled=True))
-    x = x if n is None else x[:n]
-    return jax.device_put(
-        x, jax.devices()[0] if jax.process_count() == 1 else jax.local_devices()[0]
-    )
+        host = np.asarray(multihost_utils.process_allgather(x, tiled=True))
+    host = host if n is None else host[:n]
+    return jax.device_put(host, jax.local_devices()[0])
 
 
 _STAGE_CACHE: dict = {}
@@ -176,10 +180,37 @@ def _mesh_stages(problem, mesh: Mesh):
     return stages
 
 
+def _per_shard(problem, xs: Array):
+    """CPU meshes: each device's rows evaluated in turn, reassembled with ``xs``'s sharding.
+
+    On XLA's CPU runtime (jaxlib 0.10.2) the SPMD programs of the stages hang when the
+    partitions run concurrently (seen with ``--xla_force_host_platform_device_count=2``, also
+    with ``--xla_cpu_multi_thread_eigen=false``), as several large programs on one CPU
+    device do (see ``Problem.evaluate_traced``). Host "devices" share the same cores, so
+    nothing is lost by taking the shards one after another, on the first device with the
+    compiled single-device stages; the result is laid out exactly as the SPMD one.
+    """
+    shards = sorted(xs.addressable_shards, key=lambda sh: sh.index[0].start or 0)
+    home = shards[0].device
+    evs = [
+        jax.block_until_ready(problem.evaluate_traced(jax.device_put(sh.data, home)))
+        for sh in shards
+    ]
+
+    def assemble(*pieces):
+        arrays = [jax.device_put(p, sh.device) for p, sh in zip(pieces, shards, strict=True)]
+        shape = (sum(p.shape[0] for p in pieces), *pieces[0].shape[1:])
+        return jax.make_array_from_single_device_arrays(shape, xs.sharding, arrays)
+
+    return jax.tree_util.tree_map(assemble, *evs)
+
+
 def evaluate_on_mesh(problem, theta: Array, mesh: Mesh):
     """Evaluate ``theta [pop, n_params]`` (any JAX array) split over ``mesh``; the result is
     gathered, ``[pop, ...]``, on the default device. No host-side checks (traced use)."""
     xs, pop = shard_population(theta, mesh)
+    if mesh.devices.size > 1 and mesh.devices.flat[0].platform == "cpu":
+        return jax.tree_util.tree_map(lambda a: gather(a, pop), _per_shard(problem, xs))
     syn, nug, obj, ess, merge = _mesh_stages(problem, mesh)
     data = problem.data
     # one stage at a time, as Problem.evaluate_traced (concurrent large CPU programs can

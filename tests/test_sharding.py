@@ -96,6 +96,8 @@ def two_device_run():
     return json.loads(line[len("RESULT") :])
 
 
+# two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)
+@pytest.mark.slow
 def test_two_devices_visible_and_padding(two_device_run):
     r = two_device_run
     assert r["n_devices"] == 2
@@ -104,6 +106,8 @@ def test_two_devices_visible_and_padding(two_device_run):
     assert r["pad_rows"] == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9], [0, 1]]
 
 
+# two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)
+@pytest.mark.slow
 def test_sharded_evaluation_equals_unsharded(two_device_run):
     r = two_device_run
     assert r["eval_devices"] == 1  # gathered back to the default device
@@ -114,6 +118,8 @@ def test_sharded_evaluation_equals_unsharded(two_device_run):
     assert r["eval_max_abs"] <= 1e-9
 
 
+# two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)
+@pytest.mark.slow
 def test_sharded_design_same_archive(two_device_run):
     r = two_device_run
     assert r["archive_valid"] >= 1
