@@ -37,18 +37,19 @@ def _flatten(d, prefix=""):
     return out
 
 
-def headline(result: dict, limit: int = 4) -> dict:
-    """The first ``limit`` numeric entries whose names carry a headline word."""
+def headline(result: dict, limit: int = 5) -> dict:
+    """Up to ``limit`` numeric entries, in the order of the words of ``HEADLINE`` (a repeated
+    name, e.g. in every row of a size sweep, is taken from its last row: the largest size)."""
     flat = _flatten(result)
-    keys = [k for k in flat if any(h in k.split(".")[-1] for h in HEADLINE)]
-    # prefer the last row of a list (the largest size) for repeated names
-    seen, picked = set(), {}
-    for k in reversed(keys):
-        base = k.split(".")[-1]
-        if base not in seen:
-            seen.add(base)
-            picked[k] = flat[k]
-    return dict(list(reversed(list(picked.items())))[:limit])
+    last: dict = {}
+    for k in flat:
+        last[k.split(".")[-1]] = k  # later rows overwrite earlier ones
+    picked: dict = {}
+    for word in HEADLINE:
+        for base, k in last.items():
+            if word in base and k not in picked:
+                picked[k] = flat[k]
+    return dict(list(picked.items())[:limit])
 
 
 def table(results: dict) -> str:
