@@ -4,10 +4,14 @@ Every candidate of a generation is evaluated independently (paper Figure 3: synt
 simulation per θ), so the population is the natural axis to split: a 1-D :class:`Mesh` named
 ``"pop"`` over the devices, the population padded to a multiple of the device count (the
 padding rows repeat the first candidate and are dropped afterwards), ``theta`` placed with
-``NamedSharding(mesh, P("pop"))`` and the problem data left replicated. The jitted stages of
-:class:`jaxmode.Problem` then run SPMD: XLA propagates the input sharding through the vmapped
-kernels, which need no communication (each device owns whole candidates). The MODE ask/tell
-step stays on one device; only ``F`` and ``G`` (``[pop, 5 + 2]``) come back.
+``NamedSharding(mesh, P("pop"))`` and the problem data left replicated. On GPU/TPU meshes each
+stage of :class:`jaxmode.Problem` runs under ``shard_map`` (every device evaluates its own rows,
+no communication: each device owns whole candidates). On CPU meshes (host "devices" share the
+same cores, and XLA's CPU runtime hangs on the concurrent partitions, jaxlib 0.10.2) the
+shards are evaluated one after another and reassembled with the same sharding. The MODE
+ask/tell step stays on one device; only the ``[pop, ...]`` results come back, through host
+memory. Per row the results are bit-identical to the unsharded evaluation (tested with
+``XLA_FLAGS=--xla_force_host_platform_device_count=2``).
 
 Several hosts (``jax.distributed``)
 -----------------------------------
