@@ -59,7 +59,12 @@ def test_notebook_executes(name, tmp_path):
         allow_errors=False,
         resources={"metadata": {"path": str(tmp_path)}},
     )
-    client.execute()
+    try:
+        client.execute()
+    finally:
+        # a kernel manager passed in is not shut down by nbclient itself
+        if km.has_kernel:
+            km.shutdown_kernel(now=True)
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
     assert not [o for o in outputs if o.output_type == "error"]
     # every figure cell displayed its PNG
