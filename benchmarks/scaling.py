@@ -5,9 +5,9 @@ Run ``python -m benchmarks.scaling [--quick] [--json OUT] [--png PLOT]``.
 * Population: 80, 320, 1 280, 5 120 and 10 000 candidates (``--quick``: 8, 16) of the default
   UUV problem (64 perturbed plants, 256 frequencies, graded 2 181-sample step grid), evaluated
   by the jitted stages of :meth:`jaxmode.Problem.evaluate_traced`. Populations above
-  ``CHUNK`` = 1 280 run as consecutive calls of the compiled 1 280-candidate program, each
-  finished before the next (bounded memory; 10 000 is padded to 10 240 = 8 chunks, the
-  padding is counted in the time, said in the output).
+  ``CHUNK`` = 80 run as consecutive calls of the compiled 80-candidate program, each
+  finished before the next (as ``Problem.evaluate_traced`` chunks: larger batches deadlock
+  XLA's CPU runtime, jaxlib 0.10.2; 10 000 = 125 chunks).
 * Perturbed-plant set: 16, 32, 64, 128, 256 plants at population 80 (``--quick``: 4, 8 at
   population 8). The synthesis and simulation stages do not depend on the set and keep their
   compiled programs; only the ν-gap and e_ss stages see the new data.
@@ -28,7 +28,7 @@ import numpy as np
 
 from benchmarks.generation import machine, problem_for
 
-CHUNK = 1280
+CHUNK = 80
 FULL = {"pops": (80, 320, 1280, 5120, 10000), "plants": (16, 32, 64, 128, 256), "pop_p": 80}
 # quick: chunks of 8, so population 16 reuses the compiled 8-candidate program (and the
 # problem is benchmarks.generation's quick one: one process running both compiles once)
@@ -38,8 +38,12 @@ QUICK = {"pops": (8, 16), "plants": (4, 8), "pop_p": 8, "n_omega": 256, "repeats
 def _evaluate(stages, data, theta):
     """The stages of ``Problem.evaluate_traced`` with explicit data (shared compiled stages)."""
     syn, nug, obj, ess, merge = stages
-    s = syn(theta, data.plant)
-    return merge(s, nug(theta, data), obj(s.K2dof, data.plant), ess(s.K2dof, data))
+    # each stage waited for before the next, as Problem.evaluate_traced does (XLA's CPU
+    # runtime can deadlock on overlapping programs, jaxlib 0.10.2)
+    s = jax.block_until_ready(syn(theta, data.plant))
+    n = jax.block_until_ready(nug(theta, data))
+    o = jax.block_until_ready(obj(s.K2dof, data.plant))
+    return merge(s, n, o, jax.block_until_ready(ess(s.K2dof, data)))
 
 
 def _median_time(fn, repeats):
