@@ -60,9 +60,9 @@ def test_notebook_executes(name, tmp_path):
         resources={"metadata": {"path": str(tmp_path)}},
     )
     try:
-        client.execute()
+        # nbclient keeps a kernel it did not create alive unless told to clean it up
+        client.execute(cleanup_kc=True)
     finally:
-        # a kernel manager passed in is not shut down by nbclient itself
         if km.has_kernel:
             km.shutdown_kernel(now=True)
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs]
