@@ -60,7 +60,9 @@ def normalized_hv(F: np.ndarray, ref: np.ndarray, valid: np.ndarray | None = Non
 
 def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
     m = cfg.mode
-    return MODEConfig(
+    # the paper preset (midpoint bound repair: a trial never lands exactly on the lower bound
+    # 0, where a weight would vanish), with the configured sizes and rates
+    return MODEConfig.paper(
         n_var=problem.n_params,
         n_obj=problem.n_obj,
         n_con=problem.n_con,

@@ -48,6 +48,9 @@ Array = jax.Array
 #: structure between 1e-3 and 1e4 rad/s; the peak is refined by parabolic interpolation).
 DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
 
+#: Largest batch one compiled stage evaluates at a time (see Problem.evaluate_traced).
+CHUNK = 80
+
 
 class EvalReason(IntEnum):
     """Why a candidate is infeasible (0 = evaluated). Synthesis codes are :class:`Reason`'s;
@@ -181,10 +184,11 @@ class Problem:
     def _stages(self):
         """Three jitted, vmapped stages (synthesis, ν-gap, simulation) and their merge.
 
-        They are compiled separately on purpose: fused into one XLA program, the three
-        kernels deadlock XLA's CPU runtime for batches of a few dozen candidates (jaxlib
-        0.10.2, seen here; each stage alone runs fine), and separate programs also compile
-        faster. The intermediate arrays are small (controllers of order ~16 per candidate).
+        They are compiled separately, and run one after the other, on purpose: fused into one
+        XLA program, or dispatched asynchronously so that they overlap, they deadlock XLA's
+        CPU runtime for batches of a few dozen candidates or more (jaxlib 0.10.2, seen here:
+        all threads idle in block_until_ready; each stage alone runs fine). Separate programs
+        also compile faster. The intermediate arrays are small (controllers of order ~16).
         """
         weights, factor, track, sim, gmax = (
             self.weights,
@@ -208,31 +212,45 @@ class Problem:
         Raises
         ------
         ValueError
-            If ``theta`` is not ``[pop, n_params]`` or holds non-finite numbers.
+            If ``theta`` is not ``[pop, n_params]`` or is empty. Non-finite entries are
+            evaluated (as infeasible candidates), not rejected.
         """
         theta = jnp.asarray(theta, jnp.float64)
         if theta.ndim != 2 or theta.shape[1] != self.n_params:
             raise ValueError(
                 f"theta must be [pop, {self.n_params}], got shape {tuple(theta.shape)}"
             )
-        # pad the batch to a power of two (≥ 8) so populations of nearby sizes share one
-        # compiled kernel; the padding rows repeat the first candidate and are dropped
-        pop = theta.shape[0]
-        size = max(8, 1 << max(pop - 1, 0).bit_length())
-        if pop == 0:
+        if theta.shape[0] == 0:
             raise ValueError("theta must hold at least one candidate")
-        padded = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (size - pop, theta.shape[1]))])
-        ev = self.evaluate_traced(padded)
-        return jax.tree_util.tree_map(lambda a: a[:pop], ev)
+        return self.evaluate_traced(theta)
 
     def evaluate_traced(self, theta: Array) -> Evaluation:
-        """:meth:`evaluate` without the host-side checks (any JAX array ``[pop, n]``)."""
+        """:meth:`evaluate` without the host-side checks (a JAX array ``[pop, n]``).
+
+        The population is cut into chunks of at most :data:`CHUNK` candidates (the last one
+        padded with copies of its first row), and each stage of each chunk is waited for
+        before the next is dispatched. XLA's CPU runtime deadlocks (all threads idle in
+        ``block_until_ready``) when these programs run on batches of a few hundred candidates,
+        or concurrently (jaxlib 0.10.2, seen here; ``--xla_cpu_multi_thread_eigen=false`` does
+        not avoid it); chunks of 80 never did. One compiled shape serves every population.
+        """
         syn, nug, obj, ess, merge = self._stages
-        s = syn(theta, self.data.plant)
-        n = nug(theta, self.data)
-        o = obj(s.K2dof, self.data.plant)
-        e = ess(s.K2dof, self.data)
-        return merge(s, n, o, e)
+        pop = theta.shape[0]
+        n_chunks = -(-pop // CHUNK)
+        size = CHUNK if n_chunks > 1 else max(8, 1 << max(pop - 1, 0).bit_length())
+        size = min(size, CHUNK)
+        total = -(-pop // size) * size
+        theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])
+        parts = []
+        for c in range(total // size):
+            th = theta[c * size : (c + 1) * size]
+            s = jax.block_until_ready(syn(th, self.data.plant))
+            n = jax.block_until_ready(nug(th, self.data))
+            o = jax.block_until_ready(obj(s.K2dof, self.data.plant))
+            e = jax.block_until_ready(ess(s.K2dof, self.data))
+            parts.append(jax.block_until_ready(merge(s, n, o, e)))
+        ev = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
+        return ev
 
 
 def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:
