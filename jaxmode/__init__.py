@@ -12,7 +12,23 @@ import jax
 # float32 are meaningless at those scales. This must run before any array is created.
 jax.config.update("jax_enable_x64", True)
 
-from . import uuv  # noqa: E402
+from . import _mode as mode  # noqa: E402  (evosax-style namespace: mode.init/ask/tell/run)
+from . import (
+    problems,  # noqa: E402
+    uuv,  # noqa: E402
+)
+from ._archive import reduce_front  # noqa: E402
+from ._hypervolume import hypervolume, hypervolume_mc  # noqa: E402
+from ._lsdp import (  # noqa: E402
+    LSDPResult,
+    NcfsynInfo,
+    Reason,
+    Synthesis,
+    lsdp,
+    margin_b,
+    ncfsyn,
+    synthesize,
+)
 from ._lti import (  # noqa: E402
     SS,
     append,
@@ -29,40 +45,6 @@ from ._lti import (  # noqa: E402
     ss,
     static_gain,
 )
-from ._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
-from ._objectives import (  # noqa: E402
-    OBJECTIVE_NAMES,
-    Objectives,
-    SimSettings,
-    evaluate_objectives,
-    step_objectives,
-)
-from ._signals import (  # noqa: E402
-    current_input_matrix,
-    pitch_step,
-    square_pitch,
-    time_grid,
-    wave_disturbance,
-)
-from ._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
-from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
-from ._mu import MuBounds, mussv  # noqa: E402
-from ._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
-from ._uncertain import USS, UMat, UReal, ureal, uss  # noqa: E402
-from ._lsdp import (  # noqa: E402
-    LSDPResult,
-    NcfsynInfo,
-    Reason,
-    Synthesis,
-    lsdp,
-    margin_b,
-    ncfsyn,
-    synthesize,
-)
-from . import _mode as mode  # noqa: E402  (evosax-style namespace: mode.init/ask/tell/run)
-from . import problems  # noqa: E402
-from ._archive import reduce_front  # noqa: E402
-from ._hypervolume import hypervolume, hypervolume_mc  # noqa: E402
 from ._mode import (  # noqa: E402
     PAPER_N_GEN,
     PAPER_N_REDUCED,
@@ -78,6 +60,26 @@ from ._mode import init as mode_init  # noqa: E402
 from ._mode import run as mode_run  # noqa: E402
 from ._mode import run_scan as mode_run_scan  # noqa: E402
 from ._mode import tell as mode_tell  # noqa: E402
+from ._mu import MuBounds, mussv  # noqa: E402
+from ._objectives import (  # noqa: E402
+    OBJECTIVE_NAMES,
+    Objectives,
+    SimSettings,
+    evaluate_objectives,
+    step_objectives,
+)
+from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
+from ._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
+from ._signals import (  # noqa: E402
+    current_input_matrix,
+    pitch_step,
+    square_pitch,
+    time_grid,
+    wave_disturbance,
+)
+from ._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
+from ._uncertain import USS, UMat, UReal, ureal, uss  # noqa: E402
+from ._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
 
 __version__ = "0.1.0"
 
