@@ -49,7 +49,7 @@ Array = jax.Array
 DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
 
 #: Largest batch one compiled stage evaluates at a time (see Problem.evaluate_traced).
-CHUNK = 80
+CHUNK = 16
 
 
 class EvalReason(IntEnum):
@@ -232,7 +232,8 @@ class Problem:
         before the next is dispatched. XLA's CPU runtime deadlocks (all threads idle in
         ``block_until_ready``) when these programs run on batches of a few hundred candidates,
         or concurrently (jaxlib 0.10.2, seen here; ``--xla_cpu_multi_thread_eigen=false`` does
-        not avoid it); chunks of 80 never did. One compiled shape serves every population.
+        not avoid it, nor does single-threaded BLAS); it was seen in chunks of 80 under load,
+        never in chunks of 16. One compiled shape serves every population.
         """
         syn, nug, obj, ess, merge = self._stages
         pop = theta.shape[0]
