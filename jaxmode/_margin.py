@@ -28,6 +28,7 @@ import numpy as np
 
 from ._lti import SS, as_ss
 from ._nugap import (
+    SchurSS,
     _ctranspose,
     _entries,
     _forward_unrolled,
@@ -36,8 +37,10 @@ from ._nugap import (
     _lam_max_herm,
     _parabolic_peak,
     _stack,
+    evalfr_schur,
+    schur_ss,
 )
-from ._peak import hinfnorm_grid
+from ._peak import sup_over_frequency
 
 Array = jax.Array
 
@@ -74,8 +77,14 @@ def _check_sign(sign) -> float:
 
 
 @jax.jit
-def _hinf(G: SS, omega: Array) -> tuple[Array, Array]:
-    return hinfnorm_grid(G, omega)
+def _margin_inf(P: SchurSS, Kp: SchurSS, omega: Array) -> tuple[Array, Array]:
+    """``(inf_ω b(ω), ω)`` by golden-section refinement of the grid minimum."""
+
+    def neg_b(w):
+        return -_margin_pointwise(evalfr_schur(P, 1j * w), evalfr_schur(Kp, 1j * w))
+
+    v, w = sup_over_frequency(neg_b, omega)
+    return -v, w
 
 
 def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
@@ -130,26 +139,47 @@ def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
     blk = _four_block(S_P, S_K, sign)
     if blk is None:
         return 0.0, math.nan
-    A, B, C, D = blk
-    if A.shape[0]:
-        lam = np.linalg.eigvals(A)
-        if np.any(lam.real >= -1e-12 * (1.0 + np.abs(lam))):
-            return 0.0, math.nan
-        mags = np.abs(lam)
-        lo, hi = max(mags.min() / 100.0, 1e-8 * mags.max()), mags.max() * 100.0
-        extra = np.abs(lam.imag)
-        extra = extra[extra > lo]
-        grid = np.concatenate(
-            [[0.0], np.logspace(np.log10(lo), np.log10(hi), 1000 + A.shape[0] - extra.size), extra]
-        )
-        norm, w = _hinf(SS(*(jnp.asarray(M) for M in (A, B, C, D))), jnp.asarray(np.sort(grid)))
-        norm, w = float(norm), float(w)
+    A = blk[0]
+    lam = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
+    if np.any(lam.real >= -1e-12 * (1.0 + np.abs(lam))):
+        return 0.0, math.nan
+    # b(∞) from the feedthroughs, then the infimum over a grid around the closed-loop poles
+    Kp = S_K._replace(B=sign * S_K.B, D=sign * S_K.D)  # K' = sign K
+    b_inf = float(_margin_pointwise(S_P.D.astype(complex), Kp.D.astype(complex)))
+    if not A.shape[0]:
+        return b_inf, math.inf
+    mags = np.abs(lam)
+    lo, hi = max(mags.min() / 100.0, 1e-8 * mags.max()), mags.max() * 100.0
+    extra = np.abs(lam.imag)
+    extra = extra[extra > lo]
+    n_grid = 1000 + lam.size - extra.size
+    grid = np.sort(np.concatenate([np.logspace(np.log10(lo), np.log10(hi), n_grid), extra]))
+    grid = np.concatenate([[0.0], grid])
+    b, w = _margin_inf(schur_ss(S_P), schur_ss(Kp), jnp.asarray(grid))
+    b, w = float(b), float(w)
+    if b_inf < b:
+        return b_inf, math.inf
+    return b, w
+
+
+def _margin_pointwise(P_jw: Array, Kp: Array) -> Array:
+    """Pointwise ``b(ω)`` for ``P_jw [..., p, m]`` and ``Kp [..., m, p]`` (``K' = sign K``)."""
+    p, m = P_jw.shape[-2:]
+    X = jnp.eye(p) - P_jw @ Kp
+    if max(p, m) <= 4:
+        LP = _graph_factor_unrolled(_entries(_ctranspose(P_jw)))  # LP LP* = I + P P*
+        LK = _graph_factor_unrolled(_entries(Kp))  # LK LK* = I + K'* K'
+        T = _forward_unrolled(LP, _entries(X))  # L_P⁻¹ X
+        Th = [[jnp.conj(T[i][j]) for i in range(p)] for j in range(p)]
+        Mh = _stack(_forward_unrolled(LK, Th))  # L_K⁻¹ X* L_P⁻* = M*
     else:
-        norm, w = 0.0, 0.0
-    n_inf = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
-    if n_inf > norm:
-        norm, w = n_inf, math.inf
-    return 1.0 / norm, w
+        LP, LK = _graph_factor(_ctranspose(P_jw)), _graph_factor(Kp)
+        T = jax.scipy.linalg.solve_triangular(LP, X, lower=True)
+        Mh = jax.scipy.linalg.solve_triangular(LK, _ctranspose(T), lower=True)
+    # b(ω)² = λ_min(M M*); λ_min(H) = −λ_max(−H) reuses the closed form
+    lam_min = -_lam_max_herm(-(Mh @ _ctranspose(Mh)))
+    b_w = jnp.sqrt(jnp.clip(lam_min, 0.0, 1.0))
+    return jnp.where(jnp.isfinite(b_w), b_w, 0.0)
 
 
 def ncfmargin_frd(
@@ -189,22 +219,7 @@ def ncfmargin_frd(
     sign = _check_sign(sign)
     P_jw = jnp.asarray(P_jw).astype(jnp.complex128)
     Kp = sign * jnp.asarray(K_jw).astype(jnp.complex128)
-    p, m = P_jw.shape[-2:]
-    X = jnp.eye(p) - P_jw @ Kp
-    if max(p, m) <= 4:
-        LP = _graph_factor_unrolled(_entries(_ctranspose(P_jw)))  # LP LP* = I + P P*
-        LK = _graph_factor_unrolled(_entries(Kp))  # LK LK* = I + K'* K'
-        T = _forward_unrolled(LP, _entries(X))  # L_P⁻¹ X
-        Th = [[jnp.conj(T[i][j]) for i in range(p)] for j in range(p)]
-        Mh = _stack(_forward_unrolled(LK, Th))  # L_K⁻¹ X* L_P⁻* = M*
-    else:
-        LP, LK = _graph_factor(_ctranspose(P_jw)), _graph_factor(Kp)
-        T = jax.scipy.linalg.solve_triangular(LP, X, lower=True)
-        Mh = jax.scipy.linalg.solve_triangular(LK, _ctranspose(T), lower=True)
-    # b(ω)² = λ_min(M M*); λ_min(H) = −λ_max(−H) reuses the closed form
-    lam_min = -_lam_max_herm(-(Mh @ _ctranspose(Mh)))
-    b_w = jnp.sqrt(jnp.clip(lam_min, 0.0, 1.0))
-    b_w = jnp.where(jnp.isfinite(b_w), b_w, 0.0)
+    b_w = _margin_pointwise(P_jw, Kp)
     neg, logw = _parabolic_peak(jnp.log(omega), -b_w)
     b = jnp.where(stable, jnp.maximum(-neg, 0.0), 0.0)
     return b, jnp.exp(logw)

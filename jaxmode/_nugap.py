@@ -67,7 +67,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from ._lti import SS, as_ss, evalfr
+from ._lti import SS, as_ss
 from ._peak import sup_over_frequency
 
 Array = jax.Array
@@ -535,8 +535,11 @@ def _numpy_ss(S: SS) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(M, dtype=float) for M in S)
 
 
-def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> bool:
-    """Vinnicombe's condition by exact eigenvalue counting: ``#RHP(A×) = n2`` (module notes)."""
+def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> tuple[bool, np.ndarray]:
+    """Vinnicombe's condition by exact eigenvalue counting: ``#RHP(A×) = n2`` (module notes).
+
+    Returns the verdict and the eigenvalues of ``A×`` (the roots of ``det(I + G2~ G1)``).
+    """
     A1, B1, C1, D1 = _numpy_ss(S1)
     A2, B2, C2, D2 = _numpy_ss(S2)
     n1, n2 = A1.shape[0], A2.shape[0]
@@ -546,19 +549,58 @@ def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> bool:
     C = np.hstack([D2.T @ C1, B2.T])
     D = np.eye(D1.shape[1]) + D2.T @ D1
     if np.linalg.cond(D) > 1e12:  # det(I + G2~ G1) vanishes at ω = ∞
-        return False
+        return False, np.zeros(0, complex)
     if n1 + n2 == 0:
-        return True
+        return True, np.zeros(0, complex)
     z = np.linalg.eigvals(A - B @ np.linalg.solve(D, C))
     if np.any(np.abs(z.real) <= tol * (1.0 + np.abs(z))):  # a zero of the det on the axis
-        return False
-    return int(np.sum(z.real > 0)) == n2
+        return False, z
+    return int(np.sum(z.real > 0)) == n2, z
+
+
+class SchurSS(NamedTuple):
+    """``G(s) = C (sI − T)⁻¹ B + D`` with ``T`` upper triangular (complex Schur form of ``A``).
+
+    Evaluating ``G(jω)`` is then a back substitution written as elementwise arithmetic. The
+    jitted suprema here avoid ``jnp.linalg.solve``: batched LAPACK custom calls (``zgetrf``)
+    fan out over XLA's intra-op thread pool from inside it and were seen to deadlock on a
+    2-core machine when two of them run at once (jaxlib 0.10, ``ParallelBatchMap``).
+    """
+
+    T: Array  # [n, n] complex, upper triangular
+    B: Array  # [n, m] complex
+    C: Array  # [p, n] complex
+    D: Array  # [p, m]
+
+
+def schur_ss(S: SS) -> SchurSS:
+    """Host: unitary similarity ``A = Z T Z*`` (``scipy.linalg.schur``, backward stable)."""
+    A, B, C, D = (np.asarray(M, dtype=float) for M in S)
+    if A.shape[0] == 0:
+        T, Z = np.zeros((0, 0), complex), np.zeros((0, 0), complex)
+    else:
+        T, Z = scipy.linalg.schur(A, output="complex")
+    return SchurSS(*(jnp.asarray(M) for M in (T, Z.conj().T @ B, C @ Z, D)))
+
+
+def evalfr_schur(S: SchurSS, s: Array) -> Array:
+    """``G(s)`` by back substitution on the triangular ``T`` (no LAPACK call; jittable)."""
+    n = S.T.shape[0]
+    rows: list[Array] = [None] * n  # type: ignore[list-item]
+    for i in range(n - 1, -1, -1):  # (sI − T) X = B, from the last row up
+        acc = S.B[i]
+        for j in range(i + 1, n):
+            acc = acc + S.T[i, j] * rows[j]
+        rows[i] = acc / (s - S.T[i, i])
+    if n == 0:
+        return S.D.astype(jnp.complex128)
+    return S.C @ jnp.stack(rows) + S.D
 
 
 @jax.jit
-def _chordal_sup(S1: SS, S2: SS, omega: Array) -> tuple[Array, Array]:
-    def kappa(w):  # LAPACK path: one call per point is cheap here and compiles fast
-        return chordal_distance(evalfr(S1, 1j * w), evalfr(S2, 1j * w), unroll=False)
+def _chordal_sup(S1: SchurSS, S2: SchurSS, omega: Array) -> tuple[Array, Array]:
+    def kappa(w):
+        return chordal_distance(evalfr_schur(S1, 1j * w), evalfr_schur(S2, 1j * w))
 
     return sup_over_frequency(kappa, omega)
 
@@ -580,26 +622,39 @@ def _padded(S: SS, n: int, k: int) -> SS:
     return SS(*(jnp.asarray(M) for M in (Ap, Bp, Cp, Dp)))
 
 
-def _default_grid(S1: SS, S2: SS, n_extra: int, n_base: int = 1000) -> np.ndarray:
+def _default_grid(
+    S1: SS, S2: SS, zeros: np.ndarray, n_extra: int, n_base: int = 2000
+) -> np.ndarray:
     """Log grid two decades beyond the poles on each side plus every pole's frequency.
 
-    ``n_base + n_extra + 1`` points (``n_extra ≥`` the total order), so the length depends
-    only on the padded size. ω = 0 is included when neither system has a pole there (else
-    :func:`_kappa_at_zero` supplies the limit ``ω → 0⁺``).
+    ``zeros`` are the roots of ``det(I + G2~ G1)`` (the eigenvalues of ``A×``); their
+    frequencies are added too, since the chordal distance changes fastest near them.
+
+    ``n_base + n_extra + 1`` points, so the length depends only on the padded size. ω = 0 is
+    included when neither system has a pole there (else :func:`_kappa_at_zero` supplies the
+    limit ``ω → 0⁺``).
     """
     lam = np.concatenate(
         [np.linalg.eigvals(np.asarray(S.A)) for S in (S1, S2) if S.nstates] + [np.zeros(0, complex)]
     )
     mags = np.abs(lam)
-    nz = mags[mags > 1e-9]
+    nz = np.concatenate([mags[mags > 1e-9], np.abs(zeros)[np.abs(zeros) > 1e-9]])
     at_origin = bool(np.any(mags <= 1e-9))
     lo = max(nz.min() / 100.0, 1e-8 * nz.max()) if nz.size else 1e-2
     hi = nz.max() * 100.0 if nz.size else 1e2
     on_axis = np.abs(lam.real) <= 1e-9 * (1.0 + mags)
     extra = np.abs(lam.imag)
     extra = extra[(extra >= lo) & ~on_axis]  # resonances sit near |Im λ|
-    base = np.logspace(np.log10(lo), np.log10(hi), n_base + n_extra - extra.size)
-    grid = np.sort(np.concatenate([base, extra]))
+    extra = np.concatenate([extra, np.abs(zeros.imag)[np.abs(zeros.imag) >= lo]])
+    grid = np.logspace(np.log10(lo), np.log10(hi), n_base + n_extra)
+    # move the nearest log point onto each special frequency instead of inserting it: an
+    # inserted point right beside a grid point would shrink the refinement bracket around it
+    logg = np.log(grid)
+    for w0 in extra[(extra > lo) & (extra < hi)]:
+        k = int(np.argmin(np.abs(logg - np.log(w0))))
+        if 0 < k < grid.size - 1:
+            grid[k] = w0
+    grid = np.sort(grid)
     # never sample exactly at an imaginary-axis pole (G is infinite there)
     for w0 in np.abs(lam.imag[on_axis & (mags > 1e-9)]):
         hit = np.abs(grid - w0) <= 1e-9 * w0
@@ -691,15 +746,18 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
             f"G1 and G2 must have the same I/O sizes, got {S1.noutputs}x{S1.ninputs} "
             f"and {S2.noutputs}x{S2.ninputs}"
         )
-    if not _winding_exact(S1, S2):
+    ok, zeros = _winding_exact(S1, S2)
+    if not ok:
         return 1.0, math.nan
     n_pad = 8 * max(1, -(-max(S1.nstates, S2.nstates) // 8))
     k_pad = max(S1.noutputs, S1.ninputs)
     if omega is None:
-        grid = _default_grid(S1, S2, n_extra=2 * n_pad)
+        grid = _default_grid(S1, S2, zeros, n_extra=4 * n_pad)
     else:
         grid = _check_omega(omega)
-    v, w = _chordal_sup(_padded(S1, n_pad, k_pad), _padded(S2, n_pad, k_pad), jnp.asarray(grid))
+    v, w = _chordal_sup(
+        schur_ss(_padded(S1, n_pad, k_pad)), schur_ss(_padded(S2, n_pad, k_pad)), jnp.asarray(grid)
+    )
     v, w = float(v), float(w)
     k_inf = float(chordal_distance(S1.D, S2.D))  # G(j∞) = D
     if k_inf > v:
