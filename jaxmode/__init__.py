@@ -45,6 +45,7 @@ from ._lti import (  # noqa: E402
     ss,
     static_gain,
 )
+from ._margin import ncfmargin, ncfmargin_frd, robustness_constraint  # noqa: E402
 from ._mode import (  # noqa: E402
     PAPER_N_GEN,
     PAPER_N_REDUCED,
@@ -61,6 +62,16 @@ from ._mode import run as mode_run  # noqa: E402
 from ._mode import run_scan as mode_run_scan  # noqa: E402
 from ._mode import tell as mode_tell  # noqa: E402
 from ._mu import MuBounds, mussv  # noqa: E402
+from ._nugap import (  # noqa: E402
+    NugapFRD,
+    PoleCounts,
+    chordal_distance,
+    nugap,
+    nugap_frd,
+    nugap_population,
+    pole_counts,
+    shaped_nugap_max,
+)
 from ._objectives import (  # noqa: E402
     OBJECTIVE_NAMES,
     Objectives,
@@ -103,6 +114,17 @@ __all__ = [
     "problems",
     "reduce_front",
     "MuBounds",
+    "NugapFRD",
+    "PoleCounts",
+    "chordal_distance",
+    "ncfmargin",
+    "ncfmargin_frd",
+    "nugap",
+    "nugap_frd",
+    "nugap_population",
+    "pole_counts",
+    "robustness_constraint",
+    "shaped_nugap_max",
     "RobStabResult",
     "UMat",
     "UReal",
