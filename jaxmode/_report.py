@@ -58,6 +58,18 @@ def _reason_name(code: int) -> str:
     return str(code)
 
 
+def _constraint_reason(ev, i: int) -> str:
+    """Why a candidate is infeasible: a failure code, or the violated constraint."""
+    if int(ev.reason[i]) != 0:
+        return _reason_name(int(ev.reason[i]))
+    G = np.asarray(ev.G[i])
+    if G[0] > 0:
+        return "GAMMA_MIN_ABOVE_MAX"
+    if G[1] > 0:
+        return "NUGAP_ABOVE_MARGIN"
+    return "OK"
+
+
 def _candidate(ev, i: int, theta: np.ndarray, name: str | None = None) -> dict[str, Any]:
     d = {
         "theta": [float(v) for v in theta],
@@ -67,7 +79,7 @@ def _candidate(ev, i: int, theta: np.ndarray, name: str | None = None) -> dict[s
         "nugap_max": float(ev.nugap[i]),
         "constraints": [float(g) for g in ev.G[i]],
         "feasible": bool(np.all(np.asarray(ev.G[i]) <= 0)),
-        "reason": _reason_name(int(ev.reason[i])),
+        "reason": _constraint_reason(ev, i),
     }
     if name:
         d["name"] = name
