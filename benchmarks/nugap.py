@@ -3,7 +3,7 @@
 Population of θ (PaperWeights) × 64 perturbed UUV plants (±30 % corners, ../shared/DESIGN.md)
 × 256 frequencies. The baseline, run in the same process, is a per-candidate, per-plant NumPy
 loop that shapes the responses and takes ``σ_max`` by SVD at every grid point (the textbook
-chordal-distance formula with matrix square roots) plus the same phase-based winding test.
+principal-angle form of the chordal distance) plus the same phase-based winding test.
 Compile time is reported apart. Accuracy of the kernel's parabolic peak is measured against
 the exact :func:`jaxmode.nugap` on a few candidates.
 
@@ -21,10 +21,9 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.linalg as sla
 
 import jaxmode as jm
-from jaxmode._nugap import chordal_distance, nugap, nugap_population, pole_counts
+from jaxmode._nugap import PoleCounts, chordal_distance, nugap, nugap_population, pole_counts
 
 
 def uuv_corners(rng, n):
@@ -49,26 +48,36 @@ def plant_frd(S, omega):
     return jnp.asarray(C @ X + D)
 
 
-def reference_loop(thetas, P_jw, Pi_jw, omega, weights):
-    """NumPy loop: κ by sqrtm + SVD per point, winding from the unwrapped phase of det."""
+def reference_loop(thetas, P_jw, Pi_jw, omega, weights, n_rhp):
+    """NumPy loop: κ by QR + SVD per point (grid maximum, no refinement), winding from the
+    unwrapped phase of det; ``n_rhp [n_pert]`` counts each perturbed plant's unstable poles
+    (some ±30 % corners are unstable; the nominal plant is stable)."""
     out = np.zeros(len(thetas))
     for a, th in enumerate(thetas):
         w1, w2 = (np.asarray(x) for x in weights.freqresp_diag(jnp.asarray(th), omega))
         Ps = w2[:, None] * P_jw * w1[:, None, :]
         best = 0.0
-        for Pi in Pi_jw:
+        for Pi, eta in zip(Pi_jw, n_rhp, strict=True):
             Psi = w2[:, None] * Pi * w1[:, None, :]
             kap = np.empty(len(omega))
             det = np.empty(len(omega), complex)
             for k in range(len(omega)):
                 g1, g2 = Ps[k], Psi[k]
-                R1 = sla.sqrtm(np.eye(3) + g1.conj().T @ g1)
-                R2 = sla.sqrtm(np.eye(3) + g2 @ g2.conj().T)
-                M = np.linalg.solve(R2, g2 - g1) @ np.linalg.inv(R1)
-                kap[k] = np.linalg.svd(M, compute_uv=False)[0]
+                # sine of the largest principal angle between the graphs [I; G] (orthonormal
+                # bases by Householder QR; the Gram-matrix square roots lose the identity
+                # to rounding where the integrator makes |G| large)
+                Q1 = np.linalg.qr(np.vstack([np.eye(3), g1]))[0]
+                Q2 = np.linalg.qr(np.vstack([np.eye(3), g2]))[0]
+                E = Q1 - Q2 @ (Q2.conj().T @ Q1)
+                kap[k] = np.linalg.svd(E, compute_uv=False)[0]
                 det[k] = np.linalg.det(np.eye(3) + g2.conj().T @ g1)
-            wno = np.sum(np.angle(det[1:] / det[:-1]))  # shared poles only: ≈ 0 when it holds
-            best = max(best, kap.max() if abs(wno) < np.pi / 2 else 1.0)
+            # winding test as in jaxmode._nugap (W1's integrator is shared: k0 = 2)
+            phi_lo, phi_hi = np.angle(det[0]), np.angle(det[-1])
+            e_lo = phi_lo + np.pi
+            dphi = np.sum(np.angle(det[1:] / det[:-1]))
+            dphi += np.pi * np.round(phi_hi / np.pi) - phi_hi
+            dphi += e_lo - np.pi * np.round(e_lo / np.pi)
+            best = max(best, kap.max() if abs(-dphi / np.pi - eta) < 0.5 else 1.0)
         out[a] = best
     return out
 
@@ -92,7 +101,7 @@ def main(argv=None):
     c0, ci = pole_counts(P), pole_counts(Pi_ss)
     weights = jm.PaperWeights()
     lo, hi = jm.uuv.BOUNDS
-    fn = jax.jit(lambda th: nugap_population(weights, th, P_jw, Pi_jw, omega, c0, ci, 256))
+    fn = jax.jit(lambda th: nugap_population(weights, th, P_jw, Pi_jw, omega, c0, ci, 16))
 
     results = {"device": str(jax.devices()[0]), "n_pert": n_pert, "n_omega": n_w, "runs": []}
     for pop in pops:
@@ -117,13 +126,16 @@ def main(argv=None):
     # baseline (same process): NumPy loop on a few candidates, scaled per candidate
     th_ref = np.asarray(rng.uniform(lo + 1.0, hi, size=(n_ref, 12)))
     t0 = time.perf_counter()
-    ref_vals = reference_loop(th_ref, np.asarray(P_jw), np.asarray(Pi_jw), omega, weights)
+    ref_vals = reference_loop(
+        th_ref, np.asarray(P_jw), np.asarray(Pi_jw), omega, weights, np.asarray(ci.n_rhp)
+    )
     t_ref = (time.perf_counter() - t0) / n_ref
     ker_vals = np.asarray(fn(jnp.asarray(th_ref))[0])
     kernel_per_cand = results["runs"][-1]["kernel_s"] / pops[-1]
     results["baseline_s_per_candidate"] = t_ref
     results["speedup_per_candidate"] = t_ref / kernel_per_cand
     results["kernel_vs_grid_reference_max_abs"] = float(np.max(np.abs(ker_vals - ref_vals)))
+    results["n_unstable_perturbed"] = int(np.sum(np.asarray(ci.n_rhp) > 0))
     print(
         f"NumPy loop: {t_ref:.3f} s per candidate -> kernel speedup {t_ref / kernel_per_cand:.0f}x;"
         f" |kernel − grid reference| ≤ {results['kernel_vs_grid_reference_max_abs']:.2e}"
@@ -161,11 +173,12 @@ def main(argv=None):
 
     # accuracy of the parabolic peak against the exact nugap (golden section, dense grid)
     errs = []
+    ci8 = PoleCounts(ci.n_rhp[:8], ci.n_axis[:8])
     for th in th_ref[:2]:
         W1, W2 = weights(jnp.asarray(th))
         Ps = jm.series(jm.series(W1, P), W2)
         exact = max(nugap(Ps, jm.series(jm.series(W1, g), W2))[0] for g in Pi[:8])
-        sub = nugap_population(weights, jnp.asarray(th)[None], P_jw, Pi_jw[:8], omega, c0, ci[:8])
+        sub = nugap_population(weights, jnp.asarray(th)[None], P_jw, Pi_jw[:8], omega, c0, ci8)
         errs.append(abs(float(sub[0][0]) - exact) / exact)
     results["parabolic_peak_rel_error_max"] = max(errs)
     print(f"kernel ({n_w} ω) vs exact nugap: max relative error {max(errs):.1e}")
