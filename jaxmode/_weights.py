@@ -13,6 +13,7 @@ version evaluates the state space, :class:`PaperWeights` has a closed form.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -24,16 +25,17 @@ from ._lti import SS, freqresp
 Array = jax.Array
 
 
-class WeightStructure:
-    """Base class: ``theta -> (W1, W2)``; subclasses define ``__call__``."""
+class WeightStructure(ABC):
+    """Abstract base: ``theta -> (W1, W2)``; subclasses define ``__call__``."""
 
     n_params: int
     n_inputs: int  # plant inputs  (W1 is n_inputs x n_inputs)
     n_outputs: int  # plant outputs (W2 is n_outputs x n_outputs)
     names: tuple[str, ...] = ()
 
-    def __call__(self, theta: Array) -> tuple[SS, SS]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def __call__(self, theta: Array) -> tuple[SS, SS]:
+        """``(W1, W2)`` for one parameter vector (jittable)."""
 
     def freqresp(self, theta: Array, omega: Array) -> tuple[Array, Array]:
         """``(W1(jω) [n_ω, m, m], W2(jω) [n_ω, p, p])`` from the state space."""
