@@ -237,9 +237,8 @@ class Problem:
         """
         syn, nug, obj, ess, merge = self._stages
         pop = theta.shape[0]
-        n_chunks = -(-pop // CHUNK)
-        size = CHUNK if n_chunks > 1 else max(8, 1 << max(pop - 1, 0).bit_length())
-        size = min(size, CHUNK)
+        # one chunk size per population: powers of two from 8 up to CHUNK
+        size = min(CHUNK, max(8, 1 << max(pop - 1, 0).bit_length()))
         total = -(-pop // size) * size
         theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])
         parts = []
