@@ -67,6 +67,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
+from . import _pairs
 from ._lti import SS, as_ss
 from ._peak import sup_over_frequency
 
@@ -212,6 +213,10 @@ def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
     D = G2 - G1
     if unroll is None:
         unroll = max(p, m) <= _UNROLL_MAX
+    if unroll and max(p, m) <= 3:
+        # entries as real (re, im) pairs: fused elementwise loops (see jaxmode/_pairs.py)
+        lam = _pairs.chordal_sq(_pairs.split(G1), _pairs.split(G2))
+        return jnp.sqrt(jnp.clip(lam, 0.0, 1.0))
     if unroll:
         L1 = _graph_factor_unrolled(_entries(G1))  # L1 L1* = I + G1* G1
         L2 = _graph_factor_unrolled(_entries(_ctranspose(G2)))  # L2 L2* = I + G2 G2*
@@ -231,6 +236,10 @@ def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
 def _det_i_plus(G1: Array, G2: Array) -> Array:
     """``det(I + G2* G1)`` (equal to ``det(I + G1 G2*)`` by Sylvester; the smaller is used)."""
     p, m = G1.shape[-2:]
+    if max(p, m) <= 3:
+        E1, E2 = _pairs.split(G1), _pairs.split(G2)
+        M = _pairs.eye_plus_ah_b(E2, E1) if m <= p else _pairs.eye_plus_a_bh(E1, E2)
+        return _pairs.det(M).to_complex()
     if m <= p:
         return _det_small(jnp.eye(m, dtype=G1.dtype) + _ctranspose(G2) @ G1)
     return _det_small(jnp.eye(p, dtype=G1.dtype) + G1 @ _ctranspose(G2))
@@ -349,13 +358,19 @@ def _parabolic_peak(x: Array, y: Array) -> tuple[Array, Array]:
     return jnp.where(inner, yv, y1), jnp.where(inner, xv, x1)
 
 
-def _winding_ok_from_phase(f: Array, c1: PoleCounts, c2: PoleCounts) -> Array:
+def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts) -> Array:
     """Vinnicombe's winding test from ``f(jω) = det(I + G2* G1)`` on a positive grid (notes)."""
-    finite = jnp.all(jnp.isfinite(f)) & jnp.all(f != 0)
-    fs = jnp.where(jnp.isfinite(f) & (f != 0), f, 1.0)
-    inc = jnp.angle(fs[1:] * jnp.conj(fs[:-1]))  # principal phase steps, each in (−π, π]
+    if isinstance(f, _pairs.Cx):
+        re, im = f.re, f.im
+    else:
+        re, im = jnp.real(f), jnp.imag(f)
+    good = jnp.isfinite(re) & jnp.isfinite(im) & ((re != 0) | (im != 0))
+    finite = jnp.all(good)
+    re, im = jnp.where(good, re, 1.0), jnp.where(good, im, 0.0)
+    # principal phase steps arg(f[k+1] conj f[k]), each in (−π, π]
+    inc = jnp.arctan2(im[1:] * re[:-1] - re[1:] * im[:-1], re[1:] * re[:-1] + im[1:] * im[:-1])
     k0 = (c1.n_axis + c2.n_axis).astype(jnp.float64)
-    phi_lo, phi_hi = jnp.angle(fs[0]), jnp.angle(fs[-1])
+    phi_lo, phi_hi = jnp.arctan2(im[0], re[0]), jnp.arctan2(im[-1], re[-1])
     # ω → ∞: f → det(I + D2ᵀ D1) is real, so the remaining phase change takes φ to a multiple of π
     d_hi = jnp.pi * jnp.round(phi_hi / jnp.pi) - phi_hi
     # ω → 0⁺: f ≈ c (jω)^(−k0), c real, so φ(0⁺) ≡ −k0 π/2 (mod π)
@@ -476,9 +491,42 @@ def shaped_nugap_max(
     """
     Ps = _shape_plant(P_jw, W1_jw, W2_jw)
     Psi = _shape_plant(Pi_jw, W1_jw, W2_jw)
-    per = jax.vmap(lambda G2, c2: nugap_frd(Ps, G2, omega, counts_nom, c2))(Psi, counts_pert)
-    idx = jnp.argmax(per.value)
-    return per.value[idx], idx
+    p, m = Ps.shape[-2:]
+    if max(p, m) > 3:
+        per = jax.vmap(lambda G2, c2: nugap_frd(Ps, G2, omega, counts_nom, c2))(Psi, counts_pert)
+        idx = jnp.argmax(per.value)
+        return per.value[idx], idx
+    # Pair arithmetic over all (plant, frequency) points at once (jaxmode/_pairs.py). The plant
+    # responses are split into entries before shaping: under vmap over θ that split does not
+    # depend on θ and is computed once per batch; the nominal graph factor is computed once
+    # per frequency and shared by every perturbed plant.
+    E1, E2 = _shape_pairs(P_jw, W1_jw, W2_jw), _shape_pairs(Pi_jw, W1_jw, W2_jw)
+    L1 = _pairs.graph_factor(E1)
+    kap = jnp.sqrt(jnp.clip(_pairs.chordal_sq(E1, E2, L1), 0.0, 1.0))  # [n_pert, n_ω]
+    M = _pairs.eye_plus_ah_b(E2, E1) if m <= p else _pairs.eye_plus_a_bh(E1, E2)
+    f = _pairs.det(M)  # det(I + Psi* Ps), [n_pert, n_ω] pairs
+
+    def one(k, f_re, f_im, c2):
+        k = jnp.where(jnp.isfinite(k), k, 1.0)
+        v, _ = _parabolic_peak(jnp.log(omega), k)
+        ok = _winding_ok_from_phase(_pairs.Cx(f_re, f_im), counts_nom, c2)
+        return jnp.where(ok, v, 1.0)
+
+    values = jax.vmap(one)(kap, f.re, f.im, counts_pert)
+    idx = jnp.argmax(values)
+    return values[idx], idx
+
+
+def _shape_pairs(P_jw: Array, W1_jw: Array, W2_jw: Array) -> _pairs.CxMat:
+    """:func:`_shape_plant` with the result as (re, im) pair entries."""
+    if W1_jw.ndim != 2 or W2_jw.ndim > 2:
+        return _pairs.split(_shape_plant(P_jw, W1_jw, W2_jw))
+    E = _pairs.split(P_jw)
+    w1 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(W1_jw, -1, 0)]
+    w2 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(W2_jw, -1, 0)]
+    if W2_jw.ndim == 1 and not jnp.iscomplexobj(W2_jw):
+        return [[(E[i][j] * w1[j]) * W2_jw[i] for j in range(len(w1))] for i in range(len(E))]
+    return [[(E[i][j] * w1[j]) * w2[i] for j in range(len(w1))] for i in range(len(E))]
 
 
 def nugap_population(

@@ -359,3 +359,27 @@ def test_input_validation():
         nugap(g, g, omega=[3.0, 2.0, 1.0])
     with pytest.raises(ValueError, match="nonzero frequency"):
         pole_counts(control.tf([1.0], [1.0, 0.0, 4.0]))
+
+
+@pytest.mark.parametrize("shape", [(3, 3), (3, 2), (2, 3), (1, 3), (2, 2)])
+def test_pair_arithmetic_chordal_matches_lapack_path(shape):
+    """The (re, im)-pair kernel (jaxmode/_pairs.py) against LAPACK QR + eigvalsh, including
+    gains up to 1e8 in one direction (an integrator near ω = 0), where a factor of the formed
+    Gram matrix I + G*G would lose its unit eigenvalues."""
+    rng = np.random.default_rng(7)
+    p, m = shape
+    n = 400
+    G1 = rng.standard_normal((n, p, m)) + 1j * rng.standard_normal((n, p, m))
+    G2 = G1 + 10.0 ** rng.uniform(-3, 0.5, (n, 1, 1)) * (
+        rng.standard_normal((n, p, m)) + 1j * rng.standard_normal((n, p, m))
+    )
+    scale = 10.0 ** rng.uniform(0, 8, (n, 1, 1))
+    G1[:, :, 0:1] *= scale  # one huge column (input integrator) ...
+    G2[:, :, 0:1] *= scale
+    fast = np.asarray(chordal_distance(jnp.asarray(G1), jnp.asarray(G2)))
+    ref = np.asarray(chordal_distance(jnp.asarray(G1), jnp.asarray(G2), unroll=False))
+    assert np.all(np.isfinite(fast))
+    # both factorizations are backward stable column by column (error ~ ε‖column‖), so the
+    # problem itself is only determined to ~ε·scale: 2e-8 at a gain of 1e8
+    tol = 1e-12 + 1e-15 * scale[:, 0, 0]
+    assert np.all(np.abs(fast - ref) <= tol), np.max(np.abs(fast - ref) / tol)
