@@ -1,4 +1,4 @@
-"""The ``jaxmode`` command line (typer): ``jaxmode design``, ``jaxmode info``."""
+"""The ``jaxmode`` command line (typer): ``jaxmode design``, ``refine`` and ``info``."""
 
 from __future__ import annotations
 
@@ -142,6 +142,127 @@ def design(
         n = sum(c["weakly_dominated_by_front"] for c in res["paper_candidates"])
         typer.echo(f"the merged front weakly dominates {n} of the paper's 5 candidates")
     typer.echo(f"report: {out_dir / 'report.md'}")
+
+
+@app.command()
+def refine(
+    results_dir: Path = typer.Argument(
+        ..., help="A design's results folder (it must hold the results.json of `jaxmode design`)."
+    ),
+    starts: int = typer.Option(
+        8, help="Front members to start from, picked spread out over the front (0: all)."
+    ),
+    steps: int = typer.Option(12, help="Adam steps per trajectory."),
+    lr: float = typer.Option(0.05, "--lr", help="Adam step size in log θ (0.05 ≈ 5 % a step)."),
+    scalarization: str = typer.Option(
+        "chebyshev",
+        help="'chebyshev' (smoothed Tchebycheff anchored at the start: tends to dominate it) "
+        "or 'sum' (weighted sum of log objectives).",
+    ),
+    weightings: str | None = typer.Option(
+        None,
+        help="Scalarization weights, ';'-separated rows of 5 comma-separated numbers, e.g. "
+        "'1,1,1,1,1;3,1,1,1,1'. Default: equal weights and each objective emphasized (6 rows). "
+        "Every start runs with every row.",
+    ),
+    best_only: bool = typer.Option(
+        False,
+        "--best-only",
+        help="Re-evaluate only each trajectory's best iterate (by the surrogate) instead of "
+        "every iterate: fewer true evaluations, fewer candidates for the front.",
+    ),
+    quiet: bool = typer.Option(False, help="No progress output."),
+) -> None:
+    """Polish a design's Pareto front by gradient descent (optax Adam) on smooth surrogates.
+
+    Reads RESULTS_DIR/results.json (front θ and the design settings), starts trajectories from
+    --starts front members × the weightings, differentiates smooth surrogates of the five
+    objectives and two constraints in forward mode through the synthesis and the simulation,
+    re-evaluates the TRUE objectives of the iterates and merges the feasible, non-dominated
+    ones into the front. Writes refine.json, refine.md and refine.png (front before/after)
+    into RESULTS_DIR and prints the hypervolume before/after and the extra cost.
+    """
+    import json
+
+    from ._config import ConfigError, config_from_dict
+
+    path = results_dir / "results.json"
+    if not results_dir.is_dir():
+        _fail(f"{results_dir} is not a folder (pass a design's results folder)")
+    if not path.is_file():
+        _fail(f"{path} does not exist (run `jaxmode design --out {results_dir}` first)")
+    try:
+        raw = json.loads(path.read_text())
+        cfg = config_from_dict(raw["settings"])
+        theta = np.asarray(raw["front"]["theta"], dtype=float)
+    except json.JSONDecodeError as exc:
+        _fail(f"{path} is not valid JSON ({exc.msg}, line {exc.lineno})")
+    except (KeyError, TypeError) as exc:
+        _fail(f"{path} lacks the design keys settings / front.theta ({exc})")
+    except (ConfigError, ValueError) as exc:
+        _fail(f"{path}: {exc}")
+    W = None
+    if weightings is not None:
+        try:
+            W = np.array([[float(v) for v in row.split(",")] for row in weightings.split(";")])
+        except ValueError:
+            _fail(f"--weightings: expected rows of comma-separated numbers, got {weightings!r}")
+    if scalarization not in ("chebyshev", "sum"):
+        _fail(f"--scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
+
+    from ._problem import Problem
+    from ._refine import refine as run_refine
+    from ._refine import write_refine_report
+
+    problem = Problem.from_config(cfg)
+    if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
+        _fail(
+            f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape "
+            f"{theta.shape}"
+        )
+
+    def progress(info: dict) -> None:
+        if not quiet:
+            typer.echo(
+                f"  step {info['step']:3d}/{info['steps']}  mean best scalarization "
+                f"{info['best']:+.4f}  ({info['seconds']:.1f} s)",
+                err=True,
+            )
+
+    typer.echo(
+        f"jaxmode refine {results_dir}: {len(theta)} front points, "
+        f"{len(theta) if starts == 0 else min(starts, len(theta))} starts, {steps} steps"
+    )
+    try:
+        res = run_refine(
+            problem,
+            theta,
+            n_starts=None if starts == 0 else starts,
+            weightings=W,
+            steps=steps,
+            learning_rate=lr,
+            scalarization=scalarization,
+            keep_path=not best_only,
+            progress=progress,
+        )
+    except ValueError as exc:
+        _fail(str(exc))
+    write_refine_report(res, results_dir, settings=raw["settings"])
+    typer.echo(
+        f"hypervolume {res.hv_before:.6f} -> {res.hv_after:.6f} "
+        f"({100 * (res.hv_after / res.hv_before - 1):+.3f} %), reference "
+        f"{[float(v) for v in res.hv_ref]}"
+    )
+    typer.echo(
+        f"extra cost {res.seconds:.1f} s ({res.compile_seconds:.1f} s compiling), "
+        f"{res.surrogate_evaluations} surrogate value+Jacobian and {res.true_evaluations} true "
+        "evaluations"
+    )
+    typer.echo(
+        f"{res.n_entered} refined points entered the front ({len(res.front_x)} points), "
+        f"dominating {res.n_dominated_originals} of the {len(res.original_x)} original points"
+    )
+    typer.echo(f"report: {results_dir / 'refine.md'}")
 
 
 @app.command()
