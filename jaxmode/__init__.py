@@ -79,6 +79,7 @@ from ._objectives import (  # noqa: E402
     evaluate_objectives,
     step_objectives,
 )
+from ._refine import RefineResult, refine  # noqa: E402
 from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
 from ._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
 from ._signals import (  # noqa: E402
@@ -113,6 +114,8 @@ __all__ = [
     "mode_tell",
     "problems",
     "reduce_front",
+    "RefineResult",
+    "refine",
     "MuBounds",
     "NugapFRD",
     "PoleCounts",

@@ -59,6 +59,7 @@ so the ν-gap peak is re-evaluated with a first-order eigenvalue perturbation fo
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -360,13 +361,14 @@ def _clean(M: Array, ok: Array) -> Array:
     return jnp.where(okb & jnp.isfinite(M), M, 0.0)
 
 
+@functools.lru_cache(maxsize=8)
 def make_value_and_jacobian(problem: Problem, settings: SurrogateSettings | None = None):
     """A jitted ``theta [pop, n] -> SurrogateJacobian`` (values and ∂/∂θ in one pass).
 
     ``jax.jacfwd`` (forward mode: 12 tangents pushed through the synthesis's while-loops)
     with the value as an auxiliary output, vmapped over the batch. Call it on batches of at
-    most :data:`jaxmode._problem.CHUNK` candidates (the XLA CPU runtime hangs on larger
-    batched LAPACK programs, jaxlib 0.10.2); :func:`value_and_jacobian` does the chunking.
+    a few candidates (the XLA CPU runtime of jaxlib 0.10.2 hung here on 8 at once); use
+    :func:`chunked`. Cached per ``(problem, settings)``: one compilation per problem.
     """
     settings = settings or SurrogateSettings()
 
@@ -381,6 +383,7 @@ def make_value_and_jacobian(problem: Problem, settings: SurrogateSettings | None
     return jax.jit(jax.vmap(one, in_axes=(0, None)))
 
 
+@functools.lru_cache(maxsize=8)
 def make_values(problem: Problem, settings: SurrogateSettings | None = None):
     """A jitted ``theta [pop, n] -> Surrogates`` (values only; finite differences, tests)."""
     settings = settings or SurrogateSettings()

@@ -216,10 +216,7 @@ def refine(
 
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
-        _fail(
-            f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape "
-            f"{theta.shape}"
-        )
+        _fail(f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape {theta.shape}")
 
     def progress(info: dict) -> None:
         if not quiet:
