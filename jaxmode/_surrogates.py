@@ -194,11 +194,13 @@ def _chordal_smooth(G1: Array, G2: Array, kappa: Array, n_power: int = 30) -> Ar
     A = D.conj().T @ R2 @ D
     C = eye_m + G1.conj().T @ G1
     Ci_A = jax.lax.stop_gradient(_inv_small(C) @ A)
-    u = jnp.ones(m, jnp.complex128) + 0.1j * jnp.arange(m)
-    for _ in range(n_power):
+
+    def power(_, u):
         u = Ci_A @ u
-        u = u / jnp.sqrt(jnp.sum(jnp.abs(u) ** 2))
-    u = jax.lax.stop_gradient(u)
+        return u / jnp.sqrt(jnp.sum(jnp.abs(u) ** 2))
+
+    u0 = jnp.ones(m, jnp.complex128) + 0.1j * jnp.arange(m)
+    u = jax.lax.stop_gradient(jax.lax.fori_loop(0, n_power, power, u0))
     rq = jnp.real(u.conj() @ A @ u) / jnp.real(u.conj() @ C @ u)
     k0 = jax.lax.stop_gradient(kappa)
     # value kappa, tangent dλ / (2κ)
