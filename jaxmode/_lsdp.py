@@ -35,6 +35,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _pairs, _smallla
 from ._lti import SS, as_ss, evalfr, feedback, series, static_gain
 from ._peak import sigma_max, sup_over_frequency
 from ._riccati import CareInfo, CareStatus, care, is_hurwitz
@@ -160,7 +161,7 @@ def _dcgain(G: SS) -> Array:
     """``G(0) = D - C A⁻¹ B`` by a real linear solve (inf/NaN if A is singular)."""
     if G.nstates == 0:
         return G.D
-    return G.D - G.C @ jnp.linalg.solve(G.A, G.B)
+    return G.D - G.C @ _smallla.solve(G.A, G.B)
 
 
 def _care_reason(info: CareInfo) -> Array:
@@ -204,8 +205,21 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     def f(w):
         Gj = evalfr(G, 1j * w)
         Kj = evalfr(K, 1j * w)
-        T = jnp.linalg.solve(eye_p - Gj @ Kj, jnp.concatenate([eye_p, Gj], axis=1))
-        return sigma_max(jnp.concatenate([T, Kj @ T], axis=0))
+        T = _smallla.solve(eye_p - Gj @ Kj, jnp.concatenate([eye_p, Gj], axis=1))
+        if p > 3:
+            return sigma_max(jnp.concatenate([T, Kj @ T], axis=0))
+        # σ̄([T; K T]) = σ̄(L* T) with L L* = I + K* K: a p × (p + m) matrix whose top
+        # singular value has a closed form (p ≤ 3) — no SVD call
+        L = _pairs.graph_factor(_pairs.split(Kj))
+        Tm = _pairs.split(T)
+        Y = [
+            [
+                sum((L[k][i].conj() * Tm[k][j] for k in range(i, p)), _pairs.Cx(0.0, 0.0))
+                for j in range(len(Tm[0]))
+            ]
+            for i in range(p)
+        ]
+        return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
 
     peak, w_peak = sup_over_frequency(f, omega)
     good = stable & jnp.isfinite(peak) & (peak > 0)
@@ -284,23 +298,22 @@ def lsdp(Gs: SS, factor: float = 1.1, omega: Array | None = None) -> LSDPResult:
     zi = jax.tree_util.tree_map(lambda v: v[1], infos)
     riccati_ok = xi.converged & zi.converged
 
-    # λ_max(XZ) as the top eigenvalue of the symmetric Zh' X Zh, Z = Zh Zh' (DESIGN.md)
-    lz, Vz = jnp.linalg.eigh(Z)
-    Zh = Vz * jnp.sqrt(jnp.maximum(lz, 0.0))[None, :]
-    lam_max = jnp.linalg.eigvalsh(Zh.T @ X @ Zh)[-1]
+    # λ_max(XZ) (DESIGN.md) by normalized squarings of XZ (matrix products only; relative
+    # error ≤ 3.5e-7 whatever the eigenvalue gap, see _smallla.lam_max_sym_product)
+    lam_max = _smallla.lam_max_sym_product(X, Z)
     gamma_min = jnp.sqrt(1.0 + jnp.maximum(lam_max, 0.0))
     gamma = factor * gamma_min
     g2 = gamma**2
 
-    F = -jnp.linalg.solve(Sm, D.T @ C + B.T @ X)
+    F = -_smallla.solve(Sm, D.T @ C + B.T @ X)
     Lt = (1.0 - g2) * eye_n + Z @ X  # L' = ((1 - γ²)I + XZ)'
     Ad = Lt @ (A + B @ F) + g2 * Z @ C.T @ (C + D @ F)
     Bd = g2 * Z @ C.T
     Ck = B.T @ X
     Dk = -D.T
     if factor > 1.0:
-        Ak = jnp.linalg.solve(Lt, Ad)
-        Bk = jnp.linalg.solve(Lt, Bd)
+        AkBk = _smallla.solve(Lt, jnp.concatenate([Ad, Bd], axis=1))
+        Ak, Bk = AkBk[:, :n], AkBk[:, n:]
         Kinf = SS(Ak, Bk, Ck, Dk)
         degenerate = jnp.asarray(False)
     else:
@@ -367,7 +380,7 @@ def _close_2dof(P: SS, K2: SS) -> SS:
     m = P.ninputs
     # u = Ck xk + Dky (C x + D u) + Dkr r  ->  (I - Dky D) u = Dky C x + Ck xk + Dkr r
     E = jnp.eye(m, dtype=P.A.dtype) - Dky @ P.D
-    sol = jnp.linalg.solve(E, jnp.concatenate([Dky @ P.C, K2.C, Dkr], axis=1))
+    sol = _smallla.solve(E, jnp.concatenate([Dky @ P.C, K2.C, Dkr], axis=1))
     n = P.nstates
     Ux, Uk, Ur = sol[:, :n], sol[:, n : n + K2.nstates], sol[:, n + K2.nstates :]
     Cy = jnp.concatenate([P.C + P.D @ Ux, P.D @ Uk], axis=1)  # y = Cy [x; xk] + Dy r
@@ -470,14 +483,18 @@ def synthesize(
     K0W20 = _dcgain(Kinf) @ _dcgain(W2)
     K2_unscaled = two_dof(K0W20 @ Emat)
     T0 = _dcgain(_close_2dof(P, K2_unscaled))[jnp.array(track)]  # [nt, nt]
-    sv = jnp.linalg.svd(T0, compute_uv=False)
+    # extreme singular values without an SVD: σ_max(T0) and σ_min = 1/σ_max(T0⁻¹)
+    T0_inv = _smallla.inv(jnp.where(jnp.all(jnp.isfinite(T0)), T0, jnp.eye(nt, dtype=T0.dtype)))
+    s_max, s_inv = sigma_max(T0), sigma_max(T0_inv)
+    s_min = jnp.where(jnp.isfinite(s_inv) & (s_inv > 0), 1.0 / s_inv, 0.0)
     dc_ok = (
         jnp.all(jnp.isfinite(K0W20))
-        & jnp.all(jnp.isfinite(sv))
-        & (sv[-1] > 1e-8)
-        & (sv[-1] > 1e-10 * sv[0])
+        & jnp.isfinite(s_max)
+        & jnp.all(jnp.isfinite(T0_inv))
+        & (s_min > 1e-8)
+        & (s_min > 1e-10 * s_max)
     )
-    Sc = jnp.linalg.inv(jnp.where(dc_ok, T0, jnp.eye(nt, dtype=T0.dtype)))
+    Sc = jnp.where(dc_ok, T0_inv, jnp.eye(nt, dtype=T0.dtype))
     Kff = K0W20 @ Emat @ Sc
     ok = res.ok & dc_ok
     reason = jnp.where(res.ok & ~dc_ok, Reason.DC_GAIN_SINGULAR, res.reason).astype(jnp.int32)

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 
+from . import _smallla
+
 Array = jax.Array
 
 
@@ -240,7 +242,7 @@ def feedback(G: SS, K: SS | None = None, sign: float = -1.0) -> SS:
     # u = r + s K (Ck xk + Dk y), y = Cg xg + Dg u  =>  (I - s Dk Dg) u = r + s(Dk Cg xg + Ck xk)
     E = jnp.eye(m, dtype=G.A.dtype) - sign * K.D @ G.D
     Cu = jnp.concatenate([sign * K.D @ G.C, sign * K.C], axis=1)  # u = E^-1 (r + Cu x)
-    sol = jnp.linalg.solve(E, jnp.concatenate([jnp.eye(m, dtype=G.A.dtype), Cu], axis=1))
+    sol = _smallla.solve(E, jnp.concatenate([jnp.eye(m, dtype=G.A.dtype), Cu], axis=1))
     Er, Ex = sol[:, :m], sol[:, m:]  # u = Er r + Ex x
     n_g = G.nstates
     # open-loop state matrix of the stacked states with u as the only coupling
@@ -259,10 +261,14 @@ def feedback(G: SS, K: SS | None = None, sign: float = -1.0) -> SS:
 
 
 def evalfr(G: SS, s: Array) -> Array:
-    """``G(s) = C (sI - A)^{-1} B + D`` at one complex point, by a linear solve (no inverse)."""
+    """``G(s) = C (sI - A)^{-1} B + D`` at one complex point, by a linear solve (no inverse).
+
+    The solve is :func:`jaxmode._smallla.solve` (elementwise Gaussian elimination, no LAPACK
+    call; see that module for why), so batched frequency responses cannot deadlock XLA's CPU
+    thread pool."""
     n = G.nstates
     A = G.A.astype(jnp.complex128)
-    X = jnp.linalg.solve(s * jnp.eye(n, dtype=A.dtype) - A, G.B.astype(A.dtype))
+    X = _smallla.solve(s * jnp.eye(n, dtype=A.dtype) - A, G.B.astype(A.dtype))
     return G.C @ X + G.D
 
 
@@ -292,7 +298,7 @@ def c2d_zoh(G: SS, dt: float) -> tuple[Array, Array, Array, Array]:
     n, m = G.nstates, G.ninputs
     M = jnp.zeros((n + m, n + m), G.A.dtype)
     M = M.at[:n, :n].set(G.A).at[:n, n:].set(G.B)
-    E = jsl.expm(M * dt)
+    E = _smallla.expm(M * dt)
     return E[:n, :n], E[:n, n:], G.C, G.D
 
 

@@ -50,6 +50,7 @@ import control
 import jax
 import jax.numpy as jnp
 
+from . import _smallla
 from ._lti import SS, as_ss
 from ._simulate import (
     STATUS_NONFINITE,
@@ -251,7 +252,7 @@ def step_objectives(plant: SS, K2dof: SS, settings: SimSettings = DEFAULT_SETTIN
     res = simulate_segments(cl, settings.segments, w, z0, settings.stab_tol, settings.n_squarings)
     # exact steady state of a stable loop: 0 = Acl z∞ + Bcl w  (final-value theorem)
     A, B, C, D = cl.sys
-    z_inf = -jnp.linalg.solve(A, B @ w)
+    z_inf = -_smallla.solve(A, B @ w)
     x_inf = (C @ z_inf + D @ w)[: cl.n_x]
 
     r0 = settings.r_amplitude

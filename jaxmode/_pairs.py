@@ -70,7 +70,10 @@ class Cx:
         return self.re * self.re + self.im * self.im
 
     def to_complex(self) -> Array:
-        return jax.lax.complex(jnp.asarray(self.re, jnp.float64), jnp.asarray(self.im, jnp.float64))
+        re, im = jnp.broadcast_arrays(
+            jnp.asarray(self.re, jnp.float64), jnp.asarray(self.im, jnp.float64)
+        )
+        return jax.lax.complex(re, im)
 
 
 CxMat = list[list[Cx]]

@@ -13,17 +13,31 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
+from . import _smallla
 from ._lti import SS, evalfr
 
 Array = jax.Array
 
-_INVPHI = 0.6180339887498949  # 1 / golden ratio
 
 
 def sup_over_frequency(
-    f: Callable[[Array], Array], omega: Array, n_refine: int = 40
+    f: Callable[[Array], Array],
+    omega: Array,
+    n_refine: int = 40,
+    *,
+    rounds: int = 4,
+    points: int = 24,
 ) -> tuple[Array, Array]:
     """``sup_ω f(ω)`` for a scalar function of ω ≥ 0, and the ω where it is reached.
+
+    The coarse grid locates the peak; then ``rounds`` zoom rounds each evaluate ``points``
+    new frequencies, evenly spaced (in log ω) over the bracket between the current best
+    point's neighbours, and keep the best; a parabola through the final best point and its
+    neighbours refines the value. Each round shrinks the bracket by ``(points + 1)/2``
+    (12.5× by default, 2.4e4× after 4 rounds) and its evaluations are ONE vectorized batch,
+    so a refinement costs ``rounds`` sequential steps instead of a golden-section search's
+    ~40 (which, batched over a population of small systems, was all per-step overhead).
+    Like golden section, it assumes the peak is unimodal between the grid neighbours.
 
     Parameters
     ----------
@@ -34,7 +48,10 @@ def sup_over_frequency(
         The coarse grid. ω = 0 may be the first point; refinement then works in linear ω on
         the first interval.
     n_refine : int
-        Golden-section iterations (static). 40 shrink the bracket by 0.618^40 ≈ 4e-9.
+        0 turns the refinement off (grid maximum only); any other value refines (kept for
+        compatibility with the golden-section version, whose iteration count it was).
+    rounds, points : int
+        Zoom rounds and frequencies per round (static).
 
     Returns
     -------
@@ -50,44 +67,54 @@ def sup_over_frequency(
     True
     """
     omega = jnp.asarray(omega)
-    vals = jax.vmap(f)(omega)
+    fv = jax.vmap(f)
+    vals = fv(omega)
     vals = jnp.where(jnp.isfinite(vals), vals, jnp.inf)
     k = jnp.argmax(vals)
     n = omega.shape[0]
+    best_v, best_w = vals[k], omega[k]
+    if n_refine == 0 or rounds == 0:
+        return best_v, best_w
     lo = omega[jnp.maximum(k - 1, 0)]
     hi = omega[jnp.minimum(k + 1, n - 1)]
     # log-spaced search unless the bracket touches ω = 0
     use_log = lo > 0
     to_u = lambda w: jnp.where(use_log, jnp.log(jnp.maximum(w, 1e-300)), w)  # noqa: E731
     from_u = lambda u: jnp.where(use_log, jnp.exp(u), u)  # noqa: E731
-    g = lambda u: -jnp.where(jnp.isfinite(f(from_u(u))), f(from_u(u)), jnp.inf)  # noqa: E731
-
     a, b = to_u(lo), to_u(hi)
-    c = b - _INVPHI * (b - a)
-    d = a + _INVPHI * (b - a)
-    fc, fd = g(c), g(d)
-
-    def body(_, carry):
-        a, b, c, d, fc, fd = carry
-        left = fc < fd  # minimum of g (maximum of f) lies in [a, d]
-        a2 = jnp.where(left, a, c)
-        b2 = jnp.where(left, d, b)
-        c2 = jnp.where(left, b2 - _INVPHI * (b2 - a2), d)
-        d2 = jnp.where(left, c, a2 + _INVPHI * (b2 - a2))
-        fnew = g(jnp.where(left, c2, d2))
-        fc2 = jnp.where(left, fnew, fd)
-        fd2 = jnp.where(left, fc, fnew)
-        return a2, b2, c2, d2, fc2, fd2
-
-    a, b, c, d, fc, fd = jax.lax.fori_loop(0, n_refine, body, (a, b, c, d, fc, fd))
-    refined = jnp.where(fc < fd, -fc, -fd)
-    w_ref = from_u(jnp.where(fc < fd, c, d))
-    better = refined > vals[k]
-    return jnp.where(better, refined, vals[k]), jnp.where(better, w_ref, omega[k])
+    u_best = to_u(best_w)
+    t = jnp.linspace(0.0, 1.0, points + 2)[1:-1]
+    for _ in range(rounds):
+        u = a + (b - a) * t
+        v = fv(from_u(u))
+        v = jnp.where(jnp.isfinite(v), v, jnp.inf)
+        j = jnp.argmax(v)
+        better = v[j] > best_v
+        # the new bracket: neighbours of the best point among {a, u..., b, previous best}
+        h = (b - a) / (points + 1)
+        u_best = jnp.where(better, u[j], u_best)
+        best_v = jnp.where(better, v[j], best_v)
+        a, b = jnp.maximum(a, u_best - h), jnp.minimum(b, u_best + h)
+    # parabola through the best point and its neighbours at ± h/2 (two more evaluations)
+    h = 0.5 * (b - a)
+    um, up = u_best - 0.5 * h, u_best + 0.5 * h
+    vm, vp = fv(from_u(jnp.stack([um, up])))
+    curv = vm + vp - 2.0 * best_v
+    ok = jnp.isfinite(curv) & (curv < 0) & jnp.isfinite(best_v)
+    du = jnp.where(ok, 0.25 * h * (vm - vp) / jnp.where(ok, curv, -1.0), 0.0)
+    du = jnp.clip(du, -0.5 * h, 0.5 * h)
+    v_par = best_v - (vp - vm) ** 2 / (8.0 * jnp.where(ok, curv, -1.0))
+    v_par = jnp.clip(v_par, best_v, best_v + jnp.abs(best_v - jnp.minimum(vm, vp)))
+    side_v, side_u = jnp.where(vm > vp, vm, vp), jnp.where(vm > vp, um, up)
+    u_best = jnp.where(ok, u_best + du, jnp.where(side_v > best_v, side_u, u_best))
+    best_v = jnp.where(ok, v_par, jnp.maximum(best_v, side_v))
+    return best_v, from_u(u_best)
 
 
 def sigma_max(M: Array) -> Array:
-    """Largest singular value of a (complex) matrix."""
+    """Largest singular value of a (complex) matrix (no LAPACK call up to a short side of 3)."""
+    if min(M.shape[-2:]) <= 3:
+        return _smallla.sigma_max_tall(M)
     return jnp.linalg.svd(M, compute_uv=False)[..., 0]
 
 

@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _smallla
 from ._config import DesignConfig, default_config
 from ._lsdp import Reason, synthesize
 from ._lti import SS, freqresp, ss
@@ -48,8 +49,8 @@ Array = jax.Array
 #: structure between 1e-3 and 1e4 rad/s; the peak is refined by parabolic interpolation).
 DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
 
-#: Largest batch one compiled stage evaluates at a time (see Problem.evaluate_traced).
-CHUNK = 16
+#: Largest batch one compiled stage evaluates at a time (memory bound, see evaluate_traced).
+CHUNK = 256
 
 
 class EvalReason(IntEnum):
@@ -182,13 +183,13 @@ class Problem:
 
     @cached_property
     def _stages(self):
-        """Three jitted, vmapped stages (synthesis, ν-gap, simulation) and their merge.
+        """Jitted, vmapped stages (synthesis, ν-gap, simulation, robust e_ss) and their merge.
 
-        They are compiled separately, and run one after the other, on purpose: fused into one
-        XLA program, or dispatched asynchronously so that they overlap, they deadlock XLA's
-        CPU runtime for batches of a few dozen candidates or more (jaxlib 0.10.2, seen here:
-        all threads idle in block_until_ready; each stage alone runs fine). Separate programs
-        also compile faster. The intermediate arrays are small (controllers of order ~16).
+        Compiled as separate programs: each compiles faster than the fused whole, and the
+        intermediate arrays are small (controllers of order ~16). None contains a LAPACK
+        call (:mod:`jaxmode._smallla` says why: batched LAPACK custom calls deadlocked XLA's
+        CPU thread pool on 2 cores, jaxlib 0.10.2); the ``cc`` check in
+        ``tests/test_pipeline.py`` keeps it that way.
         """
         weights, factor, track, sim, gmax = (
             self.weights,
@@ -228,12 +229,9 @@ class Problem:
         """:meth:`evaluate` without the host-side checks (a JAX array ``[pop, n]``).
 
         The population is cut into chunks of at most :data:`CHUNK` candidates (the last one
-        padded with copies of its first row), and each stage of each chunk is waited for
-        before the next is dispatched. XLA's CPU runtime deadlocks (all threads idle in
-        ``block_until_ready``) when these programs run on batches of a few hundred candidates,
-        or concurrently (jaxlib 0.10.2, seen here; ``--xla_cpu_multi_thread_eigen=false`` does
-        not avoid it, nor does single-threaded BLAS); it was seen in chunks of 80 under load,
-        never in chunks of 16. One compiled shape serves every population.
+        padded with copies of its first row) to bound memory (the ν-gap stage holds
+        ``chunk × n_pert × n_ω`` points); chunk sizes are powers of two, so a handful of
+        compiled shapes serve every population.
         """
         syn, nug, obj, ess, merge = self._stages
         pop = theta.shape[0]
@@ -337,7 +335,7 @@ def robust_ess(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
 
     def one(A, B):
         cl = closed_loop(SS(A, B, P.C, P.D), K2dof)
-        z = -jnp.linalg.solve(cl.sys.A, cl.sys.B @ w)
+        z = -_smallla.solve(cl.sys.A, cl.sys.B @ w)
         x = (cl.sys.C @ z + cl.sys.D @ w)[sim.tracked_state]
         return jnp.abs(sim.r_amplitude - x)
 

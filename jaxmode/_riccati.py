@@ -6,7 +6,8 @@ Solves, for ONE system (vmap for batches),
 
 the convention of ``scipy.linalg.solve_continuous_are`` (with ``e = I``), for the stabilizing
 solution ``X`` (``A - B R^{-1}(B'X + S')`` Hurwitz). No eigen- or Schur decomposition is used,
-only LU inverses, determinants, an SVD least-squares solve and matrix products, so the kernel
+only LU inverses, determinants, a Householder least-squares solve and matrix products,
+all written as elementwise arithmetic (:mod:`jaxmode._smallla`: no LAPACK custom calls), so the kernel
 runs unchanged on CPU and GPU backends (no host callbacks).
 
 Method (Byers 1987; Gardiner & Laub 1986; Higham, *Functions of Matrices*, 2008, ch. 5):
@@ -42,6 +43,8 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from . import _smallla
 
 Array = jax.Array
 
@@ -88,10 +91,11 @@ def _norm1(M: Array) -> Array:
     return jnp.max(jnp.sum(jnp.abs(M), axis=-2), axis=-1)
 
 
-def _det_scale(M: Array, n: int) -> Array:
-    """``|det M|^{-1/n}`` via the log-determinant (no overflow for badly scaled M)."""
-    _, logabsdet = jnp.linalg.slogdet(M)
-    return jnp.exp(-logabsdet / n)
+def _inv_and_det_scale(M: Array, n: int) -> tuple[Array, Array]:
+    """``(M⁻¹, |det M|^{-1/n})`` from ONE LU factorization, the log-determinant avoiding
+    overflow for badly scaled M (:mod:`jaxmode._smallla`: no LAPACK call, see there)."""
+    Mi, logabsdet = _smallla.inv_logabsdet(M)
+    return Mi, jnp.exp(-logabsdet / n)
 
 
 def matrix_sign(M: Array, max_iter: int = 100, tol: float = 1e-13) -> tuple[Array, Array, Array]:
@@ -122,8 +126,9 @@ def matrix_sign(M: Array, max_iter: int = 100, tol: float = 1e-13) -> tuple[Arra
 
     def body(c):
         S, k, _, prev, scaling = c
-        mu = jnp.where(scaling, _det_scale(S, n), 1.0)
-        S_new = 0.5 * (mu * S + jnp.linalg.inv(S) / mu)
+        Si, mu_det = _inv_and_det_scale(S, n)
+        mu = jnp.where(scaling, mu_det, 1.0)
+        S_new = 0.5 * (mu * S + Si / mu)
         change = _norm1(S_new - S) / _norm1(S_new)
         finite = jnp.all(jnp.isfinite(S_new))
         # round-off floor: once the change no longer shrinks (and is already small), stop
@@ -166,8 +171,8 @@ def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
 
     def body(c):
         Fk, Ek, k, _, prev, scaling = c
-        mu = jnp.where(scaling, _det_scale(Fk, n), 1.0)
-        Fi = jnp.linalg.inv(Fk)
+        Fi, mu_det = _inv_and_det_scale(Fk, n)
+        mu = jnp.where(scaling, mu_det, 1.0)
         F_new = 0.5 * (mu * Fk + Fi / mu)
         E_new = 0.5 * (mu * Ek + (Fi.T @ Ek @ Fi) / mu)
         change = _norm1(F_new - Fk) / _norm1(F_new)
@@ -293,14 +298,14 @@ def care(
     eye = jnp.eye(n, dtype=A.dtype)
 
     # 1. eliminate the cross term (R is SPD: Cholesky solves)
-    cR = jax.scipy.linalg.cho_factor(0.5 * (R + R.T), lower=True)
-    RiBt = jax.scipy.linalg.cho_solve(cR, B.T)  # R^{-1} B'
+    Rs = 0.5 * (R + R.T)
+    RiBt = _smallla.solve(Rs, B.T)  # R^{-1} B' (R is SPD and small; pivoted LU is as good)
     G = B @ RiBt
     if S is None:
         At, Qt = A, Q
     else:
         S = jnp.asarray(S, jnp.float64)
-        RiSt = jax.scipy.linalg.cho_solve(cR, S.T)
+        RiSt = _smallla.solve(Rs, S.T)
         At = A - B @ RiSt
         Qt = Q - S @ RiSt
     G = 0.5 * (G + G.T)
@@ -345,11 +350,8 @@ def care(
     rhs = jnp.where(jnp.isfinite(rhs), rhs, 0.0)
     # least squares by QR (the system is consistent up to round-off): [W12; W22 + I] has full
     # column rank iff the stable subspace is a graph; |diag(R)| tells (W is ±I-like, ‖W‖ ~ 1)
-    Qf, Rf = jnp.linalg.qr(lhs)
-    rdiag = jnp.abs(jnp.diag(Rf))
+    Xs, rdiag = _smallla.qr_solve(lhs, rhs)  # Householder; a zero pivot is replaced by 1
     graph = jnp.min(rdiag) > 1e3 * 2 * n * _EPS * jnp.maximum(jnp.max(rdiag), 1.0)
-    Rf = Rf + jnp.diag(jnp.where(rdiag > 0, 0.0, 1.0))  # no division by an exact zero
-    Xs = jax.scipy.linalg.solve_triangular(Rf, Qf.T @ rhs, lower=False)
     Xs = 0.5 * (Xs + Xs.T)
     X = alpha * Xs / (d[:, None] * d[None, :])
 

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from . import _smallla
 from ._lti import SS, c2d_zoh
 
 Array = jax.Array
@@ -132,7 +133,7 @@ def closed_loop(
     n_k = Ak.shape[0]
     # u = Ck xk + Dky (C x + D u + Dd d) + Dkr r  =>  E u = Dky C x + Ck xk + Dkr r + Dky Dd d
     E = jnp.eye(n_u, dtype=dt) - Dky @ D
-    G = jnp.linalg.solve(E, jnp.concatenate([Dky @ C, Ck, Dkr, Dky @ Dd], axis=1))
+    G = _smallla.solve(E, jnp.concatenate([Dky @ C, Ck, Dkr, Dky @ Dd], axis=1))
     Gz, Gw = G[:, : n_x + n_k], G[:, n_x + n_k :]  # u = Gz z + Gw w
     Cy_z = jnp.concatenate([C, jnp.zeros((n_y, n_k), dt)], axis=1) + D @ Gz
     Dy_w = jnp.concatenate([jnp.zeros((n_y, n_r), dt), Dd], axis=1) + D @ Gw

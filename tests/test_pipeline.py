@@ -2,9 +2,11 @@
 results schema, kill-and-resume, and the CLI's handling of bad input."""
 
 import json
+import re
 from dataclasses import replace
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -63,6 +65,24 @@ def test_evaluation_parts_match_the_kernels(problem, paper_eval):
         worst = max(worst, abs(0.2 - z[3]))
     assert worst > 1e-6  # off-nominal plants really track with an offset
     np.testing.assert_allclose(F[2], worst, rtol=1e-7)
+
+
+def test_stages_contain_no_lapack_custom_calls(problem):
+    """cc check: batched LAPACK custom calls deadlock XLA's 2-core CPU thread pool (jaxlib
+    0.10.2, see jaxmode/_smallla.py); the population stages must be plain arithmetic."""
+    syn, nug, obj, ess, _ = problem._stages
+    th = jnp.asarray(uuv.paper_candidates()[:2])
+    s = syn(th, problem.data.plant)
+    for f, args in (
+        (syn, (th, problem.data.plant)),
+        (nug, (th, problem.data)),
+        (obj, (s.K2dof, problem.data.plant)),
+        (ess, (s.K2dof, problem.data)),
+    ):
+        txt = f.lower(*args).as_text()
+        calls = set(re.findall(r"custom_call @(\w+)", txt))
+        calls |= set(re.findall(r'custom_call_target\s*=\s*"([^"]+)"', txt))
+        assert not {c for c in calls if "lapack" in c or "blas" in c}, calls
 
 
 def test_batched_equals_single_and_failures_are_data(problem):

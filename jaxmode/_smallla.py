@@ -1,0 +1,263 @@
+"""Small dense linear algebra written in plain ``jax.numpy`` arithmetic: no LAPACK calls.
+
+Why not ``jnp.linalg``: on the CPU backend every ``solve``, ``inv``, ``qr``, ``eigh``,
+``svd`` and triangular solve is a LAPACK custom call that splits its batch over XLA's
+intra-op thread pool (``jax::ParallelBatchMap``) and blocks until the pieces finish. When two
+such calls run at once on a 2-core machine, each holds one of the pool's two threads waiting
+for work that needs the other: the program deadlocks with every thread idle (jaxlib 0.10.2;
+gdb shows both pool threads in ``ParallelBatchMap`` → ``BlockingCounter::Wait``). The
+synthesis, margin and simulation kernels of a population are exactly that workload
+(thousands of 3×3 to 26×26 systems per batch). Written here as unrolled elementwise
+operations over the matrix entries, they vectorize across the batch instead, which is also
+faster for such small matrices than one LAPACK call per matrix.
+
+Everything is written for ONE matrix (leading axes broadcast where noted); vmap at the edge.
+Sizes are static and loops over them are unrolled in Python (n ≤ ~40 is the intended range).
+Real and complex inputs are accepted unless noted.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from . import _pairs
+
+Array = jax.Array
+
+
+def _mag(x: Array) -> Array:
+    """Pivot magnitude: |x| for real, |re| + |im| for complex (cheaper, same ordering role)."""
+    if jnp.iscomplexobj(x):
+        return jnp.abs(jnp.real(x)) + jnp.abs(jnp.imag(x))
+    return jnp.abs(x)
+
+
+def lu_solve(A: Array, B: Array) -> tuple[Array, Array]:
+    """Solve ``A X = B`` by Gaussian elimination with partial pivoting.
+
+    Parameters
+    ----------
+    A : Array  # [n, n]
+    B : Array  # [n, k]
+
+    Returns
+    -------
+    (X, logabsdet) : (Array [n, k], Array)
+        ``logabsdet = log|det A|`` (``-inf`` for an exactly singular ``A``, whose ``X`` is
+        then non-finite — callers mask it). Backward stable like LAPACK's ``getrf``/``getrs``.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> X, ld = lu_solve(jnp.array([[0.0, 2.0], [1.0, 1.0]]), jnp.array([[2.0], [2.0]]))
+    >>> X.ravel().tolist(), round(float(ld), 12)
+    ([1.0, 1.0], 0.693147180560)
+    """
+    A = jnp.asarray(A)
+    B = jnp.asarray(B)
+    dtype = jnp.result_type(A, B)
+    A, B = A.astype(dtype), B.astype(dtype)
+    n = A.shape[-1]
+    idx = jnp.arange(n)
+    rdt = jnp.real(A).dtype
+
+    # A loop over the columns (not unrolled: code size and compile time independent of n);
+    # the column index is a loop counter, so under vmap only the pivot row is batched.
+    def step(k, carry):
+        A, B, logdet = carry
+        colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)
+        p = jnp.argmax(jnp.where(idx >= k, _mag(colk), -1.0))
+        is_p = (idx == p)[:, None]
+        is_k = (idx == k)[:, None]
+        row_p_a = jnp.sum(jnp.where(is_p, A, 0.0), axis=0)
+        row_p_b = jnp.sum(jnp.where(is_p, B, 0.0), axis=0)
+        row_k_a = jax.lax.dynamic_index_in_dim(A, k, axis=0, keepdims=False)
+        row_k_b = jax.lax.dynamic_index_in_dim(B, k, axis=0, keepdims=False)
+        # swap rows k and p (p ≥ k)
+        A = jnp.where(is_k, row_p_a[None, :], jnp.where(is_p, row_k_a[None, :], A))
+        B = jnp.where(is_k, row_p_b[None, :], jnp.where(is_p, row_k_b[None, :], B))
+        piv = jnp.sum(jnp.where(idx == k, row_p_a, 0.0))
+        safe = jnp.where(piv == 0, 1.0, piv)
+        colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)  # after the swap
+        lcol = jnp.where(idx > k, colk / safe, 0.0)
+        A = A - lcol[:, None] * row_p_a[None, :]
+        B = B - lcol[:, None] * row_p_b[None, :]
+        return A, B, logdet + jnp.log(jnp.abs(piv)).astype(rdt)
+
+    A, B, logdet = jax.lax.fori_loop(0, n, step, (A, B, jnp.zeros((), rdt)))
+    return back_substitute(A, B), logdet
+
+
+def back_substitute(U: Array, B: Array) -> Array:
+    """``U⁻¹ B`` for upper-triangular ``U [n, n]`` (entries below the diagonal ignored)."""
+    n = U.shape[-1]
+    idx = jnp.arange(n)
+    U = jnp.where(idx[:, None] <= idx[None, :], U, 0.0)
+
+    def step(t, X):
+        i = n - 1 - t
+        ui = jax.lax.dynamic_index_in_dim(U, i, axis=0, keepdims=False)
+        bi = jax.lax.dynamic_index_in_dim(B, i, axis=0, keepdims=False)
+        uii = jnp.sum(jnp.where(idx == i, ui, 0.0))
+        # X rows > i are final, rows ≤ i are still zero: ui · X uses only the solved ones
+        xi = (bi - jnp.sum(jnp.where((idx > i)[:, None], ui[:, None] * X, 0.0), axis=0)) / uii
+        return jax.lax.dynamic_update_index_in_dim(X, xi, i, axis=0)
+
+    return jax.lax.fori_loop(0, n, step, jnp.zeros_like(B))
+
+
+def solve(A: Array, B: Array) -> Array:
+    """``A⁻¹ B`` (``B`` may be a vector ``[n]`` or a matrix ``[n, k]``)."""
+    vec = jnp.ndim(B) == 1
+    X, _ = lu_solve(A, B[:, None] if vec else B)
+    return X[:, 0] if vec else X
+
+
+def inv(A: Array) -> Array:
+    """``A⁻¹`` by :func:`lu_solve` against the identity."""
+    n = A.shape[-1]
+    X, _ = lu_solve(A, jnp.eye(n, dtype=A.dtype))
+    return X
+
+
+def inv_logabsdet(A: Array) -> tuple[Array, Array]:
+    """``(A⁻¹, log|det A|)`` from one factorization (the matrix-sign iterations need both)."""
+    n = A.shape[-1]
+    return lu_solve(A, jnp.eye(n, dtype=A.dtype))
+
+
+def qr_solve(A: Array, B: Array) -> tuple[Array, Array]:
+    """Least-squares ``argmin ‖A X − B‖`` for a tall ``A [m, n]`` (m ≥ n) by Householder QR.
+
+    Returns
+    -------
+    (X, rdiag) : (Array [n, k], Array [n])
+        ``rdiag = |diag(R)|``; its smallest entry relative to the largest tells whether ``A``
+        has full column rank (a zero pivot is replaced by 1 so ``X`` stays finite).
+    """
+    A = jnp.asarray(A)
+    B = jnp.asarray(B)
+    m, n = A.shape
+    idx = jnp.arange(m)
+    for k in range(n):
+        x = jnp.where(idx >= k, A[:, k], 0.0)
+        nrm = jnp.sqrt(jnp.sum(x * x))
+        x0 = A[k, k]
+        alpha = -jnp.where(x0 >= 0, 1.0, -1.0) * nrm  # R[k, k]; sign avoids cancellation
+        v = x - alpha * (idx == k)
+        vv = jnp.sum(v * v)
+        beta = jnp.where(vv > 0, 2.0 / jnp.where(vv > 0, vv, 1.0), 0.0)
+        A = A - beta * v[:, None] * jnp.sum(v[:, None] * A, axis=0)[None, :]
+        B = B - beta * v[:, None] * jnp.sum(v[:, None] * B, axis=0)[None, :]
+    R = A[:n]
+    rdiag = jnp.abs(jnp.diagonal(R))
+    R = R + jnp.diag(jnp.where(rdiag > 0, 0.0, 1.0))
+    return back_substitute(R, B[:n]), rdiag
+
+
+def expm(A: Array) -> Array:
+    """Matrix exponential by scaling and squaring with the [13/13] Padé approximant.
+
+    Higham, "The scaling and squaring method for the matrix exponential revisited", SIAM J.
+    Matrix Anal. Appl. 26(4), 2005 (Algorithm 2.3, the θ13 branch only: one code path, so
+    it traces once; the number of squarings is data-dependent and done by a bounded loop).
+    Real ``A [n, n]``.
+    """
+    A = jnp.asarray(A, jnp.float64)
+    n = A.shape[-1]
+    eye = jnp.eye(n, dtype=A.dtype)
+    b = (
+        64764752532480000.0,
+        32382376266240000.0,
+        7771770303897600.0,
+        1187353796428800.0,
+        129060195264000.0,
+        10559470521600.0,
+        670442572800.0,
+        33522128640.0,
+        1323241920.0,
+        40840800.0,
+        960960.0,
+        16380.0,
+        182.0,
+        1.0,
+    )
+    theta13 = 5.371920351148152
+    norm1 = jnp.max(jnp.sum(jnp.abs(A), axis=0))
+    finite = jnp.isfinite(norm1)
+    s = jnp.where(
+        finite & (norm1 > theta13),
+        jnp.ceil(jnp.log2(jnp.where(finite & (norm1 > 0), norm1, 1.0) / theta13)),
+        0.0,
+    )
+    s = jnp.clip(s, 0.0, 64.0)
+    As = A / jnp.exp2(s)
+    A2 = As @ As
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = As @ (
+        A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye
+    )
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    R = solve(V - U, V + U)
+
+    # at most 64 squarings (s is clipped); under vmap the loop runs to the batch's largest s
+    _, R = jax.lax.while_loop(
+        lambda c: c[0] < s, lambda c: (c[0] + 1.0, jnp.where(c[0] < s, c[1] @ c[1], c[1])), (0.0, R)
+    )
+    return R
+
+
+def lam_max_sym_product(X: Array, Z: Array, n_squarings: int = 20) -> Array:
+    """Largest eigenvalue of ``X Z`` for symmetric positive semidefinite ``X``, ``Z``.
+
+    ``XZ`` is similar to ``Z^½ X Z^½`` (real, non-negative spectrum). With ``N = 2^k`` and
+    ``P = (XZ)^N`` formed by ``k`` normalized squarings, ``tr(XZ P) / tr(P) = Σλᵢ^(N+1) / Σλᵢ^N``
+    — a ratio of power sums that lies in ``[λ_min, λ_max]`` and errs from ``λ_max`` by at
+    most ``λ_max / (e N)`` whatever the eigenvalue gap (``max_x (1 − x) x^N``): 3.5e-7 relative
+    for the default ``k = 20``, far smaller when the top eigenvalue is separated (the error
+    then falls like ``(λ₂/λ₁)^N``). Matrix products only — no eigensolver.
+    """
+    M = X @ Z
+    P = M
+
+    def sq(_, P):
+        P2 = P @ P
+        nrm = jnp.max(jnp.abs(P2))
+        return P2 / jnp.where(nrm > 0, nrm, 1.0)
+
+    P = P / jnp.where(jnp.max(jnp.abs(P)) > 0, jnp.max(jnp.abs(P)), 1.0)
+    P = jax.lax.fori_loop(0, n_squarings, sq, P)
+    tp = jnp.trace(P)
+    lam = jnp.trace(M @ P) / jnp.where(tp != 0, tp, 1.0)
+    return jnp.where(tp != 0, lam, 0.0)
+
+
+def sigma_max_tall(M: Array) -> Array:
+    """Largest singular value of a (complex) ``M [..., r, c]`` with ``min(r, c) ≤ 3``.
+
+    ``σ̄² = λ_max`` of the smaller Gram matrix, in closed form (:func:`_pairs.lam_max_herm`);
+    leading axes broadcast. The Gram matrix squares the condition number, which costs
+    nothing here: only the LARGEST singular value is wanted, and it is well conditioned.
+    """
+    r, c = M.shape[-2:]
+    E = _pairs.split(M)
+    if c <= r:
+        H = _pairs.matmul_h(_pairs.ctranspose(E))  # M* M, c × c
+    else:
+        H = _pairs.matmul_h(E)  # M M*, r × r
+    return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(H), 0.0))
+
+
+__all__ = [
+    "back_substitute",
+    "expm",
+    "inv",
+    "inv_logabsdet",
+    "lam_max_sym_product",
+    "lu_solve",
+    "qr_solve",
+    "sigma_max_tall",
+    "solve",
+]
