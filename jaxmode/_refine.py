@@ -46,7 +46,7 @@ from ._problem import Problem
 from ._surrogates import SurrogateSettings, barrier, chunked, make_value_and_jacobian
 
 #: Largest batch of one jitted surrogate-Jacobian call (see make_value_and_jacobian).
-JAC_CHUNK = 2
+JAC_CHUNK = 8
 
 
 class RefineResult(NamedTuple):

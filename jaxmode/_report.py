@@ -138,6 +138,15 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             {
                 **_candidate(evp, i, Kp[i], n),
                 "weakly_dominated_by_front": weakly_dominated(front.F, evp.F[i]),
+                # Deb's constraint domination (the rule the MODE archive uses): a feasible
+                # front member beats any infeasible candidate, whatever its objectives
+                "constraint_dominated_by_front": bool(
+                    len(front.F) > 0
+                    and (
+                        not bool(np.all(evp.G[i] <= 0) and evp.ok[i])
+                        or weakly_dominated(front.F, evp.F[i])
+                    )
+                ),
                 "paper_table_iv": uuv.TABLE_IV[n],
             }
             for i, n in enumerate(uuv.CANDIDATE_NAMES)
@@ -447,7 +456,18 @@ def _markdown(res: dict, name: str) -> str:
                 f"{c['name']} {'yes' if c['weakly_dominated_by_front'] else 'no'}"
                 for c in res["paper_candidates"]
             )
-            + f" ({sum(c['weakly_dominated_by_front'] for c in res['paper_candidates'])} of 5).",
+            + f" ({sum(c['weakly_dominated_by_front'] for c in res['paper_candidates'])} of 5,"
+            " objective by objective).",
+            "",
+            "Constraint-dominated (Deb's rule, used by the MODE archive: a feasible design beats "
+            "an infeasible one): "
+            + ", ".join(
+                f"{c['name']} {'yes' if c['constraint_dominated_by_front'] else 'no'}"
+                for c in res["paper_candidates"]
+            )
+            + f" ({sum(c['constraint_dominated_by_front'] for c in res['paper_candidates'])}"
+            " of 5). A paper candidate that violates max ν-gap < b(Ps, K∞) under our plant set "
+            "is counted here.",
         ]
         L += [
             "",

@@ -21,19 +21,21 @@ staying close to (and ordered like) the true values:
 * ``os_theta`` → ``τ · log(1 + Σ_k exp(x_k/τ))`` with ``x_k = 100 s (θ_k − θ∞)/|θ∞|`` [%], a
   log-sum-exp soft maximum with temperature ``τ`` [% points] whose extra ``1`` is the soft
   ``max(0, ·)`` (softplus).
-* ``ess_theta``, max ν-gap → smooth maxima over the perturbed plants: the ``p``-norm
+* ``ess_theta`` → a smooth maximum over the perturbed plants: the ``p``-norm
   ``(Σ_i v_i^p)^{1/p}`` (= ``exp((1/p) logsumexp(p log v))``, a log-sum-exp with temperature
   ``1/p`` on ``log v``), scale free and an upper bound of the maximum (by at most a factor
-  ``n^{1/p}``: 1.033 for 64 plants and ``p = 128``), so the ν-gap barrier below errs on the safe
-  side. The per-plant ν-gap is :func:`jaxmode.nugap_frd` (grid peak refined by a parabola; its
-  winding test is kept as is: a plant that fails it counts 1).
+  ``n^{1/p}``: 1.033 for 64 plants and ``p = 128``).
+* max ν-gap → the exact value of the fast kernel (:func:`jaxmode.shaped_nugap_max`) with the
+  envelope-theorem derivative: only the worst plant's chordal distance around its peak
+  frequency is differentiated (:func:`_nugap_worst`); a plant that fails the winding test
+  counts 1, with no tangent.
 * ``ts_offaxis`` → the soft last-exit time of each off-axis state (band 2 % of a smooth peak
   excursion, floored smoothly by ``sqrt(b² + atol²)``), soft-maxed over the states with the
   same ``β``.
 * ``max_du`` → the generalized mean ``(mean_k,i |δT_i(t_k)|^p)^{1/p}`` over samples and
   thrusters (a lower bound of the peak, within ``N^{-1/p}``: smooth and scale free).
 * constraints → ``z1 = log(γ_max/γ_min)`` and ``z2 = log(b(Ps, K∞)/ν̃)``, feasible when ``> 0``
-  (``ν̃`` is the smooth max above). :func:`barrier` is the log-barrier ``−log z`` extended
+  (``ν̃`` the max ν-gap above). :func:`barrier` is the log-barrier ``−log z`` extended
   linearly below ``z0`` (the "log-barrier extension" of Kervadec, Dolz, Yuan, Desrosiers, Granger
   & Ben Ayed, *Constrained deep networks: Lagrangian optimization via log-barrier extensions*,
   EUSIPCO 2022), so it is finite for every θ and pushes infeasible iterates back.
@@ -66,9 +68,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _smallla
 from ._lsdp import synthesize
 from ._lti import SS
-from ._nugap import chordal_distance, nugap_frd
+from ._nugap import chordal_distance, shaped_nugap_max
 from ._problem import Problem, ProblemData
 from ._simulate import closed_loop, simulate_segments
 
@@ -171,7 +174,7 @@ def _inv_small(M: Array) -> Array:
         adj = jnp.array([[cof(j, i) for j in range(3)] for i in range(3)])
         det = m[0, 0] * cof(0, 0) + m[0, 1] * cof(0, 1) + m[0, 2] * cof(0, 2)
         return adj / det
-    return jnp.linalg.inv(M)
+    return _smallla.inv(M)
 
 
 def _chordal_smooth(G1: Array, G2: Array, kappa: Array, n_power: int = 30) -> Array:
@@ -230,39 +233,40 @@ def _parabolic_peak(x: Array, y: Array, k: Array) -> Array:
     return jnp.where(inner, yv, y1)
 
 
-def _nugap_per_plant(theta: Array, problem: Problem, data: ProblemData) -> Array:
-    """``δν(Ps, Ps_i)`` for every perturbed plant ``i`` (``[n_pert]``), differentiable.
+def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
+    """``max_i δν(Ps, Ps_i)`` with the envelope-theorem tangent (differentiable a.e.).
 
-    The grid search and the winding test are :func:`jaxmode.nugap_frd`'s (integers and flags:
-    no tangents needed); the peak value is recomputed from the three grid points around each
-    plant's maximum with :func:`_chordal_smooth` and refined like ``nugap_frd`` does, so the
-    value is the same and its tangent is defined.
+    The value is the fast kernel's (:func:`jaxmode.shaped_nugap_max`, on constants). The
+    derivative of a maximum over plants and frequencies is the derivative of the maximized
+    function at the maximizer (Danskin), so only the worst plant's chordal distance at the
+    three grid points around its peak is traced — with :func:`_chordal_smooth`'s tangent —
+    and refined like ``nugap_frd`` does. A failed winding test gives the constant 1.
     """
     if hasattr(problem.weights, "freqresp_diag"):
         w1, w2 = problem.weights.freqresp_diag(theta, data.omega)
         if w2.ndim == 1:
             w2 = jnp.broadcast_to(w2, (w1.shape[0], w2.shape[0]))
         shape = lambda G, j=slice(None): w2[j, :, None] * (G * w1[j, None, :])  # noqa: E731
+        W1c, W2c = jax.lax.stop_gradient((w1, w2))
     else:
         W1, W2 = problem.weights.freqresp(theta, data.omega)
         shape = lambda G, j=slice(None): W2[j] @ G @ W1[j]  # noqa: E731
-    Ps = shape(data.P_jw)
-    logw = jnp.log(data.omega)
+        W1c, W2c = jax.lax.stop_gradient((W1, W2))
+    value, i = shaped_nugap_max(
+        data.P_jw, data.Pi_jw, data.omega, data.counts_nom, data.counts_pert, W1c, W2c
+    )
+    value, i = jax.lax.stop_gradient((value, i))
+    Pi = data.Pi_jw[i]
+    Ps, Psi = shape(data.P_jw), shape(Pi)
+    kap = chordal_distance(jax.lax.stop_gradient(Ps), jax.lax.stop_gradient(Psi))
     n = data.omega.shape[0]
-
-    def one(Pi, counts):
-        Psi = shape(Pi)
-        # the search and the winding test on constants (no tangents traced through them)
-        Ps0, Psi0 = jax.lax.stop_gradient(Ps), jax.lax.stop_gradient(Psi)
-        res = nugap_frd(Ps0, Psi0, data.omega, data.counts_nom, counts)
-        kap = chordal_distance(Ps0, Psi0)
-        k = jnp.argmax(jnp.where(jnp.isfinite(kap), kap, 1.0))
-        j = jnp.clip(k + jnp.arange(-1, 2), 0, n - 1)
-        y = jax.vmap(_chordal_smooth)(Ps[j], Psi[j], kap[j])
-        v = _parabolic_peak(logw, y, k)
-        return jnp.where(res.winding_ok & jnp.all(jnp.isfinite(y)), v, 1.0)
-
-    return jax.vmap(one)(data.Pi_jw, data.counts_pert)
+    k = jnp.argmax(jnp.where(jnp.isfinite(kap), kap, 1.0))
+    j = jnp.clip(k + jnp.arange(-1, 2), 0, n - 1)
+    y = jax.vmap(_chordal_smooth)(Ps[j], Psi[j], kap[j])
+    v = _parabolic_peak(jnp.log(data.omega), y, k)
+    # the traced value equals the kernel's (same grid, same refinement); keep the kernel's
+    # where the winding test failed (value 1, no tangent)
+    return jnp.where((value < 1.0) & jnp.all(jnp.isfinite(y)), v, value)
 
 
 def surrogates(
@@ -285,7 +289,7 @@ def surrogates(
     w = jnp.zeros(cl.sys.ninputs, A.dtype).at[sim.reference_channel].set(sim.r_amplitude)
     z0 = jnp.zeros(cl.sys.nstates, A.dtype)
     res = simulate_segments(cl, sim.segments, w, z0, sim.stab_tol, sim.n_squarings)
-    z_inf = -jnp.linalg.solve(A, B @ w)
+    z_inf = -_smallla.solve(A, B @ w)
     x_inf = (C @ z_inf + D @ w)[: cl.n_x]
     t = res.t
     i = sim.tracked_state
@@ -317,7 +321,7 @@ def surrogates(
     # --- worst steady-state error over the perturbed plants (as robust_ess) ----------------
     def ess_one(Ai, Bi):
         cli = closed_loop(SS(Ai, Bi, P.C, P.D), K2)
-        zi = -jnp.linalg.solve(cli.sys.A, cli.sys.B @ w)
+        zi = -_smallla.solve(cli.sys.A, cli.sys.B @ w)
         xi = (cli.sys.C @ zi + cli.sys.D @ w)[i]
         return sim.r_amplitude - xi
 
@@ -325,8 +329,7 @@ def surrogates(
     ess = jnp.exp(_pmean_log(_log_abs2(e_i), settings.p_plants, mean=False))
 
     # --- ν-gap to every perturbed shaped plant, smooth max --------------------------------
-    nu_i = _nugap_per_plant(theta, problem, data)
-    nu = jnp.exp(_pmean_log(jnp.log(jnp.maximum(nu_i, 1e-300)), settings.p_plants, mean=False))
+    nu = _nugap_worst(theta, problem, data)
 
     S = jnp.stack([ts_th, os_th, ess, ts_off, du])
     zc = jnp.stack(

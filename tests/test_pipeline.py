@@ -138,7 +138,8 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     ):
         assert key in saved
     assert len(saved["runs"]) == 2 and len(saved["paper_candidates"]) == 5
-    assert {"weakly_dominated_by_front", "paper_table_iv"} <= set(saved["paper_candidates"][0])
+    keys = {"weakly_dominated_by_front", "constraint_dominated_by_front", "paper_table_iv"}
+    assert keys <= set(saved["paper_candidates"][0])
     sel = saved["selected"]
     assert sel["nugap_max"] < sel["margin"] and sel["gamma_min"] <= 3.0
     for f in saved["figures"].values():

@@ -31,7 +31,7 @@ def prob():
 
 @pytest.fixture(scope="module")
 def jac(prob):
-    return chunked(make_value_and_jacobian(prob), CANDIDATES, prob.data, 2)
+    return chunked(make_value_and_jacobian(prob), CANDIDATES, prob.data, 8)
 
 
 def test_surrogates_track_the_true_objectives(prob, jac):
