@@ -6,9 +6,9 @@ Solves, for ONE system (vmap for batches),
 
 the convention of ``scipy.linalg.solve_continuous_are`` (with ``e = I``), for the stabilizing
 solution ``X`` (``A - B R^{-1}(B'X + S')`` Hurwitz). No eigen- or Schur decomposition is used,
-only LU inverses, determinants, a Householder least-squares solve and matrix products,
-all written as elementwise arithmetic (:mod:`jaxmode._smallla`: no LAPACK custom calls), so the kernel
-runs unchanged on CPU and GPU backends (no host callbacks).
+only LU inverses, determinants, a Householder least-squares solve and matrix products, all
+written as elementwise arithmetic (:mod:`jaxmode._smallla`: no LAPACK custom calls), so the
+kernel runs unchanged on CPU and GPU backends (no host callbacks).
 
 Method (Byers 1987; Gardiner & Laub 1986; Higham, *Functions of Matrices*, 2008, ch. 5):
 
