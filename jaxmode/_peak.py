@@ -19,7 +19,6 @@ from ._lti import SS, evalfr
 Array = jax.Array
 
 
-
 def sup_over_frequency(
     f: Callable[[Array], Array],
     omega: Array,
