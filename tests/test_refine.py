@@ -54,13 +54,14 @@ def test_gradients_match_central_differences(prob, jac):
     """Forward-mode Jacobians (through Riccati, ZOH and simulation) vs central differences."""
     vals = make_values(prob)
     for c, th in enumerate(CANDIDATES[:2]):
-        h = 1e-5 * np.maximum(np.abs(th), 1.0)
-        rows = np.concatenate([th + np.diag(h), th - np.diag(h)])
+        # fourth-order central differences (f(-2h), f(-h), f(h), f(2h)): truncation error
+        # O(h^4), so the reference itself is good to ~1e-8 at h = 1e-4 relative
+        h = 1e-4 * np.maximum(np.abs(th), 1.0)
+        E = np.diag(h)
+        rows = np.concatenate([th + 2 * E, th + E, th - E, th - 2 * E])
         s = chunked(vals, rows, prob.data, 8)
-        fd = np.concatenate(
-            [(s.S[:12] - s.S[12:]) / (2 * h[:, None]), (s.z[:12] - s.z[12:]) / (2 * h[:, None])],
-            axis=1,
-        ).T  # [7, 12]
+        v = np.concatenate([s.S, s.z], axis=1).reshape(4, 12, -1)
+        fd = ((-v[0] + 8 * v[1] - 8 * v[2] + v[3]) / (12 * h[:, None])).T  # [7, 12]
         ad = np.concatenate([jac.dS[c], jac.dz[c]])
         # relative agreement of each output's gradient (θ-scaled: the parameters differ by
         # decades), and entrywise where the entries matter
@@ -92,7 +93,9 @@ def test_refine_rejects_bad_input(prob):
     with pytest.raises(ValueError, match="theta0 must be"):
         refine(prob, np.zeros((3, 5)))
     with pytest.raises(ValueError, match="no point of theta0 is feasible"):
-        refine(prob, K[:1])  # K1 breaks the ν-gap constraint
+        # the front's own constraint values say infeasible (K1 breaks the ν-gap constraint
+        # with 64 plants; with this module's 8 it may not, so G0 is given)
+        refine(prob, K[:1], F0=np.ones((1, 5)), G0=np.array([[-0.5, 0.1]]))
     with pytest.raises(ValueError, match="scalarization"):
         refine(prob, CANDIDATES, scalarization="max")
 
