@@ -59,8 +59,10 @@ def lu_solve(A: Array, B: Array) -> tuple[Array, Array]:
     dtype = jnp.result_type(A, B)
     A, B = A.astype(dtype), B.astype(dtype)
     n = A.shape[-1]
-    idx = jnp.arange(n)
     rdt = jnp.real(A).dtype
+    if n == 0:  # a static gain's empty state matrix
+        return B, jnp.zeros((), rdt)
+    idx = jnp.arange(n)
 
     # A loop over the columns (not unrolled: code size and compile time independent of n);
     # the column index is a loop counter, so under vmap only the pivot row is batched.
@@ -92,6 +94,8 @@ def lu_solve(A: Array, B: Array) -> tuple[Array, Array]:
 def back_substitute(U: Array, B: Array) -> Array:
     """``U⁻¹ B`` for upper-triangular ``U [n, n]`` (entries below the diagonal ignored)."""
     n = U.shape[-1]
+    if n == 0:
+        return B
     idx = jnp.arange(n)
     U = jnp.where(idx[:, None] <= idx[None, :], U, 0.0)
 
