@@ -36,7 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _pairs, _smallla
-from ._lti import SS, as_ss, evalfr, feedback, series, static_gain
+from ._hessfr import evalfr_jw, hessenberg
+from ._lti import SS, as_ss, feedback, series, static_gain
 from ._peak import sigma_max, sup_over_frequency
 from ._riccati import CareInfo, CareStatus, care, is_hurwitz
 
@@ -198,25 +199,34 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     0.7071
     """
     omega = jnp.asarray(DEFAULT_OMEGA if omega is None else omega)
-    p = G.noutputs
+    p, m = G.noutputs, G.ninputs
     stable = is_hurwitz(feedback(G, K, sign=1.0).A)
-    eye_p = jnp.eye(p, dtype=jnp.complex128)
+    # Hessenberg forms once; every frequency is then an O(n²) solve (Laub 1981)
+    Gh, Kh = hessenberg(G), hessenberg(K)
+    one, zero = _pairs.Cx(1.0, 0.0), _pairs.Cx(0.0, 0.0)
 
     def f(w):
-        Gj = evalfr(G, 1j * w)
-        Kj = evalfr(K, 1j * w)
-        T = _smallla.solve(eye_p - Gj @ Kj, jnp.concatenate([eye_p, Gj], axis=1))
-        if p > 3:
-            return sigma_max(jnp.concatenate([T, Kj @ T], axis=0))
+        Gj = evalfr_jw(Gh, w)  # p × m
+        Kj = evalfr_jw(Kh, w)  # m × p
+        if p > 3:  # no closed-form σ̄ here: complex arrays and an SVD
+            Gc, Kc = _pairs.join(Gj), _pairs.join(Kj)
+            eye_p = jnp.eye(p, dtype=jnp.complex128)
+            T = _smallla.solve(eye_p - Gc @ Kc, jnp.concatenate([eye_p, Gc], axis=1))
+            return sigma_max(jnp.concatenate([T, Kc @ T], axis=0))
+        Q = [
+            [
+                (one if i == j else zero) - sum((Gj[i][k] * Kj[k][j] for k in range(m)), zero)
+                for j in range(p)
+            ]
+            for i in range(p)
+        ]
+        rhs = [[one if i == j else zero for j in range(p)] + Gj[i] for i in range(p)]
+        T = _pairs.solve(Q, rhs)  # (I − G K)⁻¹ [I  G], p × (p + m)
         # σ̄([T; K T]) = σ̄(L* T) with L L* = I + K* K: a p × (p + m) matrix whose top
         # singular value has a closed form (p ≤ 3) — no SVD call
-        L = _pairs.graph_factor(_pairs.split(Kj))
-        Tm = _pairs.split(T)
+        L = _pairs.graph_factor(Kj)
         Y = [
-            [
-                sum((L[k][i].conj() * Tm[k][j] for k in range(i, p)), _pairs.Cx(0.0, 0.0))
-                for j in range(len(Tm[0]))
-            ]
+            [sum((L[k][i].conj() * T[k][j] for k in range(i, p)), zero) for j in range(p + m)]
             for i in range(p)
         ]
         return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))

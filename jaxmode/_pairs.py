@@ -256,6 +256,37 @@ def chordal_sq(G1: CxMat, G2: CxMat, L1=None) -> Array:
     return lam_max_herm(H)
 
 
+def solve(A: CxMat, B: CxMat) -> CxMat:
+    """``A⁻¹ B`` for a small square ``A`` (n ≤ 4), unrolled Gaussian elimination.
+
+    Partial pivoting by conditional row swaps (``jnp.where`` on every entry, so the batch
+    never branches); an exactly singular ``A`` gives non-finite entries (masked by callers).
+    """
+    n, k = len(A), len(B[0])
+    if n > 4:
+        raise ValueError(f"solve: size {n} > 4 is not unrolled")
+    R = [list(A[i]) + list(B[i]) for i in range(n)]  # augmented rows
+
+    def pick(c, x, y):
+        return Cx(jnp.where(c, x.re, y.re), jnp.where(c, x.im, y.im))
+
+    for c in range(n):
+        for i in range(c + 1, n):  # bring the largest |entry| of column c to row c
+            sw = R[i][c].abs2() > R[c][c].abs2()
+            R[c], R[i] = (
+                [pick(sw, x, y) for x, y in zip(R[i], R[c], strict=True)],
+                [pick(sw, y, x) for x, y in zip(R[i], R[c], strict=True)],
+            )
+        piv = R[c][c]
+        inv = piv.conj() / piv.abs2()
+        R[c] = [x * inv for x in R[c]]
+        for i in range(n):
+            if i != c:
+                f = R[i][c]
+                R[i] = [x - f * y for x, y in zip(R[i], R[c], strict=True)]
+    return [row[n : n + k] for row in R]
+
+
 __all__ = [
     "Cx",
     "chordal_sq",
@@ -268,5 +299,6 @@ __all__ = [
     "join",
     "lam_max_herm",
     "matmul_h",
+    "solve",
     "split",
 ]

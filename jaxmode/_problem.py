@@ -35,7 +35,7 @@ import numpy as np
 
 from . import _smallla
 from ._config import DesignConfig, default_config
-from ._lsdp import Reason, synthesize
+from ._lsdp import Reason, Synthesis, synthesize
 from ._lti import SS, freqresp, ss
 from ._nugap import PoleCounts, pole_counts, shaped_nugap_max
 from ._objectives import SimSettings, step_objectives
@@ -225,23 +225,37 @@ class Problem:
             raise ValueError("theta must hold at least one candidate")
         return self.evaluate_traced(theta)
 
+    @cached_property
+    def _compiled_sizes(self) -> set[int]:
+        """Chunk sizes the stages have been compiled for (grows as populations arrive)."""
+        return set()
+
+    def _chunks(self, theta: Array) -> tuple[list[Array], int]:
+        """``theta`` cut into equal chunks (the last padded with copies of the first row).
+
+        Chunk sizes are powers of two from 8 up to :data:`CHUNK`, so a handful of compiled
+        shapes serve every population; a population that fits a size compiled before reuses
+        it (evaluating padding rows costs far less than compiling a new shape: a chunk of 256
+        runs in ~2 s, a compile takes ~25 s on 2 cores).
+        """
+        pop = theta.shape[0]
+        default = min(CHUNK, max(8, 1 << max(pop - 1, 0).bit_length()))
+        size = min((s for s in self._compiled_sizes if s >= pop), default=default)
+        self._compiled_sizes.add(size)
+        total = -(-pop // size) * size
+        theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])
+        return [theta[c * size : (c + 1) * size] for c in range(total // size)], pop
+
     def evaluate_traced(self, theta: Array) -> Evaluation:
         """:meth:`evaluate` without the host-side checks (a JAX array ``[pop, n]``).
 
-        The population is cut into chunks of at most :data:`CHUNK` candidates (the last one
-        padded with copies of its first row) to bound memory (the ν-gap stage holds
-        ``chunk × n_pert × n_ω`` points); chunk sizes are powers of two, so a handful of
-        compiled shapes serve every population.
+        The population is evaluated in chunks of at most :data:`CHUNK` candidates to bound
+        memory (the ν-gap stage holds ``chunk × n_pert × n_ω`` points).
         """
         syn, nug, obj, ess, merge = self._stages
-        pop = theta.shape[0]
-        # one chunk size per population: powers of two from 8 up to CHUNK
-        size = min(CHUNK, max(8, 1 << max(pop - 1, 0).bit_length()))
-        total = -(-pop // size) * size
-        theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])
+        chunks, pop = self._chunks(theta)
         parts = []
-        for c in range(total // size):
-            th = theta[c * size : (c + 1) * size]
+        for th in chunks:
             s = jax.block_until_ready(syn(th, self.data.plant))
             n = jax.block_until_ready(nug(th, self.data))
             o = jax.block_until_ready(obj(s.K2dof, self.data.plant))
@@ -249,6 +263,22 @@ class Problem:
             parts.append(jax.block_until_ready(merge(s, n, o, e)))
         ev = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
         return ev
+
+    def synthesize(self, theta) -> Synthesis:
+        """The synthesis stage alone for ``theta [pop, n_params]`` (controllers, γ_min, margin).
+
+        Uses the same compiled program as :meth:`evaluate` (validation and reports call it
+        after a design without compiling anything new).
+        """
+        theta = jnp.asarray(theta, jnp.float64)
+        if theta.ndim != 2 or theta.shape[1] != self.n_params:
+            raise ValueError(
+                f"theta must be [pop, {self.n_params}], got shape {tuple(theta.shape)}"
+            )
+        syn = self._stages[0]
+        chunks, pop = self._chunks(theta)
+        parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
+        return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
 
 
 def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:

@@ -19,7 +19,7 @@ import numpy as np
 from . import _plots, uuv
 from ._config import OBJECTIVE_NAMES
 from ._design import DesignResult, normalized_hv
-from ._lsdp import Reason, synthesize
+from ._lsdp import Reason
 from ._lti import SS
 from ._problem import EvalReason, Problem
 from ._signals import current_input_matrix, square_pitch, wave_disturbance
@@ -94,14 +94,8 @@ def weakly_dominated(front_F: np.ndarray, f: np.ndarray) -> bool:
 
 
 def _controllers(problem: Problem, thetas: np.ndarray):
-    syn = jax.jit(
-        jax.vmap(
-            lambda th: synthesize(
-                problem.data.plant, problem.weights, th, problem.factor, problem.track
-            )
-        )
-    )
-    return syn(jnp.asarray(thetas))
+    """Synthesis of ``thetas [k, n]`` by the problem's compiled stage (no new compile)."""
+    return problem.synthesize(jnp.asarray(thetas))
 
 
 def _sim_batch(problem, K2, r, d=None, Bd=None, plants=None):
@@ -339,10 +333,8 @@ def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict
 
     from ._robstab import plot_mu, robstab
 
-    syn = synthesize(
-        problem.data.plant, problem.weights, jnp.asarray(theta), problem.factor, problem.track
-    )
-    Ks = syn.Ks.to_control()
+    syn = _controllers(problem, np.asarray(theta)[None])
+    Ks = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), syn.Ks).to_control()
     unc = uuv.uncertain_plant(percent=problem.parametric.percent if problem.parametric else 30.0)
     cl = unc.feedback(Ks)
     # quick settings: 64 box directions, 80 D,G iterations (the defaults take minutes on 2 cores)
