@@ -220,7 +220,7 @@ def _number(key: str, value: Any, *, lo: float | None = None, integer: bool = Fa
 
 
 def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
-    v = np.asarray(value, dtype=float) if isinstance(value, list) else None
+    v = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
     if v is None or v.ndim != 1:
         raise ConfigError(f"{key}: expected a list of {n} numbers")
     if v.shape[0] != n:
@@ -274,6 +274,30 @@ def _names(key: str, value: Any) -> tuple[str, ...]:
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise ConfigError(f"{key}: expected a list of strings")
     return tuple(value)
+
+
+def with_overrides(
+    cfg: DesignConfig, mode: dict[str, Any] | None = None, selection: dict[str, Any] | None = None
+) -> DesignConfig:
+    """``cfg`` with some ``[mode]`` / ``[selection]`` keys replaced, validated like a file.
+
+    What the CLI's ``--runs``, ``--generations``, ``--pop``, ``--seed``, ``--rule`` and
+    ``--priorities`` do.
+
+    Examples
+    --------
+    >>> cfg = with_overrides(default_config(), mode={"generations": 3})
+    >>> cfg.mode.generations, cfg.mode.runs
+    (3, 6)
+    """
+    raw = cfg.to_dict()
+    merged = config_from_dict(
+        {
+            "mode": {**raw["mode"], **(mode or {})},
+            "selection": {**raw["selection"], **(selection or {})},
+        }
+    )
+    return replace(cfg, mode=merged.mode, selection=merged.selection)
 
 
 def config_from_dict(raw: dict[str, Any]) -> DesignConfig:

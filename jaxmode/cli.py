@@ -64,9 +64,7 @@ def design(
     folder receives results.json, report.md, figures/*.png and checkpoint.npz (saved after
     every generation; --resume continues from it).
     """
-    from dataclasses import replace
-
-    from ._config import ConfigError, config_from_dict, default_config, load_config
+    from ._config import ConfigError, default_config, load_config, with_overrides
 
     try:
         cfg = load_config(config) if config is not None else default_config()
@@ -89,13 +87,7 @@ def design(
             except ValueError:
                 _fail(f"--priorities: expected comma-separated numbers, got {priorities!r}")
         if mode_over or sel_over:
-            raw = cfg.to_dict()
-            raw = {
-                "mode": {**raw["mode"], **mode_over},
-                "selection": {**raw["selection"], **sel_over},
-            }
-            merged = config_from_dict({"mode": raw["mode"], "selection": raw["selection"]})
-            cfg = replace(cfg, mode=merged.mode, selection=merged.selection)
+            cfg = with_overrides(cfg, mode=mode_over, selection=sel_over)
     except (ConfigError, FileNotFoundError) as exc:
         _fail(str(exc))
 

@@ -107,3 +107,20 @@ def test_parametric_set_uuv():
     np.testing.assert_array_equal(ps.sample(64, seed=1)[0], A)  # seeded
     corners = np.abs(ratio[:32][:, uuv.A_PAPER != 0] - 1.0)
     np.testing.assert_allclose(corners[:, :9], 0.3, atol=1e-12)
+
+
+def test_cli_overrides_keep_the_rest_and_are_validated():
+    """``--generations`` etc. (``with_overrides``): the defaults' tuples survive the round
+    trip through to_dict (a regression: priorities came back as a tuple and were rejected)."""
+    from jaxmode._config import with_overrides
+
+    base = default_config()
+    cfg = with_overrides(base, mode={"generations": 30})
+    assert cfg.mode.generations == 30 and cfg.mode.runs == base.mode.runs
+    assert cfg.selection == base.selection and cfg.plant is base.plant
+    cfg = with_overrides(base, selection={"rule": "priorities", "priorities": [1, 0, 0, 0, 2]})
+    assert cfg.selection.priorities == (1.0, 0.0, 0.0, 0.0, 2.0)
+    with pytest.raises(ConfigError, match="mode.generations"):
+        with_overrides(base, mode={"generations": 0})
+    with pytest.raises(ConfigError, match="selection.priorities"):
+        with_overrides(base, selection={"priorities": [1, 2]})
