@@ -43,11 +43,15 @@ from ._riccati import CareInfo, CareStatus, care, is_hurwitz
 
 Array = jax.Array
 
-#: Default frequency grid [rad/s] for the margin b(Gs, K∞): 20 points a decade over
-#: 1e-4 … 1e5 rad/s, refined by golden-section search around the peak (jaxmode._peak).
-#: It covers the UUV designs (plant poles ~0.1–1 rad/s, weight corners up to ~500 rad/s,
-#: controller poles up to ~1e4 rad/s); pass your own grid for other plants.
-DEFAULT_OMEGA = np.logspace(-4.0, 5.0, 181)
+#: Default frequency grid [rad/s] for the margin b(Gs, K∞): 10 points a decade over
+#: 1e-4 … 1e5 rad/s, refined by 3 zoom rounds of 16 points and a parabola around the peak
+#: (jaxmode._peak). It covers the UUV designs (plant poles ~0.1–1 rad/s, weight corners up to
+#: ~500 rad/s, controller poles up to ~1e4 rad/s); pass your own grid for other plants. On 80
+#: UUV candidates (5 paper + 75 random) the margins equal those of a 20-a-decade grid with 4
+#: rounds of 24 to 1e-12: the four-block peak of a loop-shaping design is broad.
+DEFAULT_OMEGA = np.logspace(-4.0, 5.0, 91)
+#: Zoom rounds and points per round of the margin's peak refinement.
+MARGIN_ROUNDS, MARGIN_POINTS = 3, 16
 
 
 class Reason(IntEnum):
@@ -231,7 +235,7 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
         ]
         return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
 
-    peak, w_peak = sup_over_frequency(f, omega)
+    peak, w_peak = sup_over_frequency(f, omega, rounds=MARGIN_ROUNDS, points=MARGIN_POINTS)
     good = stable & jnp.isfinite(peak) & (peak > 0)
     b = jnp.where(good, 1.0 / jnp.where(good, peak, 1.0), 0.0)
     return b, jnp.where(good, w_peak, 0.0)
