@@ -26,17 +26,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _pairs
 from ._lti import SS, as_ss
 from ._nugap import (
     SchurSS,
     _ctranspose,
-    _entries,
-    _forward_unrolled,
     _graph_factor,
-    _graph_factor_unrolled,
     _lam_max_herm,
     _parabolic_peak,
-    _stack,
     evalfr_schur,
     schur_ss,
 )
@@ -167,11 +164,10 @@ def _margin_pointwise(P_jw: Array, Kp: Array) -> Array:
     p, m = P_jw.shape[-2:]
     X = jnp.eye(p) - P_jw @ Kp
     if max(p, m) <= 4:
-        LP = _graph_factor_unrolled(_entries(_ctranspose(P_jw)))  # LP LP* = I + P P*
-        LK = _graph_factor_unrolled(_entries(Kp))  # LK LK* = I + K'* K'
-        T = _forward_unrolled(LP, _entries(X))  # L_P⁻¹ X
-        Th = [[jnp.conj(T[i][j]) for i in range(p)] for j in range(p)]
-        Mh = _stack(_forward_unrolled(LK, Th))  # L_K⁻¹ X* L_P⁻* = M*
+        LP = _pairs.graph_factor(_pairs.ctranspose(_pairs.split(P_jw)))  # LP LP* = I + P P*
+        LK = _pairs.graph_factor(_pairs.split(Kp))  # LK LK* = I + K'* K'
+        T = _pairs.forward(LP, _pairs.split(X))  # L_P⁻¹ X
+        Mh = _pairs.join(_pairs.forward(LK, _pairs.ctranspose(T)))  # L_K⁻¹ X* L_P⁻* = M*
     else:
         LP, LK = _graph_factor(_ctranspose(P_jw)), _graph_factor(Kp)
         T = jax.scipy.linalg.solve_triangular(LP, X, lower=True)

@@ -79,44 +79,6 @@ _UNROLL_MAX = 4  # unrolled Cholesky/triangular solves up to this size, LAPACK b
 # --- pointwise linear algebra on [..., n, n] stacks ---------------------------------------------
 
 
-def _entries(X: Array) -> list[list[Array]]:
-    """Split the two trailing axes of ``X`` into a nested list of [...]-shaped arrays."""
-    return [[X[..., i, j] for j in range(X.shape[-1])] for i in range(X.shape[-2])]
-
-
-def _stack(E: list[list[Array]]) -> Array:
-    return jnp.stack([jnp.stack(row, axis=-1) for row in E], axis=-2)
-
-
-def _abs2(z: Array) -> Array:
-    return jnp.real(z) ** 2 + jnp.imag(z) ** 2
-
-
-def _graph_factor_unrolled(G: list[list[Array]]) -> list[list[Array]]:
-    """Lower ``L`` with ``L L* = I + G* G`` for ``G`` [p, m] given as nested entries.
-
-    Modified Gram-Schmidt on the columns of the graph ``[I; G]``: ``L = R*`` for its QR factor.
-    Forming ``I + G* G`` and factoring it would lose the identity to rounding when ``G`` is
-    large (near an integrator, ``|G| ~ 1/ω``); here every column keeps its unit entry, each
-    pivot stays ``≥ 1``, and the factor is as accurate as a Householder QR's.
-    """
-    p, m = len(G), len(G[0])
-    eye = [[1.0 if i == j else 0.0 for i in range(m)] for j in range(m)]
-    cols = [eye[j] + [G[i][j] for i in range(p)] for j in range(m)]
-    Q: list[list[Array]] = []
-    L: list[list[Array | None]] = [[None] * m for _ in range(m)]
-    for j in range(m):
-        v = cols[j]
-        for i in range(j):
-            r = sum(jnp.conj(qk) * vk for qk, vk in zip(Q[i], v, strict=True))
-            v = [vk - r * qk for vk, qk in zip(v, Q[i], strict=True)]
-            L[j][i] = jnp.conj(r)
-        nrm = jnp.sqrt(sum(_abs2(vk) for vk in v))
-        L[j][j] = nrm
-        Q.append([vk / nrm for vk in v])
-    return L  # type: ignore[return-value]
-
-
 def _graph_factor(G: Array) -> Array:
     """``L [..., m, m]`` with ``L L* = I + G* G`` (LAPACK QR of ``[I; G]``, large sizes)."""
     m = G.shape[-1]
@@ -125,66 +87,18 @@ def _graph_factor(G: Array) -> Array:
     return _ctranspose(R)
 
 
-def _forward_unrolled(L: list[list[Array]], X: list[list[Array]]) -> list[list[Array]]:
-    """``L⁻¹ X`` by forward substitution (``L`` lower triangular, nested entries)."""
-    n, k = len(L), len(X[0])
-    Z: list[list[Array]] = []
-    for i in range(n):
-        row = []
-        for c in range(k):
-            t = X[i][c]
-            for j in range(i):
-                t = t - L[i][j] * Z[j][c]
-            row.append(t / L[i][i])
-        Z.append(row)
-    return Z
-
-
 def _lam_max_herm(H: Array) -> Array:
     """Largest eigenvalue of Hermitian ``H [..., k, k]`` (closed form for k ≤ 3)."""
-    k = H.shape[-1]
-    if k > 3:
+    if H.shape[-1] > 3:
         return jnp.linalg.eigvalsh(H)[..., -1]
-    E = _entries(H)
-    if k == 1:
-        return jnp.real(E[0][0])
-    if k == 2:
-        a, d = jnp.real(E[0][0]), jnp.real(E[1][1])
-        return 0.5 * (a + d) + jnp.sqrt(0.25 * (a - d) ** 2 + _abs2(E[0][1]))
-    # k == 3: eigenvalues q + 2 r cos(φ + 2πj/3) of H = q I + B (Smith, CACM 4(4), 1961)
-    a, b, c = (jnp.real(E[i][i]) for i in range(3))
-    q = (a + b + c) / 3.0
-    ba, bb, bc = a - q, b - q, c - q
-    x, y, z = E[0][1], E[0][2], E[1][2]
-    r2 = (ba**2 + bb**2 + bc**2 + 2.0 * (_abs2(x) + _abs2(y) + _abs2(z))) / 6.0
-    detb = (
-        ba * bb * bc
-        + 2.0 * jnp.real(x * z * jnp.conj(y))
-        - ba * _abs2(z)
-        - bb * _abs2(y)
-        - bc * _abs2(x)
-    )
-    pos = r2 > 0.0
-    r = jnp.sqrt(jnp.where(pos, r2, 1.0))
-    cphi = jnp.clip(jnp.where(pos, detb / (2.0 * r**3), 1.0), -1.0, 1.0)
-    return jnp.where(pos, q + 2.0 * r * jnp.cos(jnp.arccos(cphi) / 3.0), q)
+    return _pairs.lam_max_herm(_pairs.split(H))
 
 
 def _det_small(M: Array) -> Array:
     """Determinant of ``M [..., k, k]`` (explicit for k ≤ 3)."""
-    k = M.shape[-1]
-    if k > 3:
+    if M.shape[-1] > 3:
         return jnp.linalg.det(M)
-    E = _entries(M)
-    if k == 1:
-        return E[0][0]
-    if k == 2:
-        return E[0][0] * E[1][1] - E[0][1] * E[1][0]
-    return (
-        E[0][0] * (E[1][1] * E[2][2] - E[1][2] * E[2][1])
-        - E[0][1] * (E[1][0] * E[2][2] - E[1][2] * E[2][0])
-        + E[0][2] * (E[1][0] * E[2][1] - E[1][1] * E[2][0])
-    )
+    return _pairs.det(_pairs.split(M)).to_complex()
 
 
 def _ctranspose(X: Array) -> Array:
@@ -217,12 +131,11 @@ def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
         # entries as real (re, im) pairs: fused elementwise loops (see jaxmode/_pairs.py)
         lam = _pairs.chordal_sq(_pairs.split(G1), _pairs.split(G2))
         return jnp.sqrt(jnp.clip(lam, 0.0, 1.0))
-    if unroll:
-        L1 = _graph_factor_unrolled(_entries(G1))  # L1 L1* = I + G1* G1
-        L2 = _graph_factor_unrolled(_entries(_ctranspose(G2)))  # L2 L2* = I + G2 G2*
-        T = _forward_unrolled(L2, _entries(D))  # L2⁻¹ Δ  [p, m]
-        Th = [[jnp.conj(T[i][j]) for i in range(p)] for j in range(m)]
-        W = _stack(_forward_unrolled(L1, Th))  # L1⁻¹ T* = Y*  [m, p]
+    if unroll:  # 4 × 4: the pair factors, then a LAPACK eigenvalue (no closed form)
+        L1 = _pairs.graph_factor(_pairs.split(G1))  # L1 L1* = I + G1* G1
+        L2 = _pairs.graph_factor(_pairs.ctranspose(_pairs.split(G2)))  # L2 L2* = I + G2 G2*
+        T = _pairs.forward(L2, _pairs.split(D))  # L2⁻¹ Δ  [p, m]
+        W = _pairs.join(_pairs.forward(L1, _pairs.ctranspose(T)))  # L1⁻¹ T* = Y*  [m, p]
     else:
         L1, L2 = _graph_factor(G1), _graph_factor(_ctranspose(G2))
         T = jax.scipy.linalg.solve_triangular(L2, D, lower=True)

@@ -233,14 +233,17 @@ class Problem:
     def _chunks(self, theta: Array) -> tuple[list[Array], int]:
         """``theta`` cut into equal chunks (the last padded with copies of the first row).
 
-        Chunk sizes are powers of two from 8 up to :data:`CHUNK`, so a handful of compiled
-        shapes serve every population; a population that fits a size compiled before reuses
-        it (evaluating padding rows costs far less than compiling a new shape: a chunk of 256
-        runs in ~2 s, a compile takes ~25 s on 2 cores).
+        A population of ``pop`` is cut into ``ceil(pop / CHUNK)`` equal chunks, each rounded up
+        to a multiple of 8 (the UUV design's 6 × 80 = 480 trials: two chunks of 240, no padding;
+        one generation of 80: one chunk of 80). A population that fits a chunk size compiled
+        before reuses it instead: evaluating padding rows costs far less than compiling a new
+        shape (a chunk of 256 runs in ~2 s, a compile takes ~25 s on 2 cores).
         """
         pop = theta.shape[0]
-        default = min(CHUNK, max(8, 1 << max(pop - 1, 0).bit_length()))
-        size = min((s for s in self._compiled_sizes if s >= pop), default=default)
+        n_chunks = -(-pop // CHUNK)
+        need = -(-pop // n_chunks)
+        default = -(-need // 8) * 8
+        size = min((s for s in self._compiled_sizes if s >= need), default=default)
         self._compiled_sizes.add(size)
         total = -(-pop // size) * size
         theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])

@@ -261,13 +261,7 @@ def evaluate_sharded(problem, theta, devices: int | Sequence[jax.Device] | Mesh 
             f"theta must be [pop ≥ 1, {problem.n_params}], got shape {tuple(theta.shape)}"
         )
     mesh = devices if isinstance(devices, Mesh) else population_mesh(devices)
-    # the same power-of-two padding as Problem.evaluate (shared compiled shapes), then to a
-    # multiple of the device count
-    pop = theta.shape[0]
-    size = max(8, 1 << max(pop - 1, 0).bit_length())
-    theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (size - pop, theta.shape[1]))])
-    ev = evaluate_on_mesh(problem, theta, mesh)
-    return jax.tree_util.tree_map(lambda a: a[:pop], ev)
+    return evaluate_on_mesh(problem, theta, mesh)  # padded to the device count, gathered
 
 
 __all__ = [
