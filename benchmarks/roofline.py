@@ -10,8 +10,10 @@ order nc = n + nK, N_pert perturbed plants, N_ω frequencies, N_t time samples.
 * synthesis: two CAREs by the matrix-sign Newton iteration on the 2ns×2ns Hamiltonian,
   ``K_SIGN`` iterations of one inverse each (2 N³) and ``K_REFINE`` Newton refinements of a
   Lyapunov sign iteration (``K_SIGN`` × 2 ns³·3); γ_min by a symmetric eigensolver (≈ 9 ns³);
-  controller assembly (≈ 6 ns³); margin b(Ps, K∞) on ``N_MARGIN`` frequencies, each a complex
-  solve of order 2ns (8·(2/3)(2ns)³) and a 6×6 σ_max (≈ 8·6³·4).
+  controller assembly (≈ 6 ns³); margin b(Ps, K∞): two Householder Hessenberg reductions of
+  order ns ((10/3) ns³ each), then on ``N_MARGIN`` frequencies two shifted Hessenberg solves
+  (elimination 8 ns (ns + m), back substitution 4 ns² m, C X 8 p ns m: complex, 8 flops a
+  multiply-add) and the 3×3 four-block algebra (pair solve, graph factor, λmax: ≈ 1 000).
 * ν-gap: per (plant, frequency) the elementwise shaping of two 3×3 responses (2·9·4), two
   Gram products 3×3 complex (2·27·8), the closed-form chordal distance (≈ 3 more 3×3 complex
   products and a 3×3 Hermitian eigenvalue, ≈ 800) and det(I + Pi*·Ps) for the winding
@@ -45,7 +47,7 @@ from jaxmode import uuv
 
 K_SIGN = 12  # matrix-sign iterations (DESIGN.md: about 10 on the UUV), per CARE
 K_REFINE = 2  # Newton refinements per CARE
-N_MARGIN = 181 + 2 * 20  # margin grid plus the golden-section refinement evaluations
+N_MARGIN = 91 + 3 * 16 + 2  # margin grid, 3 zoom rounds of 16 and the parabola's 2 points
 NUGAP_POINT = 1700
 N_PEAK = {"quick": 512, "full": 2048}
 
@@ -54,7 +56,9 @@ def stage_flops(ns: int, nk: int, n: int, n_pert: int, n_w: int, segments, n_sq:
     """Model flops of each stage for one candidate (see the module docstring)."""
     N = 2 * ns
     care = K_SIGN * 2 * N**3 + K_REFINE * K_SIGN * 6 * ns**3
-    margin = N_MARGIN * (8 * (2 / 3) * N**3 + 8 * 6**3 * 4)
+    m = p = 3
+    hess_solve = 8 * ns * (ns + m) + 4 * ns**2 * m + 8 * p * ns * m
+    margin = 2 * (10 / 3) * ns**3 + N_MARGIN * (2 * hess_solve + 1000)
     synthesis = 2 * care + 9 * ns**3 + 6 * ns**3 + margin
     nugap = n_pert * n_w * NUGAP_POINT
     nc = n + nk

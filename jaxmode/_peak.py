@@ -74,6 +74,8 @@ def sup_over_frequency(
     best_v, best_w = vals[k], omega[k]
     if n_refine == 0 or rounds == 0:
         return best_v, best_w
+    if points < 2:
+        raise ValueError(f"sup_over_frequency: points must be >= 2, got {points}")
     lo = omega[jnp.maximum(k - 1, 0)]
     hi = omega[jnp.minimum(k + 1, n - 1)]
     # log-spaced search unless the bracket touches ω = 0
@@ -83,21 +85,36 @@ def sup_over_frequency(
     a, b = to_u(lo), to_u(hi)
     u_best = to_u(best_w)
     t = jnp.linspace(0.0, 1.0, points + 2)[1:-1]
-    for _ in range(rounds):
-        u = a + (b - a) * t
+    pad = jnp.zeros(points, t.dtype)
+
+    # ONE loop body evaluates every round's points and, in the extra last pass, the
+    # parabola's two points (padded to the same width): ``f`` is traced twice in all (grid
+    # and body) instead of once per round, which halves the compile time of the margin.
+    def body(r, carry):
+        a, b, u_best, best_v, vm, vp = carry
+        last = r == rounds
+        h_par = 0.25 * (b - a)  # parabola points at u_best ± h/2, h = (b − a)/2
+        u_par = pad.at[0].set(u_best - h_par).at[1].set(u_best + h_par).at[2:].set(u_best)
+        u = jnp.where(last, u_par, a + (b - a) * t)
         v = fv(from_u(u))
         v = jnp.where(jnp.isfinite(v), v, jnp.inf)
         j = jnp.argmax(v)
-        better = v[j] > best_v
+        better = (v[j] > best_v) & ~last
         # the new bracket: neighbours of the best point among {a, u..., b, previous best}
         h = (b - a) / (points + 1)
         u_best = jnp.where(better, u[j], u_best)
         best_v = jnp.where(better, v[j], best_v)
-        a, b = jnp.maximum(a, u_best - h), jnp.minimum(b, u_best + h)
-    # parabola through the best point and its neighbours at ± h/2 (two more evaluations)
+        a2, b2 = jnp.maximum(a, u_best - h), jnp.minimum(b, u_best + h)
+        a, b = jnp.where(last, a, a2), jnp.where(last, b, b2)
+        vm, vp = jnp.where(last, v[0], vm), jnp.where(last, v[1], vp)
+        return a, b, u_best, best_v, vm, vp
+
+    zero = jnp.zeros((), best_v.dtype)
+    a, b, u_best, best_v, vm, vp = jax.lax.fori_loop(
+        0, rounds + 1, body, (a, b, u_best, best_v, zero, zero)
+    )
     h = 0.5 * (b - a)
     um, up = u_best - 0.5 * h, u_best + 0.5 * h
-    vm, vp = fv(from_u(jnp.stack([um, up])))
     curv = vm + vp - 2.0 * best_v
     ok = jnp.isfinite(curv) & (curv < 0) & jnp.isfinite(best_v)
     du = jnp.where(ok, 0.25 * h * (vm - vp) / jnp.where(ok, curv, -1.0), 0.0)
