@@ -18,6 +18,15 @@ from . import (
     uuv,  # noqa: E402
 )
 from ._archive import reduce_front  # noqa: E402
+from ._config import (  # noqa: E402
+    ConfigError,
+    DesignConfig,
+    config_from_dict,
+    default_config,
+    load_config,
+    with_overrides,
+)
+from ._design import DesignResult, design  # noqa: E402
 from ._hypervolume import hypervolume, hypervolume_mc  # noqa: E402
 from ._lsdp import (  # noqa: E402
     LSDPResult,
@@ -79,9 +88,14 @@ from ._objectives import (  # noqa: E402
     evaluate_objectives,
     step_objectives,
 )
+from ._plots import plot_front, plot_hv_history, plot_parallel, plot_time_series  # noqa: E402
+from ._problem import EvalReason, Evaluation, Problem  # noqa: E402
 from ._refine import RefineResult, refine  # noqa: E402
+from ._report import validate_and_report  # noqa: E402
 from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
 from ._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
+from ._select import select  # noqa: E402
+from ._sharding import evaluate_sharded, population_mesh  # noqa: E402
 from ._signals import (  # noqa: E402
     current_input_matrix,
     pitch_step,
@@ -96,6 +110,26 @@ from ._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructu
 __version__ = "0.1.0"
 
 __all__ = [
+    # the design pipeline (jaxmode design)
+    "ConfigError",
+    "DesignConfig",
+    "DesignResult",
+    "EvalReason",
+    "Evaluation",
+    "Problem",
+    "config_from_dict",
+    "default_config",
+    "design",
+    "evaluate_sharded",
+    "load_config",
+    "plot_front",
+    "plot_hv_history",
+    "plot_parallel",
+    "plot_time_series",
+    "population_mesh",
+    "select",
+    "validate_and_report",
+    "with_overrides",
     "PAPER_N_GEN",
     "PAPER_N_REDUCED",
     "GenerationInfo",

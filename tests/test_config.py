@@ -124,3 +124,14 @@ def test_cli_overrides_keep_the_rest_and_are_validated():
         with_overrides(base, mode={"generations": 0})
     with pytest.raises(ConfigError, match="selection.priorities"):
         with_overrides(base, selection={"priorities": [1, 2]})
+
+
+def test_public_api_names_resolve():
+    """Every name in ``jaxmode.__all__`` exists, and the pipeline is public (no private
+    imports needed to run a design from Python, as the notebooks and README do)."""
+    import jaxmode as jm
+
+    assert [n for n in jm.__all__ if not hasattr(jm, n)] == []
+    assert len(set(jm.__all__)) == len(jm.__all__)
+    pipeline = {"Problem", "design", "select", "validate_and_report", "load_config"}
+    assert pipeline <= set(jm.__all__)
