@@ -29,6 +29,7 @@ import numpy as np
 from . import _pairs
 from ._lti import SS, as_ss
 from ._nugap import (
+    _UNROLL_MAX,
     SchurSS,
     _ctranspose,
     _graph_factor,
@@ -163,7 +164,7 @@ def _margin_pointwise(P_jw: Array, Kp: Array) -> Array:
     """Pointwise ``b(ω)`` for ``P_jw [..., p, m]`` and ``Kp [..., m, p]`` (``K' = sign K``)."""
     p, m = P_jw.shape[-2:]
     X = jnp.eye(p) - P_jw @ Kp
-    if max(p, m) <= 4:
+    if max(p, m) <= _UNROLL_MAX:
         LP = _pairs.graph_factor(_pairs.ctranspose(_pairs.split(P_jw)))  # LP LP* = I + P P*
         LK = _pairs.graph_factor(_pairs.split(Kp))  # LK LK* = I + K'* K'
         T = _pairs.forward(LP, _pairs.split(X))  # L_P⁻¹ X

@@ -67,13 +67,15 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from . import _pairs
+from . import _pairs, _smallla
 from ._lti import SS, as_ss
 from ._peak import sup_over_frequency
 
 Array = jax.Array
 
-_UNROLL_MAX = 4  # unrolled Cholesky/triangular solves up to this size, LAPACK beyond
+#: Pair arithmetic (no LAPACK, see jaxmode/_smallla.py) up to this many inputs/outputs;
+#: LAPACK QR and triangular solves beyond (code size grows with the square of the size).
+_UNROLL_MAX = 8
 
 
 # --- pointwise linear algebra on [..., n, n] stacks ---------------------------------------------
@@ -89,15 +91,21 @@ def _graph_factor(G: Array) -> Array:
 
 def _lam_max_herm(H: Array) -> Array:
     """Largest eigenvalue of Hermitian ``H [..., k, k]`` (closed form for k ≤ 3)."""
-    if H.shape[-1] > 3:
-        return jnp.linalg.eigvalsh(H)[..., -1]
+    if H.shape[-1] > 3:  # normalized squarings, no LAPACK (leading axes vmapped)
+        f = _smallla.lam_max_herm
+        for _ in range(H.ndim - 2):
+            f = jax.vmap(f)
+        return f(H)
     return _pairs.lam_max_herm(_pairs.split(H))
 
 
 def _det_small(M: Array) -> Array:
     """Determinant of ``M [..., k, k]`` (explicit for k ≤ 3)."""
-    if M.shape[-1] > 3:
-        return jnp.linalg.det(M)
+    if M.shape[-1] > 3:  # pivoted elimination, no LAPACK (leading axes vmapped)
+        f = _smallla.det
+        for _ in range(M.ndim - 2):
+            f = jax.vmap(f)
+        return f(M)
     return _pairs.det(_pairs.split(M)).to_complex()
 
 
@@ -131,7 +139,7 @@ def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
         # entries as real (re, im) pairs: fused elementwise loops (see jaxmode/_pairs.py)
         lam = _pairs.chordal_sq(_pairs.split(G1), _pairs.split(G2))
         return jnp.sqrt(jnp.clip(lam, 0.0, 1.0))
-    if unroll:  # 4 × 4: the pair factors, then a LAPACK eigenvalue (no closed form)
+    if unroll:  # 4 … 8: the pair factors, then λmax by normalized squarings
         L1 = _pairs.graph_factor(_pairs.split(G1))  # L1 L1* = I + G1* G1
         L2 = _pairs.graph_factor(_pairs.ctranspose(_pairs.split(G2)))  # L2 L2* = I + G2 G2*
         T = _pairs.forward(L2, _pairs.split(D))  # L2⁻¹ Δ  [p, m]

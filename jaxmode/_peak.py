@@ -128,10 +128,9 @@ def sup_over_frequency(
 
 
 def sigma_max(M: Array) -> Array:
-    """Largest singular value of a (complex) matrix (no LAPACK call up to a short side of 3)."""
-    if min(M.shape[-2:]) <= 3:
-        return _smallla.sigma_max_tall(M)
-    return jnp.linalg.svd(M, compute_uv=False)[..., 0]
+    """Largest singular value of a (complex) matrix, without LAPACK (closed form up to a
+    short side of 3, normalized squarings beyond: :func:`jaxmode._smallla.sigma_max`)."""
+    return _smallla.sigma_max(M)
 
 
 def hinfnorm_grid(G: SS, omega: Array, n_refine: int = 40) -> tuple[Array, Array]:

@@ -33,6 +33,49 @@ def _mag(x: Array) -> Array:
     return jnp.abs(x)
 
 
+def _eliminate(A: Array, B: Array) -> tuple[Array, Array, Array, Array]:
+    """Gaussian elimination with partial pivoting of ``[A | B]``.
+
+    Returns ``(U, B', log|det A|, phase)``: ``U`` upper triangular (entries below the
+    diagonal are left over and ignored), ``B'`` the transformed right-hand sides and
+    ``det A = phase · exp(log|det A|)`` (``phase`` real ±1 or complex of modulus 1).
+    """
+    dtype = jnp.result_type(A, B)
+    A, B = A.astype(dtype), B.astype(dtype)
+    n = A.shape[-1]
+    rdt = jnp.real(A).dtype
+    idx = jnp.arange(n)
+
+    # A loop over the columns (not unrolled: code size and compile time independent of n);
+    # the column index is a loop counter, so under vmap only the pivot row is batched.
+    def step(k, carry):
+        A, B, logdet, phase = carry
+        colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)
+        p = jnp.argmax(jnp.where(idx >= k, _mag(colk), -1.0))
+        is_p = (idx == p)[:, None]
+        is_k = (idx == k)[:, None]
+        row_p_a = jnp.sum(jnp.where(is_p, A, 0.0), axis=0)
+        row_p_b = jnp.sum(jnp.where(is_p, B, 0.0), axis=0)
+        row_k_a = jax.lax.dynamic_index_in_dim(A, k, axis=0, keepdims=False)
+        row_k_b = jax.lax.dynamic_index_in_dim(B, k, axis=0, keepdims=False)
+        # swap rows k and p (p ≥ k)
+        A = jnp.where(is_k, row_p_a[None, :], jnp.where(is_p, row_k_a[None, :], A))
+        B = jnp.where(is_k, row_p_b[None, :], jnp.where(is_p, row_k_b[None, :], B))
+        piv = jnp.sum(jnp.where(idx == k, row_p_a, 0.0))
+        safe = jnp.where(piv == 0, 1.0, piv)
+        colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)  # after the swap
+        lcol = jnp.where(idx > k, colk / safe, 0.0)
+        A = A - lcol[:, None] * row_p_a[None, :]
+        B = B - lcol[:, None] * row_p_b[None, :]
+        apiv = jnp.abs(piv)
+        unit = jnp.where(apiv > 0, piv / jnp.where(apiv > 0, apiv, 1.0), 0.0)
+        phase = phase * unit * jnp.where(p == k, 1.0, -1.0)
+        return A, B, logdet + jnp.log(apiv).astype(rdt), phase
+
+    init = (A, B, jnp.zeros((), rdt), jnp.ones((), dtype))
+    return jax.lax.fori_loop(0, n, step, init)
+
+
 def lu_solve(A: Array, B: Array) -> tuple[Array, Array]:
     """Solve ``A X = B`` by Gaussian elimination with partial pivoting.
 
@@ -52,43 +95,32 @@ def lu_solve(A: Array, B: Array) -> tuple[Array, Array]:
     >>> import jax.numpy as jnp
     >>> X, ld = lu_solve(jnp.array([[0.0, 2.0], [1.0, 1.0]]), jnp.array([[2.0], [2.0]]))
     >>> X.ravel().tolist(), round(float(ld), 12)
-    ([1.0, 1.0], 0.693147180560)
+    ([1.0, 1.0], 0.69314718056)
     """
     A = jnp.asarray(A)
     B = jnp.asarray(B)
-    dtype = jnp.result_type(A, B)
-    A, B = A.astype(dtype), B.astype(dtype)
+    if A.shape[-1] == 0:  # a static gain's empty state matrix
+        dtype = jnp.result_type(A, B)
+        return B.astype(dtype), jnp.zeros((), jnp.real(jnp.zeros((), dtype)).dtype)
+    U, B, logdet, _ = _eliminate(A, B)
+    return back_substitute(U, B), logdet
+
+
+def det(A: Array) -> Array:
+    """``det A`` (real or complex) by pivoted elimination, without LAPACK.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> round(float(det(jnp.array([[0.0, 2.0], [1.0, 1.0]]))), 12)
+    -2.0
+    """
+    A = jnp.asarray(A)
     n = A.shape[-1]
-    rdt = jnp.real(A).dtype
-    if n == 0:  # a static gain's empty state matrix
-        return B, jnp.zeros((), rdt)
-    idx = jnp.arange(n)
-
-    # A loop over the columns (not unrolled: code size and compile time independent of n);
-    # the column index is a loop counter, so under vmap only the pivot row is batched.
-    def step(k, carry):
-        A, B, logdet = carry
-        colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)
-        p = jnp.argmax(jnp.where(idx >= k, _mag(colk), -1.0))
-        is_p = (idx == p)[:, None]
-        is_k = (idx == k)[:, None]
-        row_p_a = jnp.sum(jnp.where(is_p, A, 0.0), axis=0)
-        row_p_b = jnp.sum(jnp.where(is_p, B, 0.0), axis=0)
-        row_k_a = jax.lax.dynamic_index_in_dim(A, k, axis=0, keepdims=False)
-        row_k_b = jax.lax.dynamic_index_in_dim(B, k, axis=0, keepdims=False)
-        # swap rows k and p (p ≥ k)
-        A = jnp.where(is_k, row_p_a[None, :], jnp.where(is_p, row_k_a[None, :], A))
-        B = jnp.where(is_k, row_p_b[None, :], jnp.where(is_p, row_k_b[None, :], B))
-        piv = jnp.sum(jnp.where(idx == k, row_p_a, 0.0))
-        safe = jnp.where(piv == 0, 1.0, piv)
-        colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)  # after the swap
-        lcol = jnp.where(idx > k, colk / safe, 0.0)
-        A = A - lcol[:, None] * row_p_a[None, :]
-        B = B - lcol[:, None] * row_p_b[None, :]
-        return A, B, logdet + jnp.log(jnp.abs(piv)).astype(rdt)
-
-    A, B, logdet = jax.lax.fori_loop(0, n, step, (A, B, jnp.zeros((), rdt)))
-    return back_substitute(A, B), logdet
+    if n == 0:
+        return jnp.ones((), A.dtype)
+    _, _, logdet, phase = _eliminate(A, jnp.zeros((n, 0), A.dtype))
+    return phase * jnp.exp(logdet)
 
 
 def back_substitute(U: Array, B: Array) -> Array:
@@ -234,7 +266,7 @@ def lam_max_sym_product(X: Array, Z: Array, n_squarings: int = 20) -> Array:
     P = P / jnp.where(jnp.max(jnp.abs(P)) > 0, jnp.max(jnp.abs(P)), 1.0)
     P = jax.lax.fori_loop(0, n_squarings, sq, P)
     tp = jnp.trace(P)
-    lam = jnp.trace(M @ P) / jnp.where(tp != 0, tp, 1.0)
+    lam = jnp.real(jnp.trace(M @ P) / jnp.where(tp != 0, tp, 1.0))
     return jnp.where(tp != 0, lam, 0.0)
 
 
@@ -254,14 +286,51 @@ def sigma_max_tall(M: Array) -> Array:
     return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(H), 0.0))
 
 
+def lam_max_herm(H: Array, n_squarings: int = 30) -> Array:
+    """Largest eigenvalue of a Hermitian (or real symmetric) ``H [k, k]`` of any size.
+
+    Shifted by ``s = max row sum of |H|`` (≥ the spectral radius, Gershgorin) to the positive
+    semidefinite ``H + sI``, whose top eigenvalue :func:`lam_max_sym_product` finds by
+    normalized squarings: the absolute error is at most ``2s / (e 2^n_squarings)``
+    (3.4e-10·2s for the default), whatever the eigenvalue gap. Matrix products only — the
+    LAPACK-free replacement of ``eigvalsh(H)[-1]`` for sizes without a closed form.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> round(float(lam_max_herm(jnp.diag(jnp.array([-3.0, 1.0, 2.0, 0.5])))), 8)
+    2.0
+    """
+    H = jnp.asarray(H)
+    k = H.shape[-1]
+    s = jnp.max(jnp.sum(jnp.abs(H), axis=-1))
+    lam = lam_max_sym_product(
+        H + s * jnp.eye(k, dtype=H.dtype), jnp.eye(k, dtype=H.dtype), n_squarings
+    )
+    return jnp.real(lam) - s
+
+
+def sigma_max(M: Array) -> Array:
+    """Largest singular value of a (complex) ``M [r, c]`` of any size, without LAPACK."""
+    r, c = M.shape[-2:]
+    if min(r, c) <= 3:
+        return sigma_max_tall(M)
+    Mh = jnp.conj(M.T)
+    H = Mh @ M if c <= r else M @ Mh
+    return jnp.sqrt(jnp.maximum(lam_max_herm(H), 0.0))
+
+
 __all__ = [
     "back_substitute",
+    "det",
     "expm",
     "inv",
     "inv_logabsdet",
+    "lam_max_herm",
     "lam_max_sym_product",
     "lu_solve",
     "qr_solve",
+    "sigma_max",
     "sigma_max_tall",
     "solve",
 ]

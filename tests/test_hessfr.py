@@ -77,3 +77,55 @@ def test_pair_solve_matches_numpy_including_pivoting(n):
         X = np.asarray(_pairs.join(_pairs.solve(_pairs.split(A), _pairs.split(B))))
         ref = np.linalg.solve(A, B)
         assert np.abs(X - ref).max() < 1e-11 * np.linalg.cond(A) * (1 + np.abs(ref).max())
+
+
+@pytest.mark.parametrize("k", [4, 5, 7])
+def test_lapack_free_eigen_det_sigma_match_numpy(k):
+    """_smallla.lam_max_herm / sigma_max / det (the >3 sizes of the margin and ν-gap)
+    against numpy's LAPACK: indefinite, clustered and rank-deficient cases included."""
+    from jaxmode import _smallla
+
+    rng = np.random.default_rng(k)
+    for trial in range(12):
+        X = rng.standard_normal((k, k)) + 1j * rng.standard_normal((k, k))
+        H = X + X.conj().T  # indefinite Hermitian
+        if trial % 3 == 1:  # two equal top eigenvalues
+            Q, _ = np.linalg.qr(X)
+            ev = np.r_[2.0, 2.0, rng.uniform(-1, 1, k - 2)]
+            H = (Q * ev) @ Q.conj().T
+        if trial % 3 == 2:  # PSD of rank 2 (a Gram matrix of a thin factor)
+            Y = X[:, :2]
+            H = Y @ Y.conj().T
+        lam = float(jax.jit(_smallla.lam_max_herm)(jnp.asarray(H)))
+        ref = np.linalg.eigvalsh(H)[-1]
+        s = np.abs(H).sum(axis=1).max()
+        assert abs(lam - ref) <= 1e-9 * s, (trial, lam, ref)
+        M = X[:, : k - 1] if trial % 2 else X
+        np.testing.assert_allclose(
+            float(_smallla.sigma_max(jnp.asarray(M))),
+            np.linalg.svd(M, compute_uv=False)[0],
+            rtol=1e-9,
+        )
+        np.testing.assert_allclose(
+            complex(_smallla.det(jnp.asarray(X))), np.linalg.det(X), rtol=1e-11
+        )
+    A = rng.standard_normal((k, k))
+    A[[0, 1]] = A[[1, 0]]
+    A[0, 0] = 0.0  # pivoting and a row swap's sign
+    np.testing.assert_allclose(float(_smallla.det(jnp.asarray(A))), np.linalg.det(A), rtol=1e-11)
+
+
+def test_margin_of_a_four_output_loop_matches_slycot():
+    """margin_b for p = m = 4 (σ̄ by normalized squarings, no closed form) against the
+    python-control LFT normed by slycot ab13dd."""
+    from jaxmode._lsdp import lsdp
+    from tests.test_lsdp import _b_slycot
+
+    rng = np.random.default_rng(11)
+    A = -np.eye(5) + 0.4 * rng.standard_normal((5, 5))
+    G = ss(A, rng.standard_normal((5, 4)), rng.standard_normal((4, 5)))
+    res = jax.jit(lsdp)(G)
+    assert bool(res.ok)
+    Kc = SS(*(np.asarray(M) for M in res.Kinf)).to_control()
+    ref = _b_slycot(G.to_control(), Kc)
+    np.testing.assert_allclose(float(res.margin), ref, rtol=1e-6)

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 import jaxmode as jm
 from jaxmode import uuv
-from jaxmode._config import default_config
+from jaxmode._config import config_from_dict, default_config
 from jaxmode._design import design
 from jaxmode._problem import Problem
 from jaxmode._report import validate_and_report, weakly_dominated
@@ -67,12 +67,12 @@ def test_evaluation_parts_match_the_kernels(problem, paper_eval):
     np.testing.assert_allclose(F[2], worst, rtol=1e-7)
 
 
-def test_stages_contain_no_lapack_custom_calls(problem):
-    """cc check: batched LAPACK custom calls deadlock XLA's 2-core CPU thread pool (jaxlib
-    0.10.2, see jaxmode/_smallla.py); the population stages must be plain arithmetic."""
+def _lapack_calls(problem) -> set[str]:
     syn, nug, obj, ess, _ = problem._stages
-    th = jnp.asarray(uuv.paper_candidates()[:2])
-    s = syn(th, problem.data.plant)
+    lo, hi = problem.bounds
+    th = jnp.asarray(np.stack([lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo)]))
+    s = jax.eval_shape(syn, th, problem.data.plant)  # shapes only: nothing is compiled
+    found: set[str] = set()
     for f, args in (
         (syn, (th, problem.data.plant)),
         (nug, (th, problem.data)),
@@ -82,7 +82,24 @@ def test_stages_contain_no_lapack_custom_calls(problem):
         txt = f.lower(*args).as_text()
         calls = set(re.findall(r"custom_call @(\w+)", txt))
         calls |= set(re.findall(r'custom_call_target\s*=\s*"([^"]+)"', txt))
-        assert not {c for c in calls if "lapack" in c or "blas" in c}, calls
+        found |= {c for c in calls if "lapack" in c or "blas" in c}
+    return found
+
+
+def test_stages_contain_no_lapack_custom_calls(problem):
+    """cc check: batched LAPACK custom calls deadlock XLA's 2-core CPU thread pool (jaxlib
+    0.10.2, see jaxmode/_smallla.py); the population stages must be plain arithmetic."""
+    assert _lapack_calls(problem) == set()
+
+
+def test_stages_of_a_four_channel_plant_contain_no_lapack_calls():
+    """Plants with more than 3 inputs/outputs take the sizes without closed forms (σ̄, λmax
+    by normalized squarings; det by elimination): still no LAPACK custom call."""
+    rng = np.random.default_rng(0)
+    A = -np.eye(4) + 0.3 * rng.standard_normal((4, 4))
+    raw = {"plant": {"A": A.tolist(), "B": np.eye(4).tolist(), "C": np.eye(4).tolist()}}
+    cfg = config_from_dict({**raw, "uncertainty": {"n_plants": 4}})
+    assert _lapack_calls(Problem.from_config(cfg)) == set()
 
 
 def test_batched_equals_single_and_failures_are_data(problem):
