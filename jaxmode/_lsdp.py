@@ -212,7 +212,7 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     def f(w):
         Gj = evalfr_jw(Gh, w)  # p × m
         Kj = evalfr_jw(Kh, w)  # m × p
-        if p > 3:  # no closed-form σ̄ here: complex arrays and an SVD
+        if p > 3:  # no closed-form σ̄: complex arrays, σ̄ by normalized squarings (_smallla)
             Gc, Kc = _pairs.join(Gj), _pairs.join(Kj)
             eye_p = jnp.eye(p, dtype=jnp.complex128)
             T = _smallla.solve(eye_p - Gc @ Kc, jnp.concatenate([eye_p, Gc], axis=1))

@@ -216,6 +216,9 @@ class Problem:
             If ``theta`` is not ``[pop, n_params]`` or is empty. Non-finite entries are
             evaluated (as infeasible candidates), not rejected.
         """
+        return self.evaluate_traced(self._checked_theta(theta))
+
+    def _checked_theta(self, theta) -> Array:
         theta = jnp.asarray(theta, jnp.float64)
         if theta.ndim != 2 or theta.shape[1] != self.n_params:
             raise ValueError(
@@ -223,7 +226,7 @@ class Problem:
             )
         if theta.shape[0] == 0:
             raise ValueError("theta must hold at least one candidate")
-        return self.evaluate_traced(theta)
+        return theta
 
     @cached_property
     def _compiled_sizes(self) -> set[int]:
@@ -264,8 +267,7 @@ class Problem:
             o = jax.block_until_ready(obj(s.K2dof, self.data.plant))
             e = jax.block_until_ready(ess(s.K2dof, self.data))
             parts.append(jax.block_until_ready(merge(s, n, o, e)))
-        ev = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
-        return ev
+        return _concat(parts, pop)
 
     def synthesize(self, theta) -> Synthesis:
         """The synthesis stage alone for ``theta [pop, n_params]`` (controllers, γ_min, margin).
@@ -273,15 +275,15 @@ class Problem:
         Uses the same compiled program as :meth:`evaluate` (validation and reports call it
         after a design without compiling anything new).
         """
-        theta = jnp.asarray(theta, jnp.float64)
-        if theta.ndim != 2 or theta.shape[1] != self.n_params:
-            raise ValueError(
-                f"theta must be [pop, {self.n_params}], got shape {tuple(theta.shape)}"
-            )
         syn = self._stages[0]
-        chunks, pop = self._chunks(theta)
+        chunks, pop = self._chunks(self._checked_theta(theta))
         parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
-        return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
+        return _concat(parts, pop)
+
+
+def _concat(parts: list, pop: int):
+    """The chunks' results joined along the population axis, padding rows dropped."""
+    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
 
 
 def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:

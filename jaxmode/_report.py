@@ -93,11 +93,6 @@ def weakly_dominated(front_F: np.ndarray, f: np.ndarray) -> bool:
     return bool(np.any(np.all(front_F <= f[None, :], axis=1)))
 
 
-def _controllers(problem: Problem, thetas: np.ndarray):
-    """Synthesis of ``thetas [k, n]`` by the problem's compiled stage (no new compile)."""
-    return problem.synthesize(jnp.asarray(thetas))
-
-
 def _sim_batch(problem, K2, r, d=None, Bd=None, plants=None):
     """Simulate controllers ``K2`` (batched) on the nominal plant or on ``plants`` (batched)."""
     P = problem.data.plant
@@ -148,7 +143,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
 
     # ---- simulations ------------------------------------------------------------------------
     thetas = result.front_x[red]
-    syn = _controllers(problem, thetas)
+    syn = problem.synthesize(thetas)
     r_amp = problem.sim.r_amplitude
     t_step = np.arange(0, problem.sim.horizon + VALIDATION_DT / 2, VALIDATION_DT)
     r_step = jnp.full((len(t_step), 1), r_amp)
@@ -333,7 +328,7 @@ def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict
 
     from ._robstab import plot_mu, robstab
 
-    syn = _controllers(problem, np.asarray(theta)[None])
+    syn = problem.synthesize(np.asarray(theta)[None])
     Ks = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), syn.Ks).to_control()
     unc = uuv.uncertain_plant(percent=problem.parametric.percent if problem.parametric else 30.0)
     cl = unc.feedback(Ks)
