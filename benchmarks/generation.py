@@ -2,7 +2,7 @@
 
 Run ``python -m benchmarks.generation [--quick] [--json OUT]``.
 
-* jaxmode: the design loop's own generation step (``jaxmode._design._step_fn``: MODE ask,
+* jaxmode: the design loop's own generation step (``jaxmode.pipeline._design._step_fn``: MODE ask,
   :meth:`Problem.evaluate_traced` of the whole population — synthesis, ν-gap against the
   perturbed plant set, step simulation and objectives, robust e_ss — and MODE tell), population
   80 (``--quick``: 8), the default UUV settings. Compile time is the first call minus a steady
@@ -37,11 +37,11 @@ import numpy as np
 import scipy.linalg as sl
 
 import jaxmode as jm
-from jaxmode import uuv
-from jaxmode._config import default_config
-from jaxmode._design import _keys, _step_fn, mode_config
-from jaxmode._mode import init as mode_init
-from jaxmode._problem import Problem
+from jaxmode.moo._mode import init as mode_init
+from jaxmode.pipeline._config import default_config
+from jaxmode.pipeline._design import _keys, _step_fn, mode_config
+from jaxmode.pipeline._problem import Problem
+from jaxmode.plants import uuv
 
 FULL = {"pop": 80, "n_plants": 64, "n_omega": 256, "n_ref": 4, "repeats": 7}
 # quick keeps the 256-point ν-gap grid: its cost is small, and jaxmode's winding test on a

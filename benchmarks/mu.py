@@ -19,8 +19,8 @@ import numpy as np
 import slycot
 
 import jaxmode as jm
-from jaxmode import _robstab as R
-from jaxmode import uuv
+from jaxmode.plants import uuv
+from jaxmode.robust import _robstab as R
 
 
 def k2_loop():

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmode as jm
-from jaxmode._nugap import PoleCounts, chordal_distance, nugap, nugap_population, pole_counts
+from jaxmode.robust._nugap import PoleCounts, chordal_distance, nugap, nugap_population, pole_counts
 
 
 def uuv_corners(rng, n):
@@ -39,7 +39,7 @@ def uuv_corners(rng, n):
 
 def plant_frd(S, omega):
     """``S(jω)`` by NumPy (host, once): a vmapped jnp.linalg.solve can deadlock XLA's CPU
-    thread pool on small machines (see jaxmode._nugap.SchurSS)."""
+    thread pool on small machines (see jaxmode.robust._nugap.SchurSS)."""
     A, B, C, D = (np.asarray(M) for M in S)
     w = np.asarray(omega)
     X = np.linalg.solve(
@@ -71,7 +71,7 @@ def reference_loop(thetas, P_jw, Pi_jw, omega, weights, n_rhp):
                 E = Q1 - Q2 @ (Q2.conj().T @ Q1)
                 kap[k] = np.linalg.svd(E, compute_uv=False)[0]
                 det[k] = np.linalg.det(np.eye(3) + g2.conj().T @ g1)
-            # winding test as in jaxmode._nugap (W1's integrator is shared: k0 = 2)
+            # winding test as in jaxmode.robust._nugap (W1's integrator is shared: k0 = 2)
             phi_lo, phi_hi = np.angle(det[0]), np.angle(det[-1])
             e_lo = phi_lo + np.pi
             dphi = np.sum(np.angle(det[1:] / det[:-1]))

@@ -43,7 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.generation import FULL, QUICK, machine, problem_for, time_jaxmode
-from jaxmode import uuv
+from jaxmode.plants import uuv
 
 K_SIGN = 12  # matrix-sign iterations (DESIGN.md: about 10 on the UUV), per CARE
 K_REFINE = 2  # Newton refinements per CARE

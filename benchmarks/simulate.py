@@ -27,8 +27,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxmode as jm
-from jaxmode import uuv
-from jaxmode._lsdp import synthesize
+from jaxmode.plants import uuv
+from jaxmode.robust._lsdp import synthesize
 
 DT, N_STEPS, CHUNK = 0.01, 2000, 500
 

@@ -30,8 +30,8 @@ import numpy as np
 import scipy.linalg as sl
 
 import jaxmode as jm
-from jaxmode import uuv
-from jaxmode._lsdp import synthesize
+from jaxmode.plants import uuv
+from jaxmode.robust._lsdp import synthesize
 
 CHUNK = 1000
 

@@ -12,33 +12,9 @@ import jax
 # float32 are meaningless at those scales. This must run before any array is created.
 jax.config.update("jax_enable_x64", True)
 
-from . import _mode as mode  # noqa: E402  (evosax-style namespace: mode.init/ask/tell/run)
-from . import (
-    problems,  # noqa: E402
-    uuv,  # noqa: E402
-)
-from ._archive import reduce_front  # noqa: E402
-from ._config import (  # noqa: E402
-    ConfigError,
-    DesignConfig,
-    config_from_dict,
-    default_config,
-    load_config,
-    with_overrides,
-)
-from ._design import DesignResult, design  # noqa: E402
-from ._hypervolume import hypervolume, hypervolume_mc  # noqa: E402
-from ._lsdp import (  # noqa: E402
-    LSDPResult,
-    NcfsynInfo,
-    Reason,
-    Synthesis,
-    lsdp,
-    margin_b,
-    ncfsyn,
-    synthesize,
-)
-from ._lti import (  # noqa: E402
+from ._version import __version__ as __version__  # noqa: E402
+from .lti._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
+from .lti._ss import (  # noqa: E402
     SS,
     append,
     as_ss,
@@ -54,8 +30,11 @@ from ._lti import (  # noqa: E402
     ss,
     static_gain,
 )
-from ._margin import ncfmargin, ncfmargin_frd, robustness_constraint  # noqa: E402
-from ._mode import (  # noqa: E402
+from .moo import _mode as mode  # noqa: E402  (evosax-style namespace: mode.init/ask/tell/run)
+from .moo import problems
+from .moo._archive import reduce_front  # noqa: E402
+from .moo._hypervolume import hypervolume, hypervolume_mc  # noqa: E402
+from .moo._mode import (  # noqa: E402
     PAPER_N_GEN,
     PAPER_N_REDUCED,
     GenerationInfo,
@@ -65,13 +44,40 @@ from ._mode import (  # noqa: E402
     MODERun,
     MODEState,
 )
-from ._mode import ask as mode_ask  # noqa: E402
-from ._mode import init as mode_init  # noqa: E402
-from ._mode import run as mode_run  # noqa: E402
-from ._mode import run_scan as mode_run_scan  # noqa: E402
-from ._mode import tell as mode_tell  # noqa: E402
-from ._mu import MuBounds, mussv  # noqa: E402
-from ._nugap import (  # noqa: E402
+from .moo._mode import ask as mode_ask  # noqa: E402
+from .moo._mode import init as mode_init  # noqa: E402
+from .moo._mode import run as mode_run  # noqa: E402
+from .moo._mode import run_scan as mode_run_scan  # noqa: E402
+from .moo._mode import tell as mode_tell  # noqa: E402
+from .moo._select import select  # noqa: E402
+from .pipeline._config import (  # noqa: E402
+    ConfigError,
+    DesignConfig,
+    config_from_dict,
+    default_config,
+    load_config,
+    with_overrides,
+)
+from .pipeline._design import DesignResult, design  # noqa: E402
+from .pipeline._plots import plot_front, plot_hv_history, plot_parallel, plot_time_series  # noqa: E402
+from .pipeline._problem import EvalReason, Evaluation, Problem  # noqa: E402
+from .pipeline._refine import RefineResult, refine  # noqa: E402
+from .pipeline._report import validate_and_report  # noqa: E402
+from .pipeline._sharding import evaluate_sharded, population_mesh  # noqa: E402
+from .plants import uuv
+from .robust._lsdp import (  # noqa: E402
+    LSDPResult,
+    NcfsynInfo,
+    Reason,
+    Synthesis,
+    lsdp,
+    margin_b,
+    ncfsyn,
+    synthesize,
+)
+from .robust._margin import ncfmargin, ncfmargin_frd, robustness_constraint  # noqa: E402
+from .robust._mu import MuBounds, mussv  # noqa: E402
+from .robust._nugap import (  # noqa: E402
     NugapFRD,
     PoleCounts,
     chordal_distance,
@@ -81,33 +87,24 @@ from ._nugap import (  # noqa: E402
     pole_counts,
     shaped_nugap_max,
 )
-from ._objectives import (  # noqa: E402
+from .robust._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
+from .robust._uncertain import USS, UMat, UReal, ureal, uss  # noqa: E402
+from .robust._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
+from .timedomain._objectives import (  # noqa: E402
     OBJECTIVE_NAMES,
     Objectives,
     SimSettings,
     evaluate_objectives,
     step_objectives,
 )
-from ._plots import plot_front, plot_hv_history, plot_parallel, plot_time_series  # noqa: E402
-from ._problem import EvalReason, Evaluation, Problem  # noqa: E402
-from ._refine import RefineResult, refine  # noqa: E402
-from ._report import validate_and_report  # noqa: E402
-from ._riccati import CareInfo, CareStatus, care, is_hurwitz, lyap_sign, matrix_sign  # noqa: E402
-from ._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
-from ._select import select  # noqa: E402
-from ._sharding import evaluate_sharded, population_mesh  # noqa: E402
-from ._signals import (  # noqa: E402
+from .timedomain._signals import (  # noqa: E402
     current_input_matrix,
     pitch_step,
     square_pitch,
     time_grid,
     wave_disturbance,
 )
-from ._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
-from ._uncertain import USS, UMat, UReal, ureal, uss  # noqa: E402
-from ._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
-
-__version__ = "0.1.0"
+from .timedomain._simulate import ClosedLoop, SimResult, closed_loop, simulate  # noqa: E402
 
 __all__ = [
     # the design pipeline (jaxmode design)

@@ -64,7 +64,7 @@ def design(
     folder receives results.json, report.md, figures/*.png and checkpoint.npz (saved after
     every generation; --resume continues from it).
     """
-    from ._config import ConfigError, default_config, load_config, with_overrides
+    from .pipeline._config import ConfigError, default_config, load_config, with_overrides
 
     try:
         cfg = load_config(config) if config is not None else default_config()
@@ -91,8 +91,8 @@ def design(
     except (ConfigError, FileNotFoundError) as exc:
         _fail(str(exc))
 
-    from ._design import design as run_design
-    from ._report import validate_and_report
+    from .pipeline._design import design as run_design
+    from .pipeline._report import validate_and_report
 
     out_dir = out or Path("results") / cfg.name
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -176,7 +176,7 @@ def refine(
     """
     import json
 
-    from ._config import ConfigError, config_from_dict
+    from .pipeline._config import ConfigError, config_from_dict
 
     path = results_dir / "results.json"
     if not results_dir.is_dir():
@@ -202,9 +202,9 @@ def refine(
     if scalarization not in ("chebyshev", "sum"):
         _fail(f"--scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
 
-    from ._problem import Problem
-    from ._refine import refine as run_refine
-    from ._refine import write_refine_report
+    from .pipeline._problem import Problem
+    from .pipeline._refine import refine as run_refine
+    from .pipeline._refine import write_refine_report
 
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
@@ -260,7 +260,7 @@ def info() -> None:
     import jax
 
     import jaxmode as jm
-    from jaxmode import uuv
+    from jaxmode.plants import uuv
 
     P = uuv.nominal_plant()
     np.set_printoptions(precision=6, suppress=False, linewidth=110)

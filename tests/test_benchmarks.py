@@ -59,7 +59,7 @@ def test_generation_quick(outputs):
 def test_reference_candidate_matches_paper_gamma():
     # K2 of Table III: γ_min = 2.8948 (Table IV RRNC, DESIGN.md) from the scipy CAREs
     prob = generation.problem_for(*(generation.QUICK[k] for k in ("n_plants", "n_omega")))
-    from jaxmode import uuv
+    from jaxmode.plants import uuv
 
     r = generation.reference_candidate(prob, uuv.paper_candidates()[1])
     assert r["ok"] and abs(r["gamma_min"] - 2.8948) < 5e-4

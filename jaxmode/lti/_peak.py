@@ -1,0 +1,142 @@
+"""Suprema over frequency: a coarse grid, then golden-section refinement around the peak.
+
+The H∞ norm, the generalized stability margin b(P, K) and the ν-gap are all suprema over ω of a
+pointwise quantity. Reading them off a fixed grid misses narrow resonance peaks; here the grid
+locates the peak and a golden-section search in log ω between the grid neighbours of the best
+point refines it. Everything is jittable and written for one function; vmap at the edge.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from . import _smallla
+from ._ss import SS, evalfr
+
+Array = jax.Array
+
+
+def sup_over_frequency(
+    f: Callable[[Array], Array],
+    omega: Array,
+    n_refine: int = 40,
+    *,
+    rounds: int = 4,
+    points: int = 24,
+) -> tuple[Array, Array]:
+    """``sup_ω f(ω)`` for a scalar function of ω ≥ 0, and the ω where it is reached.
+
+    The coarse grid locates the peak; then ``rounds`` zoom rounds each evaluate ``points``
+    new frequencies, evenly spaced (in log ω) over the bracket between the current best
+    point's neighbours, and keep the best; a parabola through the final best point and its
+    neighbours refines the value. Each round shrinks the bracket by ``(points + 1)/2``
+    (12.5× by default, 2.4e4× after 4 rounds) and its evaluations are ONE vectorized batch,
+    so a refinement costs ``rounds`` sequential steps instead of a golden-section search's
+    ~40 (which, batched over a population of small systems, was all per-step overhead).
+    Like golden section, it assumes the peak is unimodal between the grid neighbours.
+
+    Parameters
+    ----------
+    f : callable
+        Jittable, ``f(omega_scalar) -> real scalar``. Non-finite values count as ``+inf``
+        (a pole on the axis means an unbounded peak).
+    omega : Array  # [n_grid], positive and increasing (e.g. ``jnp.logspace``)
+        The coarse grid. ω = 0 may be the first point; refinement then works in linear ω on
+        the first interval.
+    n_refine : int
+        0 turns the refinement off (grid maximum only); any other value refines (kept for
+        compatibility with the golden-section version, whose iteration count it was).
+    rounds, points : int
+        Zoom rounds and frequencies per round (static).
+
+    Returns
+    -------
+    (value, omega_peak) : (Array, Array)  # scalars
+        The refined supremum is never below the grid maximum.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> f = lambda w: 1.0 / jnp.abs(1.0 - w**2 + 0.02j * w)  # peak 50 at ω ≈ 1
+    >>> v, w = sup_over_frequency(f, jnp.logspace(-2, 2, 50))
+    >>> bool(jnp.abs(v - 50.0025) < 1e-3)
+    True
+    """
+    omega = jnp.asarray(omega)
+    fv = jax.vmap(f)
+    vals = fv(omega)
+    vals = jnp.where(jnp.isfinite(vals), vals, jnp.inf)
+    k = jnp.argmax(vals)
+    n = omega.shape[0]
+    best_v, best_w = vals[k], omega[k]
+    if n_refine == 0 or rounds == 0:
+        return best_v, best_w
+    if points < 2:
+        raise ValueError(f"sup_over_frequency: points must be >= 2, got {points}")
+    lo = omega[jnp.maximum(k - 1, 0)]
+    hi = omega[jnp.minimum(k + 1, n - 1)]
+    # log-spaced search unless the bracket touches ω = 0
+    use_log = lo > 0
+    to_u = lambda w: jnp.where(use_log, jnp.log(jnp.maximum(w, 1e-300)), w)  # noqa: E731
+    from_u = lambda u: jnp.where(use_log, jnp.exp(u), u)  # noqa: E731
+    a, b = to_u(lo), to_u(hi)
+    u_best = to_u(best_w)
+    t = jnp.linspace(0.0, 1.0, points + 2)[1:-1]
+    pad = jnp.zeros(points, t.dtype)
+
+    # ONE loop body evaluates every round's points and, in the extra last pass, the
+    # parabola's two points (padded to the same width): ``f`` is traced twice in all (grid
+    # and body) instead of once per round, which halves the compile time of the margin.
+    def body(r, carry):
+        a, b, u_best, best_v, vm, vp = carry
+        last = r == rounds
+        h_par = 0.25 * (b - a)  # parabola points at u_best ± h/2, h = (b − a)/2
+        u_par = pad.at[0].set(u_best - h_par).at[1].set(u_best + h_par).at[2:].set(u_best)
+        u = jnp.where(last, u_par, a + (b - a) * t)
+        v = fv(from_u(u))
+        v = jnp.where(jnp.isfinite(v), v, jnp.inf)
+        j = jnp.argmax(v)
+        better = (v[j] > best_v) & ~last
+        # the new bracket: neighbours of the best point among {a, u..., b, previous best}
+        h = (b - a) / (points + 1)
+        u_best = jnp.where(better, u[j], u_best)
+        best_v = jnp.where(better, v[j], best_v)
+        a2, b2 = jnp.maximum(a, u_best - h), jnp.minimum(b, u_best + h)
+        a, b = jnp.where(last, a, a2), jnp.where(last, b, b2)
+        vm, vp = jnp.where(last, v[0], vm), jnp.where(last, v[1], vp)
+        return a, b, u_best, best_v, vm, vp
+
+    zero = jnp.zeros((), best_v.dtype)
+    a, b, u_best, best_v, vm, vp = jax.lax.fori_loop(
+        0, rounds + 1, body, (a, b, u_best, best_v, zero, zero)
+    )
+    h = 0.5 * (b - a)
+    um, up = u_best - 0.5 * h, u_best + 0.5 * h
+    curv = vm + vp - 2.0 * best_v
+    ok = jnp.isfinite(curv) & (curv < 0) & jnp.isfinite(best_v)
+    du = jnp.where(ok, 0.25 * h * (vm - vp) / jnp.where(ok, curv, -1.0), 0.0)
+    du = jnp.clip(du, -0.5 * h, 0.5 * h)
+    v_par = best_v - (vp - vm) ** 2 / (8.0 * jnp.where(ok, curv, -1.0))
+    v_par = jnp.clip(v_par, best_v, best_v + jnp.abs(best_v - jnp.minimum(vm, vp)))
+    side_v, side_u = jnp.where(vm > vp, vm, vp), jnp.where(vm > vp, um, up)
+    u_best = jnp.where(ok, u_best + du, jnp.where(side_v > best_v, side_u, u_best))
+    best_v = jnp.where(ok, v_par, jnp.maximum(best_v, side_v))
+    return best_v, from_u(u_best)
+
+
+def sigma_max(M: Array) -> Array:
+    """Largest singular value of a (complex) matrix, without LAPACK (closed form up to a
+    short side of 3, normalized squarings beyond: :func:`jaxmode.lti._smallla.sigma_max`)."""
+    return _smallla.sigma_max(M)
+
+
+def hinfnorm_grid(G: SS, omega: Array, n_refine: int = 40) -> tuple[Array, Array]:
+    """``‖G‖∞`` of a STABLE system by :func:`sup_over_frequency` of ``σ_max(G(jω))``.
+
+    The caller is responsible for stability (the norm of an unstable system is infinite; this
+    returns the supremum of the frequency response only). Returns ``(norm, omega_peak)``.
+    """
+    return sup_over_frequency(lambda w: sigma_max(evalfr(G, 1j * w)), omega, n_refine)

@@ -1,0 +1,514 @@
+"""Design configuration: defaults for the paper's UUV case, and TOML files for other plants.
+
+Every key of a TOML file is checked here, on the host, before anything is compiled: an unknown
+key, a wrong shape, bounds upside down, a non-finite number or an unstable/unstabilizable nominal
+plant stops at once with a :class:`ConfigError` that names the key and the problem.
+
+The file format (every table and key optional; omitted ones take the UUV defaults)::
+
+    [plant]                 # continuous-time nominal plant dx = A x + B u, y = C x + D u
+    A = [[...], ...]
+    B = [[...], ...]
+    C = [[...], ...]
+    D = [[...], ...]        # default zeros
+    state_names = [...]     # optional labels
+    input_names = [...]
+    output_names = [...]
+
+    [uncertainty]           # real parametric uncertainty: each listed entry varies by ±percent
+    percent = 30.0
+    exact_A = [[3, 2]]      # 0-based (row, col) of nonzero A entries that are exact (kinematics)
+    B_column_groups = [[0], [1, 2]]   # columns sharing one factor (default: one per column)
+    n_plants = 64           # perturbed plants in the ν-gap constraint set
+    seed = 0
+
+    [weights]               # diagonal lead/lag W1 (3 parameters per input), gains W2
+    integrators = [false, false, true]   # integrator per input channel
+    lower = [...]           # 3 m + p bounds, default 0
+    upper = [...]           # default 500
+
+    [synthesis]
+    factor = 1.1            # controller built at γ = factor · γ_min
+    gamma_max = 3.0         # constraint γ_min ≤ gamma_max (paper's β_c)
+
+    [simulation]
+    track = 2               # index of the tracked output (θ for the UUV)
+    step = 0.2              # reference step amplitude
+    horizon = 20.0          # seconds
+    n_steps = 2000
+
+    [mode]
+    runs = 6
+    generations = 10
+    pop_size = 80
+    CR = 0.5
+    F = 0.5
+    alpha = 50
+    archive_size = 50
+    reduce_to = 5
+    seed = 0
+
+    [selection]
+    rule = "knee"           # or "priorities"
+    priorities = [1, 1, 1, 1, 1]   # weights of the 5 objectives for rule = "priorities"
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sl
+
+from ..plants import uuv
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, malformed or physically meaningless."""
+
+
+OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
+SELECTION_RULES = ("knee", "priorities")
+
+
+@dataclass(frozen=True, eq=False)
+class PlantConfig:
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class UncertaintyConfig:
+    percent: float = 30.0
+    exact_A: tuple[tuple[int, int], ...] = ((3, 2),)
+    B_column_groups: tuple[tuple[int, ...], ...] = ((0,), (1, 2))
+    n_plants: int = 64
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class WeightsConfig:
+    integrators: tuple[bool, ...] = (False, False, True)
+    lower: tuple[float, ...] = tuple(uuv.BOUNDS[0])
+    upper: tuple[float, ...] = tuple(uuv.BOUNDS[1])
+
+
+@dataclass(frozen=True)
+class SynthesisConfig:
+    factor: float = 1.1
+    gamma_max: float = 3.0
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    track: int = uuv.THETA_OUTPUT
+    step: float = 0.2
+    horizon: float = 20.0
+    n_steps: int = 2000
+
+
+@dataclass(frozen=True)
+class ModeConfig:
+    runs: int = 6
+    generations: int = 10
+    pop_size: int = 80
+    CR: float = 0.5
+    F: float = 0.5
+    alpha: int = 50
+    archive_size: int = 50
+    reduce_to: int = 5
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class SelectionConfig:
+    rule: str = "knee"
+    priorities: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True, eq=False)
+class DesignConfig:
+    """Everything ``jaxmode design`` needs; :func:`default_config` is the paper's UUV case."""
+
+    plant: PlantConfig
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
+    weights: WeightsConfig = field(default_factory=WeightsConfig)
+    synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    mode: ModeConfig = field(default_factory=ModeConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
+    name: str = "uuv"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serializable view (matrices as nested lists)."""
+        d = asdict(self)
+        for k in ("A", "B", "C", "D"):
+            d["plant"][k] = np.asarray(d["plant"][k]).tolist()
+        return d
+
+
+def default_config() -> DesignConfig:
+    """The paper's UUV case with the paper's MODE settings (6 runs × 10 generations × 80)."""
+    P = uuv.nominal_plant()
+    plant = PlantConfig(
+        A=np.asarray(P.A),
+        B=np.asarray(P.B),
+        C=np.asarray(P.C),
+        D=np.asarray(P.D),
+        state_names=uuv.STATE_NAMES,
+        input_names=uuv.INPUT_NAMES,
+        output_names=uuv.OUTPUT_NAMES,
+    )
+    return DesignConfig(plant=plant)
+
+
+# --- validation ------------------------------------------------------------------------------
+
+_SCHEMA: dict[str, set[str]] = {
+    "plant": {"A", "B", "C", "D", "state_names", "input_names", "output_names"},
+    "uncertainty": {"percent", "exact_A", "B_column_groups", "n_plants", "seed"},
+    "weights": {"integrators", "lower", "upper"},
+    "synthesis": {"factor", "gamma_max"},
+    "simulation": {"track", "step", "horizon", "n_steps"},
+    "mode": {
+        "runs",
+        "generations",
+        "pop_size",
+        "CR",
+        "F",
+        "alpha",
+        "archive_size",
+        "reduce_to",
+        "seed",
+    },
+    "selection": {"rule", "priorities"},
+    "name": set(),
+}
+
+
+def _matrix(key: str, value: Any) -> np.ndarray:
+    try:
+        M = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{key}: expected a matrix of numbers ({exc})") from None
+    if M.ndim != 2 or M.size == 0:
+        raise ConfigError(f"{key}: expected a non-empty 2-D matrix, got shape {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise ConfigError(f"{key}: contains non-finite numbers (nan or inf)")
+    return M
+
+
+def _number(key: str, value: Any, *, lo: float | None = None, integer: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{key}: expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{key}: must be finite, got {value!r}")
+    if integer and int(value) != value:
+        raise ConfigError(f"{key}: expected an integer, got {value!r}")
+    if lo is not None and value < lo:
+        raise ConfigError(f"{key}: must be ≥ {lo}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
+    v = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    if v is None or v.ndim != 1:
+        raise ConfigError(f"{key}: expected a list of {n} numbers")
+    if v.shape[0] != n:
+        raise ConfigError(f"{key}: expected {n} entries, got {v.shape[0]}")
+    if not np.all(np.isfinite(v)):
+        raise ConfigError(f"{key}: contains non-finite numbers")
+    return tuple(float(x) for x in v)
+
+
+def check_plant(plant: PlantConfig) -> None:
+    """Shapes agree; A is Hurwitz or at least (A, B) stabilizable and (C, A) detectable."""
+    A, B, C, D = plant.A, plant.B, plant.C, plant.D
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise ConfigError(f"plant.A: must be square, got shape {A.shape}")
+    if B.shape[0] != n:
+        raise ConfigError(f"plant.B: must have {n} rows (the size of A), got shape {B.shape}")
+    if C.shape[1] != n:
+        raise ConfigError(f"plant.C: must have {n} columns (the size of A), got shape {C.shape}")
+    if D.shape != (C.shape[0], B.shape[1]):
+        raise ConfigError(f"plant.D: must have shape {(C.shape[0], B.shape[1])}, got {D.shape}")
+    for key, names, size in (
+        ("plant.state_names", plant.state_names, n),
+        ("plant.input_names", plant.input_names, B.shape[1]),
+        ("plant.output_names", plant.output_names, C.shape[0]),
+    ):
+        if len(names) != size:
+            raise ConfigError(f"{key}: expected {size} names, got {len(names)}")
+    # PBH tests on the closed right half plane: rank [A - λI, B] = n and [A - λI; C] = n
+    tol = 1e-9 * max(1.0, np.abs(A).max())
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -tol:
+            continue
+        Mb = np.hstack([A - lam * np.eye(n), B])
+        Mc = np.vstack([A - lam * np.eye(n), C])
+        sb = sl.svdvals(Mb)
+        sc = sl.svdvals(Mc)
+        if sb[-1] <= 1e-10 * sb[0]:
+            raise ConfigError(
+                f"plant: (A, B) is not stabilizable — the mode λ = {lam:.4g} cannot be moved by "
+                "any input"
+            )
+        if sc[-1] <= 1e-10 * sc[0]:
+            raise ConfigError(
+                f"plant: (C, A) is not detectable — the mode λ = {lam:.4g} is invisible at the "
+                "outputs"
+            )
+
+
+def _names(key: str, value: Any) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{key}: expected a list of strings")
+    return tuple(value)
+
+
+def with_overrides(
+    cfg: DesignConfig, mode: dict[str, Any] | None = None, selection: dict[str, Any] | None = None
+) -> DesignConfig:
+    """``cfg`` with some ``[mode]`` / ``[selection]`` keys replaced, validated like a file.
+
+    What the CLI's ``--runs``, ``--generations``, ``--pop``, ``--seed``, ``--rule`` and
+    ``--priorities`` do.
+
+    Examples
+    --------
+    >>> cfg = with_overrides(default_config(), mode={"generations": 3})
+    >>> cfg.mode.generations, cfg.mode.runs
+    (3, 6)
+    """
+    raw = cfg.to_dict()
+    merged = config_from_dict(
+        {
+            "mode": {**raw["mode"], **(mode or {})},
+            "selection": {**raw["selection"], **(selection or {})},
+        }
+    )
+    return replace(cfg, mode=merged.mode, selection=merged.selection)
+
+
+def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
+    """Build and validate a :class:`DesignConfig` from a parsed TOML dictionary."""
+    for key, value in raw.items():
+        if key not in _SCHEMA:
+            raise ConfigError(f"unknown table or key {key!r} (known: {sorted(_SCHEMA)})")
+        if key != "name":
+            if not isinstance(value, dict):
+                raise ConfigError(f"{key}: expected a table [{key}]")
+            for sub in value:
+                if sub not in _SCHEMA[key]:
+                    raise ConfigError(f"unknown key {key}.{sub!r} (known: {sorted(_SCHEMA[key])})")
+    cfg = default_config()
+    name = raw.get("name", "custom" if "plant" in raw else "uuv")
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ConfigError(f"name: expected an identifier-like string, got {name!r}")
+
+    p = raw.get("plant", {})
+    if p:
+        missing = {"A", "B", "C"} - set(p)
+        if missing:
+            raise ConfigError(f"plant: missing key(s) {sorted(missing)}")
+        A = _matrix("plant.A", p["A"])
+        B = _matrix("plant.B", p["B"])
+        C = _matrix("plant.C", p["C"])
+        D = _matrix("plant.D", p["D"]) if "D" in p else np.zeros((C.shape[0], B.shape[1]))
+        plant = PlantConfig(
+            A,
+            B,
+            C,
+            D,
+            _names("plant.state_names", p["state_names"])
+            if "state_names" in p
+            else tuple(f"x{i + 1}" for i in range(A.shape[0])),
+            _names("plant.input_names", p["input_names"])
+            if "input_names" in p
+            else tuple(f"u{i + 1}" for i in range(B.shape[1])),
+            _names("plant.output_names", p["output_names"])
+            if "output_names" in p
+            else tuple(f"y{i + 1}" for i in range(C.shape[0])),
+        )
+        cfg = replace(cfg, plant=plant)
+    check_plant(cfg.plant)
+    n, m = cfg.plant.B.shape
+    p_out = cfg.plant.C.shape[0]
+
+    u = raw.get("uncertainty", {})
+    unc = cfg.uncertainty
+    if p and "exact_A" not in u:
+        unc = replace(unc, exact_A=())
+    if p and "B_column_groups" not in u:
+        unc = replace(unc, B_column_groups=tuple((j,) for j in range(m)))
+    if "percent" in u:
+        pct = _number("uncertainty.percent", u["percent"], lo=0.0)
+        if pct >= 100.0:
+            raise ConfigError("uncertainty.percent: must be below 100 (a coefficient would vanish)")
+        unc = replace(unc, percent=pct)
+    if "exact_A" in u:
+        pairs = []
+        for e in u["exact_A"]:
+            if not (isinstance(e, list) and len(e) == 2 and all(isinstance(i, int) for i in e)):
+                raise ConfigError("uncertainty.exact_A: expected a list of [row, col] pairs")
+            if not (0 <= e[0] < n and 0 <= e[1] < n):
+                raise ConfigError(f"uncertainty.exact_A: entry {e} is outside the {n}×{n} A")
+            pairs.append((e[0], e[1]))
+        unc = replace(unc, exact_A=tuple(pairs))
+    if "B_column_groups" in u:
+        groups = []
+        seen: set[int] = set()
+        for g in u["B_column_groups"]:
+            if not (isinstance(g, list) and g and all(isinstance(i, int) for i in g)):
+                raise ConfigError("uncertainty.B_column_groups: expected a list of lists of ints")
+            for j in g:
+                if not 0 <= j < m:
+                    raise ConfigError(f"uncertainty.B_column_groups: column {j} outside 0..{m - 1}")
+                if j in seen:
+                    raise ConfigError(f"uncertainty.B_column_groups: column {j} appears twice")
+                seen.add(j)
+            groups.append(tuple(g))
+        unc = replace(unc, B_column_groups=tuple(groups))
+    if "n_plants" in u:
+        unc = replace(
+            unc, n_plants=_number("uncertainty.n_plants", u["n_plants"], lo=1, integer=True)
+        )
+    if "seed" in u:
+        unc = replace(unc, seed=_number("uncertainty.seed", u["seed"], lo=0, integer=True))
+
+    w = raw.get("weights", {})
+    integ = cfg.weights.integrators if not p else (False,) * m
+    if "integrators" in w:
+        v = w["integrators"]
+        if not (isinstance(v, list) and all(isinstance(b, bool) for b in v)):
+            raise ConfigError("weights.integrators: expected a list of true/false, one per input")
+        if len(v) != m:
+            raise ConfigError(
+                f"weights.integrators: expected {m} entries (one per input), got {len(v)}"
+            )
+        integ = tuple(v)
+    n_par = 3 * m + p_out
+    lower = _vector("weights.lower", w["lower"], n_par) if "lower" in w else (0.0,) * n_par
+    upper = _vector("weights.upper", w["upper"], n_par) if "upper" in w else (500.0,) * n_par
+    bad = [i for i in range(n_par) if not lower[i] < upper[i]]
+    if bad:
+        i = bad[0]
+        raise ConfigError(
+            f"weights.lower/upper: bounds upside down or empty at parameter {i} "
+            f"(lower {lower[i]} ≥ upper {upper[i]})"
+        )
+    if min(lower) < 0:
+        raise ConfigError("weights.lower: weight parameters must be ≥ 0 (gains, zeros, poles)")
+    weights = WeightsConfig(integrators=integ, lower=lower, upper=upper)
+
+    s = raw.get("synthesis", {})
+    syn = SynthesisConfig(
+        factor=_number("synthesis.factor", s.get("factor", cfg.synthesis.factor), lo=1.0),
+        gamma_max=_number(
+            "synthesis.gamma_max", s.get("gamma_max", cfg.synthesis.gamma_max), lo=1.0
+        ),
+    )
+
+    sim_raw = raw.get("simulation", {})
+    track_default = cfg.simulation.track if not p else p_out - 1
+    track = _number("simulation.track", sim_raw.get("track", track_default), lo=0, integer=True)
+    if track >= p_out:
+        raise ConfigError(f"simulation.track: output index {track} outside 0..{p_out - 1}")
+    sim = SimulationConfig(
+        track=track,
+        step=_number("simulation.step", sim_raw.get("step", cfg.simulation.step)),
+        horizon=_number(
+            "simulation.horizon", sim_raw.get("horizon", cfg.simulation.horizon), lo=1e-6
+        ),
+        n_steps=_number(
+            "simulation.n_steps",
+            sim_raw.get("n_steps", cfg.simulation.n_steps),
+            lo=10,
+            integer=True,
+        ),
+    )
+    if sim.step == 0:
+        raise ConfigError("simulation.step: the reference step must be nonzero")
+
+    mo = raw.get("mode", {})
+    md = cfg.mode
+    ints = {
+        "runs": 1,
+        "generations": 1,
+        "pop_size": 4,
+        "alpha": 1,
+        "archive_size": 1,
+        "reduce_to": 1,
+        "seed": 0,
+    }
+    kw: dict[str, Any] = {}
+    for k, lo in ints.items():
+        if k in mo:
+            kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True)
+    for k in ("CR", "F"):
+        if k in mo:
+            v = _number(f"mode.{k}", mo[k], lo=0.0)
+            if k == "CR" and v > 1:
+                raise ConfigError(f"mode.CR: must lie in [0, 1], got {v}")
+            if k == "F" and not 0 < v <= 2:
+                raise ConfigError(f"mode.F: must lie in (0, 2], got {v}")
+            kw[k] = v
+    md = replace(md, **kw)
+    if md.reduce_to > md.archive_size:
+        raise ConfigError(
+            f"mode.reduce_to ({md.reduce_to}) cannot exceed mode.archive_size ({md.archive_size})"
+        )
+
+    se = raw.get("selection", {})
+    rule = se.get("rule", cfg.selection.rule)
+    if rule not in SELECTION_RULES:
+        raise ConfigError(f"selection.rule: expected one of {SELECTION_RULES}, got {rule!r}")
+    prio = (
+        _vector("selection.priorities", se["priorities"], len(OBJECTIVE_NAMES))
+        if "priorities" in se
+        else cfg.selection.priorities
+    )
+    if min(prio) < 0 or sum(prio) <= 0:
+        raise ConfigError("selection.priorities: must be ≥ 0 with a positive sum")
+    sel = SelectionConfig(rule=rule, priorities=prio)
+
+    return DesignConfig(
+        plant=cfg.plant,
+        uncertainty=unc,
+        weights=weights,
+        synthesis=syn,
+        simulation=sim,
+        mode=md,
+        selection=sel,
+        name=name,
+    )
+
+
+def load_config(path: str | Path) -> DesignConfig:
+    """Read and validate a TOML design file.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ConfigError
+        For a syntax error or any invalid key (the message names it).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return config_from_dict(raw)

@@ -1,0 +1,268 @@
+"""The design pipeline end to end: independent MODE runs, merged front, reduced candidates,
+selection, validation (paper Sections IV-V).
+
+``design(cfg)`` runs ``cfg.mode.runs`` independent MODE runs at once (the run axis is vmapped,
+so 6 runs of 80 are one evaluation of 480 candidates per generation), checkpoints the state
+after every generation, merges the final archives into one non-dominated front, reduces it to
+``cfg.mode.reduce_to`` representatives and picks one by the selection rule.
+
+Key schedule (so a resumed run is bit-identical to an uninterrupted one): run ``r`` uses
+``key_r = fold_in(PRNGKey(seed), r)``, ``(k_init, k_loop) = split(key_r)``, ``init`` gets
+``k_init`` and generation ``g`` (0 = the initial population) gets ``fold_in(k_loop, g)`` — the
+schedule of :func:`jaxmode.mode_run`, so one run here equals ``mode_run`` with ``key_r``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..moo import _mode
+from ..moo._archive import nondominated_mask, reduce_front
+from ..moo._hypervolume import hypervolume
+from ..moo._mode import MODEConfig, MODEState
+from ..moo._select import select
+from ._checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from ._config import DesignConfig, default_config
+from ._problem import Evaluation, Problem
+from ._sharding import evaluate_on_mesh, population_mesh
+
+Array = jax.Array
+
+
+def hv_reference(problem: Problem) -> np.ndarray:
+    """Reference point of the reported hypervolume, in objective units.
+
+    Settling times at the horizon, 100 % overshoot, a steady-state error equal to the reference
+    step, and an actuator peak of 1e5 (N for the UUV, four times the largest of the paper's
+    candidates). Objectives are divided by it before the hypervolume is taken, so HV lies in
+    [0, 1] and is comparable between generations and runs.
+    """
+    h = problem.sim.horizon
+    return np.array([h, 100.0, abs(problem.sim.r_amplitude), h, 1e5])
+
+
+def normalized_hv(F: np.ndarray, ref: np.ndarray, valid: np.ndarray | None = None) -> float:
+    """Exact hypervolume of ``F / ref`` at reference point 1 (points beyond it count 0)."""
+    F = np.asarray(F, float)
+    valid = np.all(np.isfinite(F), axis=1) if valid is None else np.asarray(valid, bool)
+    if not valid.any():
+        return 0.0
+    return float(hypervolume(F[valid] / ref, np.ones(F.shape[1])))
+
+
+def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
+    m = cfg.mode
+    # the paper preset (midpoint bound repair: a trial never lands exactly on the lower bound
+    # 0, where a weight would vanish), with the configured sizes and rates
+    return MODEConfig.paper(
+        n_var=problem.n_params,
+        n_obj=problem.n_obj,
+        n_con=problem.n_con,
+        pop_size=m.pop_size,
+        archive_size=m.archive_size,
+        alpha=m.alpha,
+        F=m.F,
+        CR=m.CR,
+    )
+
+
+class DesignState(NamedTuple):
+    """Everything that must survive an interruption (a pytree; ``runs`` leading axis)."""
+
+    mode: MODEState  # batched over runs
+    hv: Array  # [runs, generations] exact normalized HV per generation (NaN = not yet)
+    feasible: Array  # [runs, generations] feasible fraction of each told batch
+
+
+@dataclass
+class DesignResult:
+    """Outcome of :func:`design` (host numpy arrays)."""
+
+    config: DesignConfig
+    problem: Problem
+    state: DesignState
+    front_x: np.ndarray  # [n_front, n_params] merged non-dominated front
+    front: Evaluation  # of front_x (numpy leaves)
+    reduced_index: np.ndarray  # [k] rows of the front kept by the reduction
+    selected: int  # row of the front chosen by the selection rule
+    timings: dict[str, float]
+    hv_ref: np.ndarray
+
+    @property
+    def reduced_x(self) -> np.ndarray:
+        return self.front_x[self.reduced_index]
+
+    @property
+    def selected_x(self) -> np.ndarray:
+        return self.front_x[self.selected]
+
+
+def _keys(seed: int, runs: int) -> tuple[Array, Array]:
+    base = jax.random.PRNGKey(seed)
+    keys = jax.vmap(lambda r: jax.random.fold_in(base, r))(jnp.arange(runs))
+    pairs = jax.vmap(jax.random.split)(keys)
+    return pairs[:, 0], pairs[:, 1]
+
+
+def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
+    """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
+    trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
+    :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs)."""
+    ask = jax.jit(
+        jax.vmap(lambda st, k, g: _mode.ask(jax.random.fold_in(k, g), st), in_axes=(0, 0, None))
+    )
+    tell = jax.jit(jax.vmap(_mode.tell))
+
+    def step(states, k_loop, g):
+        trials, states = ask(states, k_loop, g)
+        flat = trials.reshape(runs * pop, -1)
+        if mesh is None:
+            ev = problem.evaluate_traced(flat)
+        else:
+            ev = evaluate_on_mesh(problem, flat, mesh)
+        F = ev.F.reshape(runs, pop, -1)
+        G = ev.G.reshape(runs, pop, -1)
+        return tell(trials, F, G, states), ev
+
+    return step
+
+
+def design(
+    cfg: DesignConfig | None = None,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    problem: Problem | None = None,
+    devices: int | None = None,
+) -> DesignResult:
+    """Run the MODE-based E-H∞ LSDP design (paper Section IV) and select a controller.
+
+    Parameters
+    ----------
+    cfg : DesignConfig, optional
+        Default: the paper's UUV case and settings (6 runs × 10 generations × 80).
+    checkpoint : path, optional
+        Where the state is saved (atomically) after every generation.
+    resume : bool
+        Continue from ``checkpoint`` if it exists (the settings must be the same).
+    progress : callable, optional
+        Called after every generation with a dict (generation, hv, feasible, seconds).
+    problem : Problem, optional
+        A prebuilt problem for ``cfg`` (saves rebuilding it).
+    devices : int, optional
+        Split each generation's population over this many devices (0: all, across hosts
+        under ``jax.distributed``; see :mod:`jaxmode.pipeline._sharding`). None: one device. The
+        archive is the same either way.
+
+    Returns
+    -------
+    DesignResult
+
+    Raises
+    ------
+    ValueError
+        When resuming from a checkpoint written with other settings.
+    """
+    cfg = cfg or default_config()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    problem = problem or Problem.from_config(cfg)
+    mcfg = mode_config(cfg, problem)
+    runs, n_gen = cfg.mode.runs, cfg.mode.generations
+    k_init, k_loop = _keys(cfg.mode.seed, runs)
+    bounds = tuple(jnp.asarray(b) for b in problem.bounds)
+    init = jax.jit(jax.vmap(lambda k: _mode.init(k, mcfg, bounds)))
+    state = DesignState(
+        mode=init(k_init),
+        hv=jnp.full((runs, n_gen + 1), jnp.nan),
+        feasible=jnp.full((runs, n_gen + 1), jnp.nan),
+    )
+    meta = {"fingerprint": fingerprint(cfg.to_dict()), "generation": 0}
+    start = 0
+    if resume and checkpoint is not None and Path(checkpoint).exists():
+        state, saved = load_checkpoint(checkpoint, state)
+        if saved.get("fingerprint") != meta["fingerprint"]:
+            raise ValueError(
+                f"checkpoint {checkpoint} was written with other settings; remove it or run "
+                "without --resume"
+            )
+        start = int(saved["generation"])
+    timings["setup_s"] = time.perf_counter() - t0
+    hv_ref = hv_reference(problem)
+
+    mesh = None if devices is None else population_mesh(devices)
+    step = _step_fn(problem, runs, cfg.mode.pop_size, mesh)
+    compile_s = 0.0
+    for g in range(start, n_gen + 1):
+        tg = time.perf_counter()
+        mode_states, _ = step(state.mode, k_loop, g)
+        jax.block_until_ready(mode_states)
+        if g == start:
+            compile_s = time.perf_counter() - tg  # first call: compile + one generation
+        A = mode_states.archive
+        F_arch, valid = np.asarray(A.F), np.asarray(A.valid)
+        hv_g = np.array([normalized_hv(F_arch[r], hv_ref, valid[r]) for r in range(runs)])
+        feas = np.asarray(mode_states.metrics.feasible_frac)
+        state = DesignState(
+            mode=mode_states,
+            hv=state.hv.at[:, g].set(hv_g),
+            feasible=state.feasible.at[:, g].set(feas),
+        )
+        if checkpoint is not None:
+            save_checkpoint(checkpoint, state, {**meta, "generation": g + 1})
+        if progress is not None:
+            progress(
+                {
+                    "generation": g,
+                    "generations": n_gen,
+                    "hv": float(np.mean(hv_g)),
+                    "feasible": float(np.mean(feas)),
+                    "archive": int(valid.sum()),
+                    "seconds": time.perf_counter() - tg,
+                }
+            )
+    timings["first_generation_s"] = compile_s
+    timings["loop_s"] = time.perf_counter() - t0 - timings["setup_s"]
+
+    # merge the runs' archives, keep the non-dominated feasible points
+    A = state.mode.archive
+    X = np.asarray(A.x).reshape(-1, problem.n_params)
+    valid = np.asarray(A.valid).reshape(-1)
+    Xv = X[valid]
+    if Xv.shape[0] == 0:
+        raise RuntimeError(
+            "no feasible candidate was found in any run: widen the bounds, relax "
+            "synthesis.gamma_max or increase the budget"
+        )
+    ev_all = jax.tree_util.tree_map(np.asarray, problem.evaluate(Xv))
+    keep = np.asarray(nondominated_mask(jnp.asarray(ev_all.F), jnp.ones(len(Xv), bool)))
+    # deduplicate identical parameter vectors (the same point archived by two runs)
+    idx = np.flatnonzero(keep)
+    _, first = np.unique(Xv[idx], axis=0, return_index=True)
+    idx = idx[np.sort(first)]
+    front_x = Xv[idx]
+    front = jax.tree_util.tree_map(lambda a: a[idx], ev_all)
+    k = min(cfg.mode.reduce_to, len(idx))
+    reduced_index, _ = reduce_front(front.F, k=k)
+    reduced_index = np.asarray(reduced_index)[:k]
+    pick = select(front.F[reduced_index], cfg.selection.rule, cfg.selection.priorities)
+    timings["total_s"] = time.perf_counter() - t0
+    return DesignResult(
+        config=cfg,
+        problem=problem,
+        state=state,
+        front_x=front_x,
+        front=front,
+        reduced_index=reduced_index,
+        selected=int(reduced_index[pick]),
+        timings=timings,
+        hv_ref=hv_ref,
+    )

@@ -1,0 +1,406 @@
+"""The design problem: plant, uncertainty set, weights, objectives and constraints, evaluated
+for a whole population in one jitted call (paper Section IV, eqs. 30-36, Figure 3).
+
+For each candidate θ (one row of ``theta [pop, n_params]``):
+
+1. synthesis (:func:`jaxmode.synthesize`): shaped plant ``Ps = W2·P·W1``, ``γ_min``, the central
+   controller at ``factor·γ_min``, its margin ``b(Ps, K∞)`` and the 2-DOF controller;
+2. robustness (:func:`jaxmode.shaped_nugap_max`): ``max_i δν(W2 P W1, W2 P_i W1)`` over the
+   perturbed plant set, from frequency responses precomputed once;
+3. performance (:func:`jaxmode.step_objectives`): the five objectives of eq. 34 from the
+   closed-loop response to the reference step, except the steady-state error, which is the
+   worst over the perturbed plant set (:func:`robust_ess`: nominally it is zero by
+   construction of the 2-DOF reference scaling).
+
+Constraints (``G ≤ 0`` feasible), the paper's E-H∞ LSDP:
+
+* ``g1 = γ_min − γ_max`` (``β_c = 3.0``: ε = 1/γ_min ≥ 1/3, above the 0.25 rule of thumb);
+* ``g2 = max_i δν(Ps, Ps_i) − b(Ps, K∞)``: every perturbed plant lies inside the ball the
+  controller provably stabilizes (Vinnicombe; paper eq. 26 and its corollary).
+
+A candidate whose synthesis or simulation fails gets ``F = G = +inf`` and a reason code
+(:class:`EvalReason`); no NaN leaves :meth:`Problem.evaluate`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from functools import cached_property
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..lti import _smallla
+from ..lti._ss import SS, freqresp, ss
+from ..robust._lsdp import Reason, Synthesis, synthesize
+from ..robust._nugap import PoleCounts, pole_counts, shaped_nugap_max
+from ..robust._perturb import ParametricSet
+from ..robust._weights import LeadLagWeights, PaperWeights, WeightStructure
+from ..timedomain._objectives import SimSettings, step_objectives
+from ..timedomain._simulate import closed_loop
+from ._config import DesignConfig, default_config
+
+Array = jax.Array
+
+#: Default ν-gap grid: 256 points over 7 decades (the shaped UUV plants have all their
+#: structure between 1e-3 and 1e4 rad/s; the peak is refined by parabolic interpolation).
+DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
+
+#: Largest batch one compiled stage evaluates at a time (memory bound, see evaluate_traced).
+CHUNK = 256
+
+
+class EvalReason(IntEnum):
+    """Why a candidate is infeasible (0 = evaluated). Synthesis codes are :class:`Reason`'s;
+    simulation failures are offset by 100."""
+
+    OK = 0
+    SIM_UNSTABLE = 101
+    SIM_NONFINITE = 102
+
+
+class ProblemData(NamedTuple):
+    """The arrays of a problem (a pytree, passed to the jitted kernel as an argument).
+
+    Attributes
+    ----------
+    plant : SS  # nominal plant
+    omega : Array  # [n_ω] ν-gap grid
+    P_jw : Array  # [n_ω, p, m] nominal frequency response
+    Pi_jw : Array  # [n_pert, n_ω, p, m] perturbed frequency responses
+    counts_nom : PoleCounts  # pole counts of P
+    counts_pert : PoleCounts  # [n_pert] of each P_i
+    pert_A : Array  # [n_pert, n, n] perturbed state matrices (for the steady-state error)
+    pert_B : Array  # [n_pert, n, m]
+    """
+
+    plant: SS
+    omega: Array
+    P_jw: Array
+    Pi_jw: Array
+    counts_nom: PoleCounts
+    counts_pert: PoleCounts
+    pert_A: Array
+    pert_B: Array
+
+
+class Evaluation(NamedTuple):
+    """Per-candidate results of :meth:`Problem.evaluate` (leading axis ``[pop]``).
+
+    Attributes
+    ----------
+    F : Array  # [pop, 5] objectives (eq. 34), +inf when infeasible
+    G : Array  # [pop, 2] constraints [γ_min − γ_max, max δν − b], ≤ 0 feasible, +inf on failure
+    gamma_min : Array  # [pop]
+    margin : Array  # [pop] b(Ps, K∞) at γ = factor·γ_min
+    nugap : Array  # [pop] max_i δν(Ps, Ps_i)
+    nugap_index : Array  # [pop] the perturbed plant attaining it
+    ok : Array  # [pop] bool: synthesis and simulation succeeded (constraints may still fail)
+    reason : Array  # [pop] int, EvalReason / Reason code
+    """
+
+    F: Array
+    G: Array
+    gamma_min: Array
+    margin: Array
+    nugap: Array
+    nugap_index: Array
+    ok: Array
+    reason: Array
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A loop-shaping design problem, ready to evaluate populations.
+
+    Build it with :meth:`from_config` (the UUV default: ``Problem.from_config()``).
+
+    Attributes
+    ----------
+    weights : WeightStructure  # θ → (W1, W2)
+    bounds : (lower, upper)  # [n_params] each
+    data : ProblemData
+    factor : float  # controller built at factor·γ_min
+    gamma_max : float  # constraint γ_min ≤ gamma_max
+    track : tuple[int, ...]  # tracked outputs
+    sim : SimSettings
+    parametric : ParametricSet  # where the perturbed plants come from
+
+    Examples
+    --------
+    >>> from jaxmode import Problem, uuv
+    >>> prob = Problem.from_config()
+    >>> ev = prob.evaluate(uuv.paper_candidates())
+    >>> ev.F.shape, ev.G.shape
+    ((5, 5), (5, 2))
+    """
+
+    weights: WeightStructure
+    bounds: tuple[np.ndarray, np.ndarray]
+    data: ProblemData
+    factor: float = 1.1
+    gamma_max: float = 3.0
+    track: tuple[int, ...] = (2,)
+    sim: SimSettings = field(default_factory=SimSettings)
+    parametric: ParametricSet | None = None
+    n_obj: int = 5
+    n_con: int = 2
+
+    @staticmethod
+    def from_config(cfg: DesignConfig | None = None, omega=None) -> Problem:
+        """Build the problem of a :class:`DesignConfig` (default: the paper's UUV case)."""
+        cfg = cfg or default_config()
+        pc = cfg.plant
+        P = ss(pc.A, pc.B, pc.C, pc.D)
+        m, p = pc.B.shape[1], pc.C.shape[0]
+        if (m, p) == (3, 3) and cfg.weights.integrators == (False, False, True):
+            weights: WeightStructure = PaperWeights()
+        else:
+            weights = LeadLagWeights(n_inputs=m, n_outputs=p, integrators=cfg.weights.integrators)
+        unc = cfg.uncertainty
+        pset = ParametricSet.from_exact(pc.A, pc.B, unc.percent, unc.exact_A, unc.B_column_groups)
+        Ai, Bi = pset.sample(unc.n_plants, unc.seed)
+        omega = np.asarray(DEFAULT_NUGAP_OMEGA if omega is None else omega, float)
+        data = make_data(P, Ai, Bi, omega)
+        sim = _sim_settings(cfg, pc.C)
+        return Problem(
+            weights=weights,
+            bounds=(np.asarray(cfg.weights.lower, float), np.asarray(cfg.weights.upper, float)),
+            data=data,
+            factor=cfg.synthesis.factor,
+            gamma_max=cfg.synthesis.gamma_max,
+            track=(cfg.simulation.track,),
+            sim=sim,
+            parametric=pset,
+        )
+
+    @property
+    def n_params(self) -> int:
+        return self.weights.n_params
+
+    @cached_property
+    def _stages(self):
+        """Jitted, vmapped stages (synthesis, ν-gap, simulation, robust e_ss) and their merge.
+
+        Compiled as separate programs: each compiles faster than the fused whole, and the
+        intermediate arrays are small (controllers of order ~16). None contains a LAPACK
+        call (:mod:`jaxmode.lti._smallla` says why: batched LAPACK custom calls deadlocked XLA's
+        CPU thread pool on 2 cores, jaxlib 0.10.2); the ``cc`` check in
+        ``tests/test_pipeline.py`` keeps it that way.
+        """
+        weights, factor, track, sim, gmax = (
+            self.weights,
+            self.factor,
+            self.track,
+            self.sim,
+            self.gamma_max,
+        )
+        syn = jax.jit(
+            jax.vmap(lambda th, P: synthesize(P, weights, th, factor, track), in_axes=(0, None))
+        )
+        nug = jax.jit(jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None)))
+        obj = jax.jit(jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None)))
+        ess = jax.jit(jax.vmap(lambda K, data: robust_ess(K, data, sim), in_axes=(0, None)))
+        merge = jax.jit(jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax)))
+        return syn, nug, obj, ess, merge
+
+    def evaluate(self, theta) -> Evaluation:
+        """Evaluate a population ``theta [pop, n_params]`` (batched, jitted stages).
+
+        Raises
+        ------
+        ValueError
+            If ``theta`` is not ``[pop, n_params]`` or is empty. Non-finite entries are
+            evaluated (as infeasible candidates), not rejected.
+        """
+        return self.evaluate_traced(self._checked_theta(theta))
+
+    def _checked_theta(self, theta) -> Array:
+        theta = jnp.asarray(theta, jnp.float64)
+        if theta.ndim != 2 or theta.shape[1] != self.n_params:
+            raise ValueError(
+                f"theta must be [pop, {self.n_params}], got shape {tuple(theta.shape)}"
+            )
+        if theta.shape[0] == 0:
+            raise ValueError("theta must hold at least one candidate")
+        return theta
+
+    @cached_property
+    def _compiled_sizes(self) -> set[int]:
+        """Chunk sizes the stages have been compiled for (grows as populations arrive)."""
+        return set()
+
+    def _chunks(self, theta: Array) -> tuple[list[Array], int]:
+        """``theta`` cut into equal chunks (the last padded with copies of the first row).
+
+        A population of ``pop`` is cut into ``ceil(pop / CHUNK)`` equal chunks, each rounded up
+        to a multiple of 8 (the UUV design's 6 × 80 = 480 trials: two chunks of 240, no padding;
+        one generation of 80: one chunk of 80). A population that fits a chunk size compiled
+        before reuses it instead: evaluating padding rows costs far less than compiling a new
+        shape (a chunk of 256 runs in ~2 s, a compile takes ~25 s on 2 cores).
+        """
+        pop = theta.shape[0]
+        n_chunks = -(-pop // CHUNK)
+        need = -(-pop // n_chunks)
+        default = -(-need // 8) * 8
+        size = min((s for s in self._compiled_sizes if s >= need), default=default)
+        self._compiled_sizes.add(size)
+        total = -(-pop // size) * size
+        theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])
+        return [theta[c * size : (c + 1) * size] for c in range(total // size)], pop
+
+    def evaluate_traced(self, theta: Array) -> Evaluation:
+        """:meth:`evaluate` without the host-side checks (a JAX array ``[pop, n]``).
+
+        The population is evaluated in chunks of at most :data:`CHUNK` candidates to bound
+        memory (the ν-gap stage holds ``chunk × n_pert × n_ω`` points).
+        """
+        syn, nug, obj, ess, merge = self._stages
+        chunks, pop = self._chunks(theta)
+        parts = []
+        for th in chunks:
+            s = jax.block_until_ready(syn(th, self.data.plant))
+            n = jax.block_until_ready(nug(th, self.data))
+            o = jax.block_until_ready(obj(s.K2dof, self.data.plant))
+            e = jax.block_until_ready(ess(s.K2dof, self.data))
+            parts.append(jax.block_until_ready(merge(s, n, o, e)))
+        return _concat(parts, pop)
+
+    def synthesize(self, theta) -> Synthesis:
+        """The synthesis stage alone for ``theta [pop, n_params]`` (controllers, γ_min, margin).
+
+        Uses the same compiled program as :meth:`evaluate` (validation and reports call it
+        after a design without compiling anything new).
+        """
+        syn = self._stages[0]
+        chunks, pop = self._chunks(self._checked_theta(theta))
+        parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
+        return _concat(parts, pop)
+
+
+def _concat(parts: list, pop: int):
+    """The chunks' results joined along the population axis, padding rows dropped."""
+    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
+
+
+def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:
+    """Objective settings: the tracked output must be a plant state (a unit row of C)."""
+    track = cfg.simulation.track
+    row = C[track]
+    nz = np.flatnonzero(row)
+    if len(nz) != 1 or row[nz[0]] != 1.0:
+        raise ValueError(
+            f"simulation.track: output {track} is not a single plant state (row {row} of C); "
+            "the objectives of eq. 34 are read on plant states"
+        )
+    tracked_state = int(nz[0])
+    n = C.shape[1]
+    off = tuple(i for i in range(n) if i != tracked_state)
+    h = cfg.simulation.horizon
+    N = cfg.simulation.n_steps
+    if cfg.name == "uuv" and (h, N) == (20.0, 2000):
+        segments = SimSettings().segments  # the graded default grid (fast modes resolved)
+    else:
+        # the same grading scaled to the requested horizon and sample count
+        segments = (
+            (h * 5e-6, N // 20),
+            (h * 5e-5, N // 20),
+            (h * 0.99 / (N - N // 10), N - N // 10),
+        )
+    return SimSettings(
+        r_amplitude=cfg.simulation.step,
+        segments=segments,
+        tracked_state=tracked_state,
+        offaxis_states=off,
+    ).validated(n_states=n, n_ref=1)
+
+
+def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> ProblemData:
+    """Precompute the plant-side frequency responses and pole counts (host, once)."""
+    fr = jax.jit(jax.vmap(lambda A, B: freqresp(SS(A, B, P.C, P.D), omega)))
+    Pi_jw = fr(jnp.asarray(Ai), jnp.asarray(Bi))
+    P_jw = jax.jit(lambda G: freqresp(G, omega))(P)
+    counts_pert = pole_counts(
+        SS(
+            jnp.asarray(Ai),
+            jnp.asarray(Bi),
+            jnp.broadcast_to(P.C, (len(Ai), *P.C.shape)),
+            jnp.broadcast_to(P.D, (len(Ai), *P.D.shape)),
+        )
+    )
+    return ProblemData(
+        plant=P,
+        omega=jnp.asarray(omega),
+        P_jw=P_jw,
+        Pi_jw=Pi_jw,
+        counts_nom=pole_counts(P),
+        counts_pert=counts_pert,
+        pert_A=jnp.asarray(Ai),
+        pert_B=jnp.asarray(Bi),
+    )
+
+
+def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tuple[Array, Array]:
+    """``max_i δν(W2 P W1, W2 P_i W1)`` and its index for ONE candidate (traceable)."""
+    if hasattr(weights, "freqresp_diag"):
+        W1_jw, W2_jw = weights.freqresp_diag(theta, data.omega)
+    else:
+        W1_jw, W2_jw = weights.freqresp(theta, data.omega)
+    return shaped_nugap_max(
+        data.P_jw, data.Pi_jw, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
+    )
+
+
+def robust_ess(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
+    """Worst steady-state error of the tracked state over the perturbed plant set.
+
+    The 2-DOF reference scaling makes the NOMINAL steady-state error zero by construction
+    (its computed value is rounding noise, ~1e-16, which would make the objective a random
+    tie-breaker). What distinguishes candidates is how much tracking degrades when the plant
+    is off nominal: with W1's single integrator on a thruster channel, perturbed plants track
+    with an offset. So eq. 34's e_ss is taken as ``max_i |r0 − x∞_i|`` over the same perturbed
+    plants as the ν-gap constraint, each final value exact from the closed-loop DC gain
+    (``0 = A_cl z∞ + B_cl r0``). A perturbed loop that is unstable or singular gives +inf.
+    """
+    P = data.plant
+    w = jnp.zeros(K2dof.ninputs - P.noutputs).at[sim.reference_channel].set(sim.r_amplitude)
+
+    def one(A, B):
+        cl = closed_loop(SS(A, B, P.C, P.D), K2dof)
+        z = -_smallla.solve(cl.sys.A, cl.sys.B @ w)
+        x = (cl.sys.C @ z + cl.sys.D @ w)[sim.tracked_state]
+        return jnp.abs(sim.r_amplitude - x)
+
+    e = jnp.max(jax.vmap(one)(data.pert_A, data.pert_B))
+    return jnp.where(jnp.isfinite(e), e, jnp.inf)
+
+
+def merge_stages(syn, nug, obj, ess, gamma_max: float) -> Evaluation:
+    """Objectives, constraints and reason codes of ONE candidate from the stages."""
+    nu, nu_idx = nug
+    obj = obj._replace(F=obj.F.at[2].set(ess))
+    ok = syn.ok & obj.feasible
+    reason = jnp.where(
+        ~syn.ok,
+        syn.reason,
+        jnp.where(~obj.feasible, 100 + obj.status, EvalReason.OK),
+    ).astype(jnp.int32)
+    F = jnp.where(ok & jnp.isfinite(obj.F), obj.F, jnp.inf)
+    G = jnp.stack([syn.gamma_min - gamma_max, nu - syn.margin])
+    G = jnp.where(ok & jnp.all(jnp.isfinite(G)), G, jnp.inf)
+    return Evaluation(
+        F=F,
+        G=G,
+        gamma_min=jnp.where(syn.ok, syn.gamma_min, jnp.inf),
+        margin=jnp.where(syn.ok, syn.margin, 0.0),
+        nugap=jnp.where(jnp.isfinite(nu), nu, 1.0),
+        nugap_index=nu_idx.astype(jnp.int32),
+        ok=ok,
+        reason=reason,
+    )
+
+
+__all__ = ["EvalReason", "Evaluation", "Problem", "ProblemData", "Reason"]

@@ -1,0 +1,482 @@
+"""Validation of the selected design and the results folder: ``results.json``, ``report.md``
+and the figures of the paper's Section V (Figures 4, 6-11) for our design.
+
+The keys of ``results.json`` are documented in the README ("Results folder").
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..lti._ss import SS
+from ..plants import uuv
+from ..robust._lsdp import Reason
+from ..timedomain._signals import current_input_matrix, square_pitch, wave_disturbance
+from ..timedomain._simulate import simulate
+from . import _plots
+from ._config import OBJECTIVE_NAMES
+from ._design import DesignResult, normalized_hv
+from ._problem import EvalReason, Problem
+
+#: Validation grid: 10 ms steps (exact ZOH, so only the plots' resolution depends on it).
+VALIDATION_DT = 0.01
+
+
+def _versions() -> dict[str, str]:
+    import control
+    import scipy
+    import slycot
+
+    from .._version import __version__
+
+    return {
+        "jaxmode": __version__,
+        "jax": jax.__version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "control": control.__version__,
+        "slycot": getattr(slycot, "__version__", "?"),
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "backend": jax.default_backend(),
+    }
+
+
+def _reason_name(code: int) -> str:
+    for enum in (EvalReason, Reason):
+        try:
+            return enum(code).name
+        except ValueError:
+            continue
+    return str(code)
+
+
+def _constraint_reason(ev, i: int) -> str:
+    """Why a candidate is infeasible: a failure code, or the violated constraint."""
+    if int(ev.reason[i]) != 0:
+        return _reason_name(int(ev.reason[i]))
+    G = np.asarray(ev.G[i])
+    if G[0] > 0:
+        return "GAMMA_MIN_ABOVE_MAX"
+    if G[1] > 0:
+        return "NUGAP_ABOVE_MARGIN"
+    return "OK"
+
+
+def _candidate(ev, i: int, theta: np.ndarray, name: str | None = None) -> dict[str, Any]:
+    d = {
+        "theta": [float(v) for v in theta],
+        "objectives": {k: float(ev.F[i, j]) for j, k in enumerate(OBJECTIVE_NAMES)},
+        "gamma_min": float(ev.gamma_min[i]),
+        "margin": float(ev.margin[i]),
+        "nugap_max": float(ev.nugap[i]),
+        "constraints": [float(g) for g in ev.G[i]],
+        "feasible": bool(np.all(np.asarray(ev.G[i]) <= 0)),
+        "reason": _constraint_reason(ev, i),
+    }
+    if name:
+        d["name"] = name
+    return d
+
+
+def weakly_dominated(front_F: np.ndarray, f: np.ndarray) -> bool:
+    """True if some row of ``front_F`` is ≤ ``f`` in every objective."""
+    if not np.all(np.isfinite(f)):
+        return True
+    return bool(np.any(np.all(front_F <= f[None, :], axis=1)))
+
+
+def _sim_batch(problem, K2, r, d=None, Bd=None, plants=None):
+    """Simulate controllers ``K2`` (batched) on the nominal plant or on ``plants`` (batched)."""
+    P = problem.data.plant
+
+    def one(K, plant):
+        return simulate(plant, K, r, d, VALIDATION_DT, Bd=Bd)
+
+    if plants is None:
+        return jax.jit(jax.vmap(lambda K: one(K, P)))(K2)
+    return jax.jit(jax.vmap(lambda pl: one(K2, pl)))(plants)
+
+
+def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool = True) -> dict:
+    """Run the Section V validation of ``result`` and write ``results.json``, ``report.md``
+    and the figures into ``out_dir``. Returns the results dictionary."""
+    out = Path(out_dir)
+    fig = out / "figures"
+    fig.mkdir(parents=True, exist_ok=True)
+    problem, cfg = result.problem, result.config
+    front = result.front
+    red = result.reduced_index
+    names = [f"C{i + 1}" for i in range(len(red))]
+    sel_name = names[int(np.flatnonzero(red == result.selected)[0])]
+    is_uuv = cfg.name == "uuv"
+
+    # ---- the paper's candidates through the same evaluator --------------------------------
+    paper = None
+    if is_uuv:
+        Kp = uuv.paper_candidates()
+        evp = jax.tree_util.tree_map(np.asarray, problem.evaluate(Kp))
+        paper = [
+            {
+                **_candidate(evp, i, Kp[i], n),
+                "weakly_dominated_by_front": weakly_dominated(front.F, evp.F[i]),
+                # Deb's constraint domination (the rule the MODE archive uses): a feasible
+                # front member beats any infeasible candidate, whatever its objectives
+                "constraint_dominated_by_front": bool(
+                    len(front.F) > 0
+                    and (
+                        not bool(np.all(evp.G[i] <= 0) and evp.ok[i])
+                        or weakly_dominated(front.F, evp.F[i])
+                    )
+                ),
+                "paper_table_iv": uuv.TABLE_IV[n],
+            }
+            for i, n in enumerate(uuv.CANDIDATE_NAMES)
+        ]
+
+    # ---- simulations ------------------------------------------------------------------------
+    thetas = result.front_x[red]
+    syn = problem.synthesize(thetas)
+    r_amp = problem.sim.r_amplitude
+    t_step = np.arange(0, problem.sim.horizon + VALIDATION_DT / 2, VALIDATION_DT)
+    r_step = jnp.full((len(t_step), 1), r_amp)
+    step = _sim_batch(problem, syn.K2dof, r_step)
+    state_labels = list(cfg.plant.state_names)
+    panels = [(problem.sim.tracked_state, f"{state_labels[problem.sim.tracked_state]}")] + [
+        (i, state_labels[i]) for i in problem.sim.offaxis_states
+    ]
+    if is_uuv:
+        panels = [(3, "θ [rad]"), (0, "u [m/s]"), (2, "q [rad/s]"), (1, "w [m/s]")]
+    figs: dict[str, str] = {}
+    figs["step_responses"] = _plots.plot_time_series(
+        t_step,
+        {n: np.asarray(step.x[i]) for i, n in enumerate(names)},
+        fig / "fig4_step_responses.png",
+        panels,
+        f"Responses of the {len(names)} reduced candidates to a {r_amp:g} reference step "
+        "(cf. paper Figure 4)",
+        reference=np.full(len(t_step), r_amp),
+    ).name
+
+    ks = int(np.flatnonzero(red == result.selected)[0])
+    K_sel = jax.tree_util.tree_map(lambda a: a[ks], syn.K2dof)
+    validation: dict[str, Any] = {}
+    if is_uuv:
+        # square pitch command 10°, 0.05 Hz (Figures 6-7)
+        t_sq = np.arange(0, 60.0 + VALIDATION_DT / 2, VALIDATION_DT)
+        r_sq = square_pitch(jnp.asarray(t_sq), amplitude_deg=10.0, frequency_hz=0.05)
+        sq = jax.tree_util.tree_map(
+            np.asarray, _sim_batch(problem, jax.tree_util.tree_map(lambda a: a[None], K_sel), r_sq)
+        )
+        figs["square_tracking"] = _plots.plot_time_series(
+            t_sq,
+            {sel_name: sq.x[0]},
+            fig / "fig6_square_tracking.png",
+            panels,
+            f"{sel_name}: 10°, 0.05 Hz square pitch command, nominal plant (cf. Figure 6)",
+            reference=np.asarray(r_sq[:, 0]),
+        ).name
+        figs["thrusters"] = _plots.plot_time_series(
+            t_sq,
+            {sel_name: sq.u[0]},
+            fig / "fig7_thrusters.png",
+            [(0, "δT1 [N]"), (1, "δT2 [N]"), (2, "δT3 [N]")],
+            f"{sel_name}: thruster commands for the square command (cf. Figure 7)",
+        ).name
+        # wave disturbance of eq. 37 (Figures 8-9)
+        vw = wave_disturbance(jax.random.PRNGKey(cfg.mode.seed), jnp.asarray(t_sq))
+        Bd = current_input_matrix(problem.data.plant.A)
+        dist = jax.tree_util.tree_map(
+            np.asarray,
+            _sim_batch(
+                problem, jax.tree_util.tree_map(lambda a: a[None], K_sel), r_sq, d=vw, Bd=Bd
+            ),
+        )
+        figs["wave"] = _plots.plot_signal(
+            t_sq,
+            np.asarray(vw[:, 0]),
+            fig / "fig8_wave_disturbance.png",
+            "V_w [m/s]",
+            "Wave disturbance of eq. 37 (white noise σ² = 0.7 (ft/s)² + 3.3 ft/s at 0.628 rad/s)",
+        ).name
+        figs["disturbed"] = _plots.plot_time_series(
+            t_sq,
+            {"without disturbance": sq.x[0], "with wave disturbance": dist.x[0]},
+            fig / "fig9_disturbance_response.png",
+            panels,
+            f"{sel_name}: square command with and without the wave disturbance (cf. Figure 9)",
+            reference=np.asarray(r_sq[:, 0]),
+        ).name
+        mse = float(np.mean((dist.x[0][:, 3] - sq.x[0][:, 3]) ** 2))
+        validation["pitch_mse_disturbance"] = mse
+        validation["pitch_mse_tracking"] = float(
+            np.mean((sq.x[0][:, 3] - np.asarray(r_sq[:, 0])) ** 2)
+        )
+
+    # Monte Carlo over the ±percent parametric set (Figure 11)
+    if problem.parametric is not None:
+        Ai, Bi = problem.parametric.sample(64, seed=cfg.uncertainty.seed + 1)
+        P = problem.data.plant
+        plants = SS(
+            jnp.asarray(Ai),
+            jnp.asarray(Bi),
+            jnp.broadcast_to(P.C, (64, *P.C.shape)),
+            jnp.broadcast_to(P.D, (64, *P.D.shape)),
+        )
+        mc = jax.tree_util.tree_map(np.asarray, _sim_batch(problem, K_sel, r_step, plants=plants))
+        curves = {f"_{k}": mc.x[k] for k in range(64)}
+        curves[f"{sel_name} nominal"] = np.asarray(step.x[ks])
+        figs["monte_carlo"] = _plots.plot_time_series(
+            t_step,
+            curves,
+            fig / "fig11_monte_carlo.png",
+            panels,
+            f"{sel_name}: step responses of 64 plants with ±{cfg.uncertainty.percent:g} % "
+            "parametric variation (cf. Figure 11)",
+            reference=np.full(len(t_step), r_amp),
+        ).name
+        stable = mc.status == 0
+        validation["monte_carlo"] = {
+            "n": 64,
+            "stable": int(stable.sum()),
+            "theta_final_min": float(mc.x[:, -1, problem.sim.tracked_state].min()),
+            "theta_final_max": float(mc.x[:, -1, problem.sim.tracked_state].max()),
+        }
+
+    # μ analysis of the selected design (Figure 10, Table V)
+    robust_res = None
+    if robust and is_uuv:
+        robust_res = _robust_stability(problem, result.selected_x, fig, sel_name)
+        if robust_res is not None:
+            figs["mu"] = robust_res.pop("figure")
+
+    # HV history (per run) and the front
+    figs["hv"] = _plots.plot_hv_history(np.asarray(result.state.hv), fig / "hv_history.png").name
+    marks = (
+        {
+            n: paper[i] and np.array([paper[i]["objectives"][k] for k in OBJECTIVE_NAMES])
+            for i, n in enumerate(uuv.CANDIDATE_NAMES)
+        }
+        if paper
+        else None
+    )
+    highlight = {n: front.F[i] for n, i in zip(names, red, strict=True)}
+    figs["front"] = _plots.plot_front(front.F, fig / "pareto_front.png", marks, highlight).name
+    figs["parallel"] = _plots.plot_parallel(front.F, fig / "pareto_parallel.png", highlight).name
+
+    A = result.state.mode.archive
+    runs = []
+    for r in range(cfg.mode.runs):
+        v = np.asarray(A.valid[r])
+        runs.append(
+            {
+                "seed_key": [cfg.mode.seed, r],
+                "archive_x": np.asarray(A.x[r])[v].tolist(),
+                "archive_F": np.asarray(A.F[r])[v].tolist(),
+                "archive_G": np.asarray(A.G[r])[v].tolist(),
+                "hv_history": np.asarray(result.state.hv[r]).tolist(),
+                "feasible_history": np.asarray(result.state.feasible[r]).tolist(),
+            }
+        )
+    results = {
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "settings": cfg.to_dict(),
+        "versions": _versions(),
+        "seeds": {"mode": cfg.mode.seed, "uncertainty": cfg.uncertainty.seed},
+        "timings": result.timings,
+        "objective_names": list(OBJECTIVE_NAMES),
+        "hv_reference": result.hv_ref.tolist(),
+        "runs": runs,
+        "front": {
+            "theta": result.front_x.tolist(),
+            "F": front.F.tolist(),
+            "gamma_min": front.gamma_min.tolist(),
+            "nugap_max": front.nugap.tolist(),
+            "margin": front.margin.tolist(),
+            "hv": normalized_hv(front.F, result.hv_ref),
+        },
+        "reduced": [
+            _candidate(front, int(i), result.front_x[i], n) for n, i in zip(names, red, strict=True)
+        ],
+        "selected": {
+            "name": sel_name,
+            "rule": cfg.selection.rule,
+            "priorities": list(cfg.selection.priorities),
+            **_candidate(front, result.selected, result.selected_x),
+        },
+        "paper_candidates": paper,
+        "validation": validation,
+        "robstab": robust_res,
+        "figures": {k: f"figures/{v}" for k, v in figs.items()},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
+    (out / "report.md").write_text(_markdown(results, cfg.name))
+    return results
+
+
+def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict | None:
+    """robstab of the uncertain UUV closed loop with the design's final controller."""
+    import matplotlib.pyplot as plt
+
+    from ..robust._robstab import plot_mu, robstab
+
+    syn = problem.synthesize(np.asarray(theta)[None])
+    Ks = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), syn.Ks).to_control()
+    unc = uuv.uncertain_plant(percent=problem.parametric.percent if problem.parametric else 30.0)
+    cl = unc.feedback(Ks)
+    # quick settings: 64 box directions, 80 D,G iterations (the defaults take minutes on 2 cores)
+    res = robstab(cl, n_directions=64, n_iter=80)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    plot_mu(res, ax=ax, title=f"{name}: μ bounds of robust stability (cf. Figure 10)")
+    path = fig_dir / "fig10_mu.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    d = {
+        "lower": float(res.lower),
+        "upper": float(res.upper),
+        "critical_frequency": float(res.critical_frequency),
+        "peak_frequency": float(res.peak_frequency),
+        "destabilizing": {k: float(v) for k, v in res.destabilizing.items()},
+        "destabilizing_normalized": {k: float(v) for k, v in res.destabilizing_normalized.items()},
+        "nominally_stable": bool(res.nominally_stable),
+        "report": res.report,
+        "paper_table_v": {"lower": 49.754, "upper": 689.109},
+    }
+    d["figure"] = path.name
+    return d
+
+
+def _fmt(v: float, nd: int = 4) -> str:
+    if v is None or not np.isfinite(v):
+        return "∞" if v is not None and v > 0 else "–"
+    if abs(v) >= 1e4 or (abs(v) < 1e-3 and v != 0):
+        return f"{v:.3e}"
+    return f"{v:.{nd}f}"
+
+
+def _markdown(res: dict, name: str) -> str:
+    obj = res["objective_names"]
+    head = (
+        "| | t_s(θ) [s] | OS(θ) [%] | e_ss(θ) [rad] | max t_s(u,w,q) [s] | max δT | γ_min "
+        "| max δν | b(Ps,K∞) | feasible |"
+    )
+    sep = "|---" * 10 + "|"
+
+    def row(c):
+        o = c["objectives"]
+        return (
+            f"| {c.get('name', '')} | "
+            + " | ".join(_fmt(o[k]) for k in obj)
+            + f" | {_fmt(c['gamma_min'])} | {_fmt(c['nugap_max'])} | {_fmt(c['margin'])} | "
+            + ("yes" if c["feasible"] else f"no ({c['reason']})")
+            + " |"
+        )
+
+    L = [f"# jaxmode design report — {name}", ""]
+    s = res["settings"]["mode"]
+    L += [
+        f"Created {res['created']} with jaxmode {res['versions']['jaxmode']} "
+        f"(jax {res['versions']['jax']}, {res['versions']['backend']}).",
+        "",
+        f"MODE: {s['runs']} runs × {s['generations']} generations × population {s['pop_size']}, "
+        f"CR {s['CR']}, F {s['F']}, α {s['alpha']}, archive {s['archive_size']}, "
+        f"reduced to {s['reduce_to']}; seed {s['seed']}. Total time "
+        f"{res['timings']['total_s']:.1f} s (first generation incl. compile "
+        f"{res['timings']['first_generation_s']:.1f} s).",
+        "",
+        f"Merged front: {len(res['front']['F'])} non-dominated feasible designs, normalized "
+        f"hypervolume {res['front']['hv']:.4f} (reference point {res['hv_reference']}).",
+        "",
+    ]
+    sel = res["selected"]
+    verdict = (
+        "robustly stable for every plant of the perturbed set: max δν "
+        f"{sel['nugap_max']:.3f} < b(Ps, K∞) {sel['margin']:.3f}"
+        if sel["nugap_max"] < sel["margin"]
+        else "NOT guaranteed robust by the ν-gap test "
+        f"(max δν {sel['nugap_max']:.3f} ≥ b {sel['margin']:.3f})"
+    )
+    L += [
+        "## Verdict",
+        "",
+        f"Selected design **{sel['name']}** (rule: {sel['rule']}). It is {verdict}.",
+    ]
+    rs = res.get("robstab")
+    if rs:
+        L += ["", f"μ analysis (robstab): {rs.get('report', '')}"]
+    mc = res["validation"].get("monte_carlo")
+    if mc:
+        L += [
+            "",
+            f"Monte Carlo: {mc['stable']} of {mc['n']} sampled ±"
+            f"{res['settings']['uncertainty']['percent']:g} % plants give a stable loop.",
+        ]
+    if "pitch_mse_disturbance" in res["validation"]:
+        L += [
+            "",
+            "Pitch mean-square deviation caused by the wave disturbance: "
+            f"{res['validation']['pitch_mse_disturbance']:.3e} rad² "
+            "(the paper reports 0.280, units unstated).",
+        ]
+    L += ["", "## Reduced candidates (Table III form: decision parameters θ1…θ12)", ""]
+    n_par = len(sel["theta"])
+    L += ["| | " + " | ".join(f"θ{i + 1}" for i in range(n_par)) + " |", "|---" * (n_par + 1) + "|"]
+    for c in res["reduced"]:
+        L += [f"| {c['name']} | " + " | ".join(f"{v:.2f}" for v in c["theta"]) + " |"]
+    L += ["", "## Objectives and robustness (Table IV form)", "", head, sep]
+    L += [row(c) for c in res["reduced"]]
+    if res.get("paper_candidates"):
+        L += ["", "### The paper's candidates K1–K5 through the same evaluator", "", head, sep]
+        L += [row(c) for c in res["paper_candidates"]]
+        L += [
+            "",
+            "Weakly dominated by our front: "
+            + ", ".join(
+                f"{c['name']} {'yes' if c['weakly_dominated_by_front'] else 'no'}"
+                for c in res["paper_candidates"]
+            )
+            + f" ({sum(c['weakly_dominated_by_front'] for c in res['paper_candidates'])} of 5,"
+            " objective by objective).",
+            "",
+            "Constraint-dominated (Deb's rule, used by the MODE archive: a feasible design beats "
+            "an infeasible one): "
+            + ", ".join(
+                f"{c['name']} {'yes' if c['constraint_dominated_by_front'] else 'no'}"
+                for c in res["paper_candidates"]
+            )
+            + f" ({sum(c['constraint_dominated_by_front'] for c in res['paper_candidates'])}"
+            " of 5). A paper candidate that violates max ν-gap < b(Ps, K∞) under our plant set "
+            "is counted here.",
+        ]
+        L += [
+            "",
+            "### The paper's own Table IV (as printed; headers garbled)",
+            "",
+            "| | t_s(θ) | OS(θ) | col 3 | col 4 | max δ | RRNC (= γ_min) | RRVG |",
+            "|---" * 8 + "|",
+        ]
+        for c in res["paper_candidates"]:
+            t = c["paper_table_iv"]
+            L += [
+                f"| {c['name']} | {t['ts_theta']} | {t['os_theta']} | {t['col3']} | "
+                f"{t['col4']} | {t['max_delta']} | {t['RRNC']} | {t['RRVG']} |"
+            ]
+        L += [
+            "",
+            "RRNC is reproduced exactly by γ_min. The time-domain columns are not "
+            "reproducible from the paper's data, and RRVG matches the ν-gap of the UNshaped "
+            "plants, not the shaped-plant constraint used here (see DESIGN.md).",
+        ]
+    L += ["", "## Figures", ""]
+    for k, v in res["figures"].items():
+        L += [f"### {k.replace('_', ' ')}", "", f"![{k}]({v})", ""]
+    return "\n".join(L) + "\n"

@@ -1,0 +1,669 @@
+"""McFarlane–Glover H∞ loop-shaping synthesis (LSDP), batched: the paper's Section III.
+
+For a shaped plant ``Gs = W2·P·W1 = (A, B, C, D)`` (paper eq. 32 with the order of
+../shared/DESIGN.md) the normalized-coprime-factor robust stabilization problem (paper
+eqs. 21–23; Skogestad & Postlethwaite, *Multivariable Feedback Control*, 2nd ed., 2005,
+§9.4.1–9.4.2; McFarlane & Glover, IEEE TAC 37(6), 1992) is solved in closed form from two
+Riccati equations, with ``R = I + DD'``, ``S = I + D'D``::
+
+    X:  (A - B S⁻¹D'C)'X + X(A - B S⁻¹D'C) - X B S⁻¹B' X + C'R⁻¹C = 0      (control CARE)
+    Z:  (A - B S⁻¹D'C) Z + Z(A - B S⁻¹D'C)' - Z C'R⁻¹C Z + B S⁻¹B' = 0      (filter CARE)
+    γ_min = sqrt(1 + λ_max(XZ))                                              (S&P §9.4.1)
+
+and the central controller at ``γ = factor·γ_min`` (S&P eq. 9.80; its D ≠ 0 form is checked
+against the published SLICOT SB10ID example in the tests),
+``F = -S⁻¹(D'C + B'X)``, ``L = (1 - γ²)I + XZ``::
+
+    K∞ = [ A + BF + γ² L'⁻¹ Z C'(C + DF) | γ² L'⁻¹ Z C' ]
+         [ B'X                           | -D'          ]
+
+stabilizes ``Gs`` in POSITIVE feedback, ``u_s = K∞ y_s``, with
+``b(Gs, K∞) = 1/‖[I; K∞](I - Gs K∞)⁻¹[I  Gs]‖∞ ≥ 1/γ``.
+
+Everything here is written for ONE plant / ONE θ and is jittable; the MODE loop vmaps
+:func:`synthesize` over the population. Failures are data (``ok``, ``reason``), never NaN.
+:func:`ncfsyn` is the user-facing, validating wrapper with python-control in and out.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import Any, NamedTuple
+
+import control
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..lti import _pairs, _smallla
+from ..lti._hessfr import evalfr_jw, hessenberg
+from ..lti._peak import sigma_max, sup_over_frequency
+from ..lti._riccati import CareInfo, CareStatus, care, is_hurwitz
+from ..lti._ss import SS, as_ss, feedback, series, static_gain
+
+Array = jax.Array
+
+#: Default frequency grid [rad/s] for the margin b(Gs, K∞): 10 points a decade over
+#: 1e-4 … 1e5 rad/s, refined by 3 zoom rounds of 16 points and a parabola around the peak
+#: (jaxmode.lti._peak). It covers the UUV designs (plant poles ~0.1–1 rad/s, weight corners up to
+#: ~500 rad/s, controller poles up to ~1e4 rad/s); pass your own grid for other plants. On 80
+#: UUV candidates (5 paper + 75 random) the margins equal those of a 20-a-decade grid with 4
+#: rounds of 24 to 1e-12: the four-block peak of a loop-shaping design is broad.
+DEFAULT_OMEGA = np.logspace(-4.0, 5.0, 91)
+#: Zoom rounds and points per round of the margin's peak refinement.
+MARGIN_ROUNDS, MARGIN_POINTS = 3, 16
+
+
+class Reason(IntEnum):
+    """Why a candidate is infeasible (``ok`` False); ``OK`` otherwise."""
+
+    OK = 0
+    #: A Riccati Hamiltonian has imaginary-axis eigenvalues or no stabilizing solution: the
+    #: shaped plant is not stabilizable/detectable (e.g. a weight parameter of 0 cancels or
+    #: disconnects the integrator of W1).
+    NOT_STABILIZABLE = 1
+    #: A Riccati solve ended above its residual tolerance.
+    RICCATI_NO_CONVERGENCE = 2
+    #: Non-finite numbers (overflow, a singular matrix where an inverse is needed).
+    NON_FINITE = 3
+    #: The loop [Gs, K∞] is not internally stable (numerically; should not happen in theory).
+    CLOSED_LOOP_UNSTABLE = 4
+    #: The nominal closed-loop DC gain from reference to tracked outputs is singular (or K∞(0),
+    #: W2(0) are not finite), so the reference scaling of :func:`synthesize` does not exist.
+    DC_GAIN_SINGULAR = 5
+    #: factor = 1 with a multiple top eigenvalue of XZ: the optimal controller's descriptor
+    #: form loses more than one state, which a static-shape kernel does not represent.
+    OPTIMAL_DEGENERATE = 6
+
+
+class LSDPResult(NamedTuple):
+    """Loop-shaping synthesis for one shaped plant (leading batch axes under vmap).
+
+    Where ``ok`` is False: matrices hold zeros (never NaN), ``margin`` is 0, and ``gamma_min``
+    and ``gamma`` are +inf unless both Riccati equations were solved.
+
+    Attributes
+    ----------
+    gamma_min : Array  # sqrt(1 + λ_max(XZ))
+    gamma : Array  # factor · gamma_min, the level K∞ is built for
+    X, Z : Array  # [n, n] control and filter Riccati solutions
+    Kinf : SS  # central controller, POSITIVE feedback u_s = K∞ y_s; n states (n - 1 if factor=1)
+    margin : Array  # b(Gs, K∞), 0 if the loop is unstable
+    omega_peak : Array  # frequency of the peak defining the margin [rad/s]
+    ok : Array  # bool
+    reason : Array  # int, a :class:`Reason`
+    X_info, Z_info : CareInfo
+    """
+
+    gamma_min: Array
+    gamma: Array
+    X: Array
+    Z: Array
+    Kinf: SS
+    margin: Array
+    omega_peak: Array
+    ok: Array
+    reason: Array
+    X_info: CareInfo
+    Z_info: CareInfo
+
+
+class Synthesis(NamedTuple):
+    """Everything the MODE loop needs from one θ (leading batch axes under vmap).
+
+    Attributes
+    ----------
+    gamma_min, gamma, margin, ok, reason : Array  # as in :class:`LSDPResult`, ``ok`` also
+        requires a nonsingular reference DC gain (``Reason.DC_GAIN_SINGULAR``)
+    Gs : SS  # shaped plant W2·P·W1, states [x_W1; x_P; x_W2]
+    Kinf : SS  # central controller of Gs, positive feedback
+    Ks : SS  # final controller, NEGATIVE feedback u = -Ks y; Ks = -W1·K∞·W2
+    K2dof : SS  # inputs [y (p); r (len(track))], output u (m): the plant input is u = K2dof [y; r]
+    Kff : Array  # [m_s, len(track)], the constant reference gain K∞(0) W2(0) E S at W1's input
+    S : Array  # [len(track), len(track)], reference scaling, inverse nominal DC gain r̃ → y[track]
+    X, Z : Array  # Riccati solutions
+    lsdp : LSDPResult
+    """
+
+    gamma_min: Array
+    gamma: Array
+    margin: Array
+    ok: Array
+    reason: Array
+    Gs: SS
+    Kinf: SS
+    Ks: SS
+    K2dof: SS
+    Kff: Array
+    S: Array
+    X: Array
+    Z: Array
+    lsdp: LSDPResult
+
+
+# --- helpers --------------------------------------------------------------------------------
+
+
+def _zero_nonfinite(M: Array) -> Array:
+    return jnp.where(jnp.isfinite(M), M, 0.0)
+
+
+def _clean_ss(G: SS, keep: Array) -> SS:
+    """Zero a system where ``keep`` is False or an entry is non-finite (never NaN out)."""
+    return SS(*(jnp.where(keep, _zero_nonfinite(M), 0.0) for M in G))
+
+
+def _check_factor(factor) -> float:
+    if isinstance(factor, jax.core.Tracer):
+        raise TypeError("factor must be a static Python float (it selects the formula)")
+    factor = float(factor)
+    if not np.isfinite(factor) or factor < 1.0:
+        raise ValueError(f"factor must be a finite number >= 1, got {factor}")
+    return factor
+
+
+def _dcgain(G: SS) -> Array:
+    """``G(0) = D - C A⁻¹ B`` by a real linear solve (inf/NaN if A is singular)."""
+    if G.nstates == 0:
+        return G.D
+    return G.D - G.C @ _smallla.solve(G.A, G.B)
+
+
+def _care_reason(info: CareInfo) -> Array:
+    s = info.status
+    return jnp.select(
+        [
+            s == CareStatus.OK,
+            (s == CareStatus.IMAGINARY_AXIS) | (s == CareStatus.NO_STABILIZING_SOLUTION),
+            s == CareStatus.INACCURATE,
+        ],
+        [Reason.OK, Reason.NOT_STABILIZABLE, Reason.RICCATI_NO_CONVERGENCE],
+        Reason.NON_FINITE,
+    ).astype(jnp.int32)
+
+
+def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
+    """Generalized stability margin ``b(G, K)`` for POSITIVE feedback ``u = K y``.
+
+    ``b = 1 / sup_ω σ_max([I; K](I - G K)⁻¹[I  G])(jω)`` if the loop is internally stable,
+    else 0 (S&P §9.4.1, written for positive feedback; McFarlane & Glover 1992).
+    Stability is tested eigenvalue-free (:func:`jaxmode.lti._riccati.is_hurwitz`), the supremum
+    by grid + golden section (:func:`jaxmode.lti._peak.sup_over_frequency`).
+
+    Returns
+    -------
+    (b, omega_peak) : (Array, Array)  # scalars
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp, jaxmode as jm
+    >>> G = jm.ss([[-1.0]], [[1.0]], [[1.0]])
+    >>> b, _ = jm.margin_b(G, jm.static_gain(jnp.array([[-1.0]])))
+    >>> round(float(b), 4)  # 1/‖[1; -1](1 + G)^-1 [1 G]‖∞ at ω = 0
+    0.7071
+    """
+    omega = jnp.asarray(DEFAULT_OMEGA if omega is None else omega)
+    p, m = G.noutputs, G.ninputs
+    stable = is_hurwitz(feedback(G, K, sign=1.0).A)
+    # Hessenberg forms once; every frequency is then an O(n²) solve (Laub 1981)
+    Gh, Kh = hessenberg(G), hessenberg(K)
+    one, zero = _pairs.Cx(1.0, 0.0), _pairs.Cx(0.0, 0.0)
+
+    def f(w):
+        Gj = evalfr_jw(Gh, w)  # p × m
+        Kj = evalfr_jw(Kh, w)  # m × p
+        if p > 3:  # no closed-form σ̄: complex arrays, σ̄ by normalized squarings (_smallla)
+            Gc, Kc = _pairs.join(Gj), _pairs.join(Kj)
+            eye_p = jnp.eye(p, dtype=jnp.complex128)
+            T = _smallla.solve(eye_p - Gc @ Kc, jnp.concatenate([eye_p, Gc], axis=1))
+            return sigma_max(jnp.concatenate([T, Kc @ T], axis=0))
+        Q = [
+            [
+                (one if i == j else zero) - sum((Gj[i][k] * Kj[k][j] for k in range(m)), zero)
+                for j in range(p)
+            ]
+            for i in range(p)
+        ]
+        rhs = [[one if i == j else zero for j in range(p)] + Gj[i] for i in range(p)]
+        T = _pairs.solve(Q, rhs)  # (I − G K)⁻¹ [I  G], p × (p + m)
+        # σ̄([T; K T]) = σ̄(L* T) with L L* = I + K* K: a p × (p + m) matrix whose top
+        # singular value has a closed form (p ≤ 3) — no SVD call
+        L = _pairs.graph_factor(Kj)
+        Y = [
+            [sum((L[k][i].conj() * T[k][j] for k in range(i, p)), zero) for j in range(p + m)]
+            for i in range(p)
+        ]
+        return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
+
+    peak, w_peak = sup_over_frequency(f, omega, rounds=MARGIN_ROUNDS, points=MARGIN_POINTS)
+    good = stable & jnp.isfinite(peak) & (peak > 0)
+    b = jnp.where(good, 1.0 / jnp.where(good, peak, 1.0), 0.0)
+    return b, jnp.where(good, w_peak, 0.0)
+
+
+# --- the synthesis kernel -------------------------------------------------------------------
+
+
+def lsdp(Gs: SS, factor: float = 1.1, omega: Array | None = None) -> LSDPResult:
+    """McFarlane–Glover loop-shaping synthesis for ONE shaped plant (general D).
+
+    Parameters
+    ----------
+    Gs : SS  # [n, p, m], the shaped plant W2·P·W1
+    factor : float
+        Static. ``γ = factor · γ_min`` (≥ 1). For ``factor > 1`` the central controller of
+        S&P eq. 9.80 (D ≠ 0 form in the module docstring), n states. ``factor == 1`` gives the
+        optimal controller by the descriptor ("regularized") form of Glover & McFarlane
+        (Safonov, Limebeer & Chiang 1989; the form SLICOT SB10ID uses): multiplying the state
+        equation by ``L'`` gives ``L' ẋ = (L'(A + BF) + γ² Z C'(C + DF)) x + γ² Z C' y``, which
+        needs no inverse of the singular ``L'``; the SVD of ``L'`` separates the one algebraic
+        state, which is eliminated, leaving an (n - 1)-state proper controller with
+        ``b = 1/γ_min``. A multiple top eigenvalue of XZ gives ``Reason.OPTIMAL_DEGENERATE``.
+    omega : Array, optional  # [n_ω] grid for the margin, default :data:`DEFAULT_OMEGA`
+        A traced argument (its length is static); with vmap pass it through a closure.
+
+    Returns
+    -------
+    LSDPResult
+
+    Examples
+    --------
+    >>> import control, jaxmode as jm
+    >>> G = jm.as_ss(control.tf([200.0], [10.0, 1.0]) * control.tf([1.0], [0.05, 1.0]) ** 2)
+    >>> W1 = jm.as_ss(control.tf([1.0, 2.0], [1.0, 0.0]))
+    >>> res = jm.lsdp(jm.series(W1, G))  # S&P Example 9.3
+    >>> round(float(res.gamma_min), 2), bool(res.ok)
+    (2.34, True)
+    """
+    factor = _check_factor(factor)
+    A, B, C, D = (jnp.asarray(M, jnp.float64) for M in Gs)
+    n, p, m = A.shape[-1], C.shape[-2], B.shape[-1]
+    eye_n = jnp.eye(n, dtype=A.dtype)
+    Rm = jnp.eye(p, dtype=A.dtype) + D @ D.T  # R = I + DD'
+    Sm = jnp.eye(m, dtype=A.dtype) + D.T @ D  # S = I + D'D
+
+    # control CARE in scipy's form: A'X + XA - (XB + C'D) S⁻¹ (B'X + D'C) + C'C = 0, which
+    # expands to the X equation of the module docstring (I - D S⁻¹ D' = R⁻¹); filter dually.
+    # Both are solved by ONE vmapped call (half the compiled code, twice the batch width): the
+    # input dimension is padded to q = max(m, p) with zero columns of B (C') and identity
+    # blocks of R, which leaves the equations unchanged (they add nothing to B R⁻¹ B').
+    q = max(m, p)
+
+    def pad(Bq, Rq, Sq):
+        k = Bq.shape[1]
+        Rp = jnp.eye(q, dtype=A.dtype).at[:k, :k].set(Rq)
+        return (
+            jnp.pad(Bq, ((0, 0), (0, q - k))),
+            Rp,
+            jnp.pad(Sq, ((0, 0), (0, q - k))),
+        )
+
+    Bx, Rx, Sx = pad(B, Sm, C.T @ D)
+    Bz, Rz, Sz = pad(C.T, Rm, B @ D.T)
+    XZ, infos = jax.vmap(care)(
+        jnp.stack([A, A.T]),
+        jnp.stack([Bx, Bz]),
+        jnp.stack([C.T @ C, B @ B.T]),
+        jnp.stack([Rx, Rz]),
+        jnp.stack([Sx, Sz]),
+    )
+    X, Z = XZ[0], XZ[1]
+    xi = jax.tree_util.tree_map(lambda v: v[0], infos)
+    zi = jax.tree_util.tree_map(lambda v: v[1], infos)
+    riccati_ok = xi.converged & zi.converged
+
+    # λ_max(XZ) (DESIGN.md) by normalized squarings of XZ (matrix products only; relative
+    # error ≤ 3.5e-7 whatever the eigenvalue gap, see _smallla.lam_max_sym_product)
+    lam_max = _smallla.lam_max_sym_product(X, Z)
+    gamma_min = jnp.sqrt(1.0 + jnp.maximum(lam_max, 0.0))
+    gamma = factor * gamma_min
+    g2 = gamma**2
+
+    F = -_smallla.solve(Sm, D.T @ C + B.T @ X)
+    Lt = (1.0 - g2) * eye_n + Z @ X  # L' = ((1 - γ²)I + XZ)'
+    Ad = Lt @ (A + B @ F) + g2 * Z @ C.T @ (C + D @ F)
+    Bd = g2 * Z @ C.T
+    Ck = B.T @ X
+    Dk = -D.T
+    if factor > 1.0:
+        AkBk = _smallla.solve(Lt, jnp.concatenate([Ad, Bd], axis=1))
+        Ak, Bk = AkBk[:, :n], AkBk[:, n:]
+        Kinf = SS(Ak, Bk, Ck, Dk)
+        degenerate = jnp.asarray(False)
+    else:
+        # descriptor form L' ẋ = Ad x + Bd y; L' = U Σ V', x = V ξ, the last ξ is algebraic
+        U, sv, Vt = jnp.linalg.svd(Lt)
+        V = Vt.T
+        At_, Bt_, Ct_ = U.T @ Ad @ V, U.T @ Bd, Ck @ V
+        k = n - 1
+        a22 = At_[k, k]
+        # ξ2 = -(a21 ξ1 + b2 y)/a22, substituted into the n - 1 regular equations
+        a22_ok = jnp.abs(a22) > 1e3 * _tiny_rel(At_)
+        a22s = jnp.where(a22_ok, a22, 1.0)
+        Ar = At_[:k, :k] - jnp.outer(At_[:k, k], At_[k, :k]) / a22s
+        Br = Bt_[:k] - jnp.outer(At_[:k, k], Bt_[k]) / a22s
+        Cr = Ct_[:, :k] - jnp.outer(Ct_[:, k], At_[k, :k]) / a22s
+        Dr = Dk - jnp.outer(Ct_[:, k], Bt_[k]) / a22s
+        s1 = sv[:k]
+        Kinf = SS(Ar / s1[:, None], Br / s1[:, None], Cr, Dr)
+        # a second (numerically) zero singular value: the top eigenvalue is multiple
+        degenerate = (sv[k - 1] <= 1e-9 * sv[0]) | ~a22_ok if k > 0 else ~a22_ok
+
+    finite = jnp.isfinite(gamma_min) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(M)) for M in Kinf]))
+    b, w_peak = margin_b(Gs, _clean_ss(Kinf, finite), omega)
+    stable = b > 0
+    reason = jnp.where(
+        ~riccati_ok,
+        jnp.where(xi.converged, _care_reason(zi), _care_reason(xi)),
+        jnp.where(
+            degenerate,
+            Reason.OPTIMAL_DEGENERATE,
+            jnp.where(
+                ~finite,
+                Reason.NON_FINITE,
+                jnp.where(stable, Reason.OK, Reason.CLOSED_LOOP_UNSTABLE),
+            ),
+        ),
+    ).astype(jnp.int32)
+    ok = reason == Reason.OK
+    gamma_min = jnp.where(riccati_ok & jnp.isfinite(gamma_min), gamma_min, jnp.inf)
+    return LSDPResult(
+        gamma_min=gamma_min,
+        gamma=factor * gamma_min,
+        X=jnp.where(riccati_ok, _zero_nonfinite(X), 0.0),
+        Z=jnp.where(riccati_ok, _zero_nonfinite(Z), 0.0),
+        Kinf=_clean_ss(Kinf, ok),
+        margin=jnp.where(ok, b, 0.0),
+        omega_peak=jnp.where(ok, w_peak, 0.0),
+        ok=ok,
+        reason=reason,
+        X_info=xi,
+        Z_info=zi,
+    )
+
+
+def _tiny_rel(M: Array) -> Array:
+    return jnp.finfo(M.dtype).eps * jnp.maximum(jnp.max(jnp.abs(M)), jnp.finfo(M.dtype).tiny)
+
+
+def _close_2dof(P: SS, K2: SS) -> SS:
+    """Closed loop from ``r`` to ``y`` of plant ``P`` with ``u = K2 [y; r]`` (states [x_P; x_K])."""
+    p = P.noutputs
+    Bky, Bkr = K2.B[:, :p], K2.B[:, p:]
+    Dky, Dkr = K2.D[:, :p], K2.D[:, p:]
+    m = P.ninputs
+    # u = Ck xk + Dky (C x + D u) + Dkr r  ->  (I - Dky D) u = Dky C x + Ck xk + Dkr r
+    E = jnp.eye(m, dtype=P.A.dtype) - Dky @ P.D
+    sol = _smallla.solve(E, jnp.concatenate([Dky @ P.C, K2.C, Dkr], axis=1))
+    n = P.nstates
+    Ux, Uk, Ur = sol[:, :n], sol[:, n : n + K2.nstates], sol[:, n + K2.nstates :]
+    Cy = jnp.concatenate([P.C + P.D @ Ux, P.D @ Uk], axis=1)  # y = Cy [x; xk] + Dy r
+    Dy = P.D @ Ur
+    A = jnp.block([[P.A + P.B @ Ux, P.B @ Uk], [Bky @ (P.C + P.D @ Ux), K2.A + Bky @ P.D @ Uk]])
+    B = jnp.concatenate([P.B @ Ur, Bkr + Bky @ Dy], axis=0)
+    return SS(A, B, Cy, Dy)
+
+
+def synthesize(
+    P: SS,
+    weights: Any,
+    theta: Array,
+    factor: float = 1.1,
+    track: tuple[int, ...] = (2,),
+    omega: Array | None = None,
+) -> Synthesis:
+    """Loop-shaping synthesis for ONE parameter vector θ: the kernel the MODE loop vmaps.
+
+    Shapes the plant, ``Gs = W2·P·W1`` with ``(W1, W2) = weights(theta)``, runs
+    :func:`lsdp`, and builds the controllers the rest of the pipeline consumes:
+
+    * ``Ks = -W1·K∞·W2``: the final controller for NEGATIVE feedback ``u = -Ks y`` (the paper's
+      eq. 32 "shaped controller"; the minus sign turns the positive-feedback K∞ around).
+    * ``K2dof``: the two-degrees-of-freedom implementation, ONE state-space system with inputs
+      ``[y; r]`` and output ``u`` (all signs inside, ``u = K2dof [y; r]``)::
+
+          u = W1 ( K∞ W2 y  -  K∞(0) W2(0) E S r ),     Kff = K∞(0) W2(0) E S
+
+      ``E`` [p, len(track)] places the references on the tracked outputs ``y[track]``;
+      ``S = T0⁻¹``, where ``T0`` is the nominal closed-loop DC gain from ``r̃`` to ``y[track]``
+      of the loop ``u = W1 (K∞ W2 y - K∞(0) W2(0) E r̃)``; with ``r̃ = S r`` the nominal DC
+      gain from ``r`` to ``y[track]`` is exactly ``I``.
+
+    Why this feedforward. Paper eq. 33, ``K_ff = lim_{s→0} K_s W_2``, is garbled: it mixes the
+    final and the shaped controller and, with ``Ks = W2 K∞ W1``, cannot even be formed for
+    non-square weights. What it is for is stated beside it: tracking. With the reference fed
+    through the whole loop the UUV's θ does not track (DC gains 0.22 … 1.00 for K1–K5, because
+    W1's only integrator sits on a thruster channel, not on the θ error; DESIGN.md). The
+    Hyde (1991) scheme described by S&P (§9.4, implementation of loop-shaping controllers)
+    injects the reference through the constant ``K∞(0) W2(0)`` instead of the dynamic
+    ``K∞ W2``, so it does not excite the controller's fast modes directly; the static scaling
+    ``S`` then makes the nominal steady-state tracking error exactly zero. It stays
+    meaningful: for a perturbed plant or under a disturbance the steady-state error is no
+    longer zero, so e_ss still ranks candidates. The feedback part, hence stability and
+    robustness, is untouched by ``Kff`` and ``S``.
+
+    Parameters
+    ----------
+    P : SS  # [n_P, p, m], the nominal plant
+    weights : WeightStructure
+        Static (hashable) object, ``weights(theta) -> (W1, W2)``.
+    theta : Array  # [n_params]
+    factor : float
+        Static; see :func:`lsdp`.
+    track : tuple of int
+        Static; indices of the tracked outputs (UUV: ``(2,)``, θ among y = (u, q, θ)).
+    omega : Array, optional
+        Margin grid; see :func:`lsdp`.
+
+    Returns
+    -------
+    Synthesis
+        ``ok`` False with ``reason`` for an infeasible candidate; no NaN anywhere.
+
+    Examples
+    --------
+    >>> import jax, jaxmode as jm
+    >>> from jaxmode import uuv
+    >>> P, ws = jm.as_ss(uuv.nominal_plant()), jm.PaperWeights()
+    >>> out = jax.vmap(jm.synthesize, in_axes=(None, None, 0))(P, ws, uuv.paper_candidates())
+    >>> [round(float(g), 4) for g in out.gamma_min]
+    [2.2674, 2.8948, 2.3021, 1.9136, 2.3915]
+    """
+    factor = _check_factor(factor)
+    track = tuple(int(i) for i in track)
+    p = P.noutputs
+    if not track or len(set(track)) != len(track) or min(track) < 0 or max(track) >= p:
+        raise ValueError(f"track must be distinct output indices in [0, {p}), got {track}")
+    W1, W2 = weights(theta)
+    Gs = series(series(W1, P), W2)
+    res = lsdp(Gs, factor, omega)
+    Kinf = res.Kinf
+    nt = len(track)
+    Emat = jnp.zeros((p, nt), Gs.A.dtype).at[jnp.array(track), jnp.arange(nt)].set(1.0)
+
+    Kc = series(W2, Kinf)  # y -> u_s = K∞ W2 y
+    Ks_pos = series(Kc, W1)  # y -> u = W1 K∞ W2 y (positive feedback)
+    Ks = SS(Ks_pos.A, Ks_pos.B, -Ks_pos.C, -Ks_pos.D)
+
+    def two_dof(Kff):
+        Kyr = SS(
+            Kc.A,
+            jnp.concatenate([Kc.B, jnp.zeros((Kc.nstates, nt), Kc.A.dtype)], axis=1),
+            Kc.C,
+            jnp.concatenate([Kc.D, -Kff], axis=1),
+        )
+        return series(Kyr, W1)
+
+    K0W20 = _dcgain(Kinf) @ _dcgain(W2)
+    K2_unscaled = two_dof(K0W20 @ Emat)
+    T0 = _dcgain(_close_2dof(P, K2_unscaled))[jnp.array(track)]  # [nt, nt]
+    # extreme singular values without an SVD: σ_max(T0) and σ_min = 1/σ_max(T0⁻¹)
+    T0_inv = _smallla.inv(jnp.where(jnp.all(jnp.isfinite(T0)), T0, jnp.eye(nt, dtype=T0.dtype)))
+    s_max, s_inv = sigma_max(T0), sigma_max(T0_inv)
+    s_min = jnp.where(jnp.isfinite(s_inv) & (s_inv > 0), 1.0 / s_inv, 0.0)
+    dc_ok = (
+        jnp.all(jnp.isfinite(K0W20))
+        & jnp.isfinite(s_max)
+        & jnp.all(jnp.isfinite(T0_inv))
+        & (s_min > 1e-8)
+        & (s_min > 1e-10 * s_max)
+    )
+    Sc = jnp.where(dc_ok, T0_inv, jnp.eye(nt, dtype=T0.dtype))
+    Kff = K0W20 @ Emat @ Sc
+    ok = res.ok & dc_ok
+    reason = jnp.where(res.ok & ~dc_ok, Reason.DC_GAIN_SINGULAR, res.reason).astype(jnp.int32)
+    Kff = jnp.where(ok, _zero_nonfinite(Kff), 0.0)
+    return Synthesis(
+        gamma_min=res.gamma_min,
+        gamma=res.gamma,
+        margin=res.margin,
+        ok=ok,
+        reason=reason,
+        Gs=_clean_ss(Gs, True),
+        Kinf=Kinf,
+        Ks=_clean_ss(Ks, res.ok),
+        K2dof=_clean_ss(two_dof(Kff), ok),
+        Kff=Kff,
+        S=jnp.where(ok, Sc, 0.0),
+        X=res.X,
+        Z=res.Z,
+        lsdp=res,
+    )
+
+
+# --- user-facing ----------------------------------------------------------------------------
+
+
+class NcfsynInfo(NamedTuple):
+    """Details of :func:`ncfsyn` (plain numpy / python-control objects).
+
+    Attributes
+    ----------
+    gamma_min : float  # optimal γ of the shaped plant, sqrt(1 + λ_max(XZ))
+    margin : float  # achieved b(Gs, K∞) ∈ [1/γ, 1/γ_min]
+    omega_peak : float  # frequency where the margin's peak sits [rad/s]
+    Gs : control.StateSpace  # shaped plant W2·G·W1
+    Ks : control.StateSpace  # final controller (negative feedback), the same system as K
+    Kinf : control.StateSpace  # central controller of Gs, POSITIVE feedback u_s = K∞ y_s
+    X, Z : np.ndarray  # control / filter Riccati solutions of Gs
+    converged : bool  # both Riccati solves converged
+    """
+
+    gamma_min: float
+    margin: float
+    omega_peak: float
+    Gs: control.StateSpace
+    Ks: control.StateSpace
+    Kinf: control.StateSpace
+    X: np.ndarray
+    Z: np.ndarray
+    converged: bool
+
+
+_lsdp_jit = jax.jit(lsdp, static_argnames=("factor",))
+
+_REASON_TEXT = {
+    Reason.NOT_STABILIZABLE: (
+        "the shaped plant W2·G·W1 is not stabilizable and detectable (a Riccati Hamiltonian "
+        "has imaginary-axis eigenvalues or no stabilizing solution): check G and the weights "
+        "for cancelled or disconnected modes, e.g. an integrator with zero gain"
+    ),
+    Reason.RICCATI_NO_CONVERGENCE: "a Riccati equation did not reach its residual tolerance",
+    Reason.NON_FINITE: "non-finite numbers appeared (overflow or a singular matrix)",
+    Reason.CLOSED_LOOP_UNSTABLE: "the computed controller does not stabilize the shaped plant",
+    Reason.OPTIMAL_DEGENERATE: (
+        "factor=1 with a multiple top eigenvalue of XZ is not supported; use factor > 1"
+    ),
+}
+
+
+def _as_system(name: str, sys) -> SS:
+    try:
+        return as_ss(sys)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"{name}: {exc}") from None
+
+
+def ncfsyn(
+    G, W1=None, W2=None, factor: float = 1.1, *, omega: Array | None = None
+) -> tuple[control.StateSpace, float, NcfsynInfo]:
+    """Glover–McFarlane H∞ loop-shaping controller (MATLAB ``ncfsyn``-style).
+
+    Shapes ``Gs = W2·G·W1``, solves the loop-shaping problem for ``Gs`` at
+    ``γ = factor·γ_min`` (:func:`lsdp`) and returns the final controller
+    ``K = -W1·K∞·W2`` for NEGATIVE feedback, ``u = -K y`` (python-control's
+    ``feedback(G, K)`` convention). Note: MATLAB's ``ncfsyn`` returns ``K = W1·Ks·W2`` for
+    POSITIVE feedback; jaxmode's K is its negative. Square and non-square plants are accepted.
+
+    Parameters
+    ----------
+    G : control.StateSpace, control.TransferFunction, SS or array  # p outputs, m inputs
+    W1 : same types, optional  # pre-compensator, m outputs (identity if omitted)
+    W2 : same types, optional  # post-compensator, p inputs (identity if omitted)
+    factor : float
+        ``γ/γ_min ≥ 1``; 1 gives the optimal (reduced-order) controller.
+    omega : array, optional
+        Frequency grid for the margin, default :data:`DEFAULT_OMEGA`.
+
+    Returns
+    -------
+    K : control.StateSpace  # negative feedback u = -K y
+    gamma : float  # factor · γ_min
+    info : NcfsynInfo  # gamma_min, margin, Gs, Ks, Kinf, X, Z, converged
+
+    Raises
+    ------
+    TypeError
+        If G, W1 or W2 is not an LTI system or array.
+    ValueError
+        If shapes do not connect, factor < 1, or the shaped plant is not stabilizable and
+        detectable.
+    RuntimeError
+        If the synthesis fails numerically (the message gives the reason).
+
+    Examples
+    --------
+    >>> import control, jaxmode as jm
+    >>> G = control.tf([200.0], [10.0, 1.0]) * control.tf([1.0], [0.05, 1.0]) ** 2
+    >>> K, gamma, info = jm.ncfsyn(G, control.tf([1.0, 2.0], [1.0, 0.0]))  # S&P Ex. 9.3
+    >>> round(info.gamma_min, 2)
+    2.34
+    >>> bool(max(control.poles(control.feedback(G, K)).real) < 0)
+    True
+    """
+    factor = _check_factor(factor)
+    Gss = _as_system("G", G)
+    p, m = Gss.noutputs, Gss.ninputs
+    if p == 0 or m == 0:
+        raise ValueError(f"G must have at least one input and output, got {p}x{m}")
+    W1s = static_gain(jnp.eye(m)) if W1 is None else _as_system("W1", W1)
+    W2s = static_gain(jnp.eye(p)) if W2 is None else _as_system("W2", W2)
+    if W1s.noutputs != m:
+        raise ValueError(f"W1 must have {m} outputs (the inputs of G), got {W1s.noutputs}")
+    if W2s.ninputs != p:
+        raise ValueError(f"W2 must have {p} inputs (the outputs of G), got {W2s.ninputs}")
+    if omega is not None:
+        omega = np.asarray(omega, dtype=float)
+        if omega.ndim != 1 or omega.size < 3 or np.any(omega < 0) or np.any(np.diff(omega) <= 0):
+            raise ValueError("omega must be a 1-D increasing grid of >= 3 non-negative values")
+    Gs = series(series(W1s, Gss), W2s)
+    res = jax.device_get(_lsdp_jit(Gs, factor, omega))
+    reason = Reason(int(res.reason))
+    if reason != Reason.OK:
+        exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError
+        raise exc(f"ncfsyn failed ({reason.name}): {_REASON_TEXT[reason]}")
+    Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
+    Kp = series(series(W2s, Kinf), W1s)
+    K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
+    info = NcfsynInfo(
+        gamma_min=float(res.gamma_min),
+        margin=float(res.margin),
+        omega_peak=float(res.omega_peak),
+        Gs=Gs.to_control(),
+        Ks=K,
+        Kinf=Kinf.to_control(),
+        X=np.asarray(res.X),
+        Z=np.asarray(res.Z),
+        converged=bool(res.X_info.converged & res.Z_info.converged),
+    )
+    return K, float(res.gamma), info

@@ -1,0 +1,332 @@
+"""Archive kernels, hypervolume and test problems against independent references.
+
+References: moocore (non-dominance), pymoo (non-dominated sorting, crowding distance, problem
+definitions), plain-numpy re-implementations written from the definitions (spherical pruning,
+greedy max-min, α-domination), and the inclusion–exclusion formula for the hypervolume.
+"""
+
+import itertools
+
+import jax
+import jax.numpy as jnp
+import moocore
+import numpy as np
+import pytest
+from pymoo.operators.survival.rank_and_crowding.metrics import calc_crowding_distance
+from pymoo.problems import get_problem
+from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+from jaxmode import hypervolume, reduce_front
+from jaxmode.moo import problems
+from jaxmode.moo._archive import (
+    Archive,
+    archive_empty,
+    archive_update,
+    constraint_dominates,
+    crowding_distance,
+    greedy_maxmin,
+    nondominated_mask,
+    nondominated_rank,
+    normalize,
+    spherical_prune,
+    spherical_prune_capped,
+    violation,
+)
+from jaxmode.moo._hypervolume import hypervolume_mc
+
+# eager op-by-op dispatch compiles every primitive; jit each kernel once instead
+constraint_dominates = jax.jit(constraint_dominates)
+crowding_distance = jax.jit(crowding_distance)
+greedy_maxmin = jax.jit(greedy_maxmin, static_argnums=(2, 3))
+hypervolume_mc = jax.jit(hypervolume_mc)
+nondominated_mask = jax.jit(nondominated_mask, static_argnames="tradeoff")
+nondominated_rank = jax.jit(nondominated_rank)
+normalize = jax.jit(normalize)
+spherical_prune = jax.jit(spherical_prune, static_argnums=2)
+spherical_prune_capped = jax.jit(spherical_prune_capped, static_argnums=(2, 3))
+violation = jax.jit(violation)
+
+# --------------------------------------------------------------------------- domination
+
+
+def test_violation_matches_numpy_and_flags_nonfinite(rng):
+    G = rng.normal(size=(20, 3))
+    F = rng.normal(size=(20, 2))
+    F[3, 1] = np.nan
+    G[5, 0] = np.inf
+    v = np.asarray(violation(jnp.asarray(F), jnp.asarray(G)))
+    ref = np.maximum(G, 0).sum(1)
+    ok = np.ones(20, bool)
+    ok[[3, 5]] = False
+    np.testing.assert_allclose(v[ok], ref[ok], rtol=0, atol=1e-15)
+    assert np.all(np.isinf(v[~ok]))
+    # no constraints: every finite point is feasible
+    assert np.all(np.asarray(violation(jnp.ones((4, 2)), jnp.zeros((4, 0)))) == 0.0)
+
+
+def test_constraint_domination_truth_table():
+    f_good, f_bad = jnp.array([0.0, 0.0]), jnp.array([1.0, 1.0])
+    cd = lambda fa, va, fb, vb: bool(constraint_dominates(fa, va, fb, vb))  # noqa: E731
+    assert cd(f_bad, 0.0, f_good, 0.1)  # feasible beats infeasible whatever F
+    assert not cd(f_good, 0.1, f_bad, 0.0)
+    assert cd(f_bad, 0.1, f_good, 0.2)  # smaller violation wins
+    assert not cd(f_good, 0.2, f_bad, 0.1)
+    assert not cd(f_good, jnp.inf, f_bad, jnp.inf)  # two non-finite points: no winner
+    assert cd(f_good, 0.0, f_bad, 0.0)  # both feasible: Pareto
+    assert not cd(f_good, 0.0, f_good, 0.0)  # equal points do not dominate
+    assert not cd(jnp.array([0.0, 2.0]), 0.0, jnp.array([1.0, 1.0]), 0.0)
+
+
+def test_nondominated_mask_matches_moocore(rng):
+    # integer objectives make ties and duplicates common; copies are all kept (weakly)
+    F = rng.integers(0, 6, size=(60, 3)).astype(float)
+    mask = rng.random(60) < 0.8
+    got = np.asarray(nondominated_mask(jnp.asarray(F), jnp.asarray(mask)))
+    ref = np.zeros(60, bool)
+    ref[mask] = moocore.is_nondominated(F[mask], keep_weakly=True)
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_alpha_domination_matches_definition(rng):
+    F = rng.random((40, 4))
+    mask = np.ones(40, bool)
+    t = 0.1
+    got = np.asarray(nondominated_mask(jnp.asarray(F), jnp.asarray(mask), tradeoff=t))
+    Fn = (F - F.min(0)) / (F.max(0) - F.min(0))
+    ref = np.ones(40, bool)
+    for i, j in itertools.permutations(range(40), 2):
+        d = Fn[j] - Fn[i]
+        g = (1 - t) * d + t * d.sum()  # Ikeda et al. 2001, linear trade-off rates t
+        if np.all(g <= 0) and np.any(g < 0):
+            ref[i] = False
+    np.testing.assert_array_equal(got, ref)
+    # α-domination is stronger than Pareto dominance: its survivors are Pareto survivors
+    pareto = np.asarray(nondominated_mask(jnp.asarray(F), jnp.asarray(mask)))
+    assert np.all(pareto[got]) and got.sum() < pareto.sum()
+
+
+def test_nondominated_rank_matches_pymoo(rng):
+    F = rng.random((50, 3))
+    v = np.where(rng.random(50) < 0.2, rng.random(50), 0.0)
+    mask = np.ones(50, bool)
+    mask[:3] = False
+    rank = np.asarray(nondominated_rank(jnp.asarray(F), jnp.asarray(v), jnp.asarray(mask)))
+    feas = mask & (v == 0)
+    idx = np.flatnonzero(feas)
+    ref = NonDominatedSorting().do(F[idx], return_rank=True)[1]
+    np.testing.assert_array_equal(rank[idx], ref)
+    n_fronts = ref.max() + 1
+    inf_idx = np.flatnonzero(mask & (v > 0))
+    # infeasible points come after all feasible fronts, one per front, by violation
+    np.testing.assert_array_equal(np.sort(rank[inf_idx]), n_fronts + np.arange(inf_idx.size))
+    np.testing.assert_array_equal(np.argsort(rank[inf_idx]), np.argsort(v[inf_idx]))
+    assert np.all(rank[~mask] == 50)
+
+
+def test_crowding_distance_matches_pymoo(rng):
+    F = rng.random((30, 3))
+    mask = np.ones(30, bool)
+    rank = np.asarray(nondominated_rank(jnp.asarray(F), jnp.zeros(30), jnp.asarray(mask)))
+    got = np.asarray(crowding_distance(jnp.asarray(F), jnp.asarray(rank), jnp.asarray(mask)))
+    for r in np.unique(rank):
+        idx = np.flatnonzero(rank == r)
+        if idx.size < 3:
+            assert np.all(np.isinf(got[idx]))
+            continue
+        # pymoo averages over objectives (divides by n_obj); the ordering is what matters
+        ref = calc_crowding_distance(F[idx]) * F.shape[1]
+        np.testing.assert_allclose(got[idx], ref, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------- pruning
+
+
+def _angles_np(Fn):
+    m = Fn.shape[1]
+    return np.stack(
+        [np.arctan2(np.linalg.norm(Fn[:, j + 1 :], axis=1), Fn[:, j]) for j in range(m - 1)], 1
+    )
+
+
+def _spherical_prune_np(F, mask, alpha):
+    """Reference written from Reynoso-Meza et al. (2010), with loops and a dictionary."""
+    idx = np.flatnonzero(mask)
+    Fm = F[idx]
+    lo, hi = Fm.min(0), Fm.max(0)
+    Fn = (Fm - lo) / np.where(hi > lo, hi - lo, 1.0)
+    phi = _angles_np(Fn)
+    plo, phi_hi = phi.min(0), phi.max(0)
+    width = (phi_hi - plo) / alpha
+    best = {}
+    r = np.linalg.norm(Fn, axis=1)
+    for t, i in enumerate(idx):
+        sec = tuple(
+            int(min(max(np.floor((phi[t, j] - plo[j]) / width[j]), 0), alpha - 1))
+            if width[j] > 0
+            else 0
+            for j in range(phi.shape[1])
+        )
+        if sec not in best or r[t] < best[sec][0]:
+            best[sec] = (r[t], i)
+    keep = np.zeros(F.shape[0], bool)
+    keep[[i for _, i in best.values()]] = True
+    # the extremes (augmented argmin per objective, ε = 1e-2) are always kept
+    score = 0.99 * Fn + 0.01 * Fn.sum(1, keepdims=True)
+    keep[idx[np.argmin(score, axis=0)]] = True
+    return keep
+
+
+@pytest.mark.parametrize("m, alpha", [(2, 7), (3, 5), (5, 3)])
+def test_spherical_prune_matches_reference(rng, m, alpha):
+    Z = np.abs(rng.normal(size=(80, m)))
+    F = Z / np.linalg.norm(Z, axis=1, keepdims=True) * (1 + 0.3 * rng.random((80, 1)))
+    mask = rng.random(80) < 0.9
+    got = np.asarray(spherical_prune(jnp.asarray(F), jnp.asarray(mask), alpha))
+    np.testing.assert_array_equal(got, _spherical_prune_np(F, mask, alpha))
+    assert got.sum() <= alpha ** (m - 1) + m
+
+
+def test_spherical_prune_capped_respects_capacity_and_prefers_converged(rng):
+    # a converged front (radius 1) and a copy pushed out radially: coarse sectors hold both,
+    # and the least-norm rule must keep the converged ones
+    Z = np.abs(rng.normal(size=(150, 3)))
+    U = Z / np.linalg.norm(Z, axis=1, keepdims=True)
+    F = np.concatenate([U, 1.3 * U[:50]])
+    mask = np.ones(len(F), bool)
+    for cap in (40,):
+        keep = np.asarray(spherical_prune_capped(jnp.asarray(F), jnp.asarray(mask), 50, cap))
+        assert keep.sum() == cap
+        assert not np.any(keep[150:])  # no pushed-out point survives
+    # capacity larger than the occupied sectors: the plain α-grid pruning stands
+    keep = np.asarray(spherical_prune_capped(jnp.asarray(F), jnp.asarray(mask), 4, 200))
+    np.testing.assert_array_equal(keep, np.asarray(spherical_prune(jnp.asarray(F), mask, 4)))
+
+
+def _greedy_np(Fn, mask, k, first):
+    sel = [first]
+    d = np.linalg.norm(Fn - Fn[first], axis=1)
+    while len(sel) < min(k, mask.sum()):
+        j = int(np.argmax(np.where(mask & ~np.isin(np.arange(len(Fn)), sel), d, -1)))
+        sel.append(j)
+        d = np.minimum(d, np.linalg.norm(Fn - Fn[j], axis=1))
+    return np.sort(sel)
+
+
+def test_greedy_maxmin_and_reduce_front_match_reference(rng):
+    F = rng.random((50, 4))
+    valid = rng.random(50) < 0.8
+    Fn = np.asarray(normalize(jnp.asarray(F), jnp.asarray(valid)))
+    first = int(np.flatnonzero(valid)[np.argmin(np.linalg.norm(Fn[valid], axis=1))])
+    ref = _greedy_np(Fn, valid, 5, first)
+    idx, ok = reduce_front(F, 5, valid)
+    np.testing.assert_array_equal(idx, ref)
+    assert ok.all()
+    sel = np.asarray(greedy_maxmin(jnp.asarray(Fn), jnp.asarray(valid), 5, "compromise"))
+    np.testing.assert_array_equal(np.flatnonzero(sel), ref)
+    # deterministic, and padding when fewer valid rows than k
+    np.testing.assert_array_equal(reduce_front(F, 5, valid)[0], idx)
+    v3 = np.zeros(50, bool)
+    v3[[4, 9, 30]] = True
+    idx3, ok3 = reduce_front(F, 5, v3)
+    assert ok3.tolist() == [True, True, True, False, False]
+    assert idx3[:3].tolist() == [4, 9, 30]
+
+
+def test_reduce_front_validates_input():
+    with pytest.raises(ValueError, match="F must be"):
+        reduce_front(np.ones(5), 2)
+    with pytest.raises(ValueError, match="valid must"):
+        reduce_front(np.ones((5, 2)), 2, valid=np.ones(4, bool))
+    with pytest.raises(ValueError, match="k must"):
+        reduce_front(np.ones((5, 2)), 0)
+
+
+def test_archive_update_invariants(rng):
+    n_var, m, cap = 3, 3, 12
+    a = archive_empty(cap, n_var, m, 1)
+    upd = jax.jit(lambda a, x, F, G: archive_update(a, x, F, G, alpha=4))
+    for _ in range(6):
+        x = rng.random((20, n_var))
+        F = rng.random((20, m))
+        G = rng.normal(size=(20, 1))
+        F[0, 0], G[1, 0], x[2, 0] = np.nan, np.inf, np.nan
+        a, accepted = upd(a, jnp.asarray(x), jnp.asarray(F), jnp.asarray(G))
+        v = np.asarray(a.valid)
+        assert isinstance(a, Archive) and v.sum() <= cap
+        assert not np.any(np.asarray(accepted)[[0, 1, 2]])  # non-finite never enters
+        AF, AG, AX = (np.asarray(t)[v] for t in (a.F, a.G, a.x))
+        assert np.all(np.isfinite(AF)) and np.all(np.isfinite(AX)) and np.all(AG <= 0)
+        assert moocore.is_nondominated(AF, keep_weakly=True).all()
+        assert np.all(np.isinf(np.asarray(a.F)[~v]))  # empty slots hold +inf
+        np.testing.assert_array_equal(v, np.sort(v)[::-1])  # packed first
+
+
+# --------------------------------------------------------------------------- hypervolume
+
+
+def _hv_inclusion_exclusion(F, ref):
+    """Exact HV by inclusion–exclusion over subsets (Wu & Azarm 2001): small sets only."""
+    tot = 0.0
+    for k in range(1, len(F) + 1):
+        for S in itertools.combinations(range(len(F)), k):
+            tot += (-1) ** (k + 1) * np.prod(np.maximum(ref - F[list(S)].max(0), 0))
+    return tot
+
+
+@pytest.mark.parametrize("m", [2, 3, 5])
+def test_hypervolume_exact_and_mc(rng, m):
+    F = rng.random((8, m))
+    ref = np.full(m, 1.1)
+    exact = _hv_inclusion_exclusion(F, ref)
+    assert hypervolume(F, ref) == pytest.approx(exact, rel=1e-12)
+    valid = np.ones(8, bool)
+    valid[2] = False
+    assert hypervolume(F, ref, valid) == pytest.approx(
+        _hv_inclusion_exclusion(F[valid], ref), rel=1e-12
+    )
+    u = jax.random.uniform(jax.random.key(1), (40000, m))
+    est = float(hypervolume_mc(jnp.asarray(F), jnp.ones(8, bool), jnp.asarray(ref), u))
+    box = np.prod(ref - F.min(0))
+    p = exact / box
+    assert abs(est - exact) < 4 * box * np.sqrt(p * (1 - p) / 40000)
+
+
+def test_hypervolume_edge_cases():
+    assert hypervolume(np.array([[2.0, 0.0]]), [1.0, 1.0]) == 0.0  # outside the box
+    assert hypervolume(np.array([[np.nan, 0.0], [0.5, 0.5]]), 1.0) == pytest.approx(0.25)
+    assert (
+        float(hypervolume_mc(jnp.ones((3, 2)), jnp.zeros(3, bool), jnp.ones(2), jnp.ones((5, 2))))
+        == 0
+    )
+    with pytest.raises(ValueError, match="ref must have shape"):
+        hypervolume(np.ones((3, 2)), [1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="ref must be finite"):
+        hypervolume(np.ones((3, 2)), [1.0, np.nan])
+
+
+# --------------------------------------------------------------------------- problems
+
+
+@pytest.mark.parametrize(
+    "ours, name, kw, gscale",
+    [
+        (problems.zdt1(30), "zdt1", dict(n_var=30), None),
+        (problems.dtlz2(5, 12), "dtlz2", dict(n_var=12, n_obj=5), None),
+        (problems.bnh(), "bnh", {}, np.array([1 / 25, 1 / 7.7])),
+        (problems.srn(), "srn", {}, np.array([1.0, 1.0])),
+    ],
+)
+def test_problems_match_pymoo(rng, ours, name, kw, gscale):
+    ref = get_problem(name, **kw)
+    lo, hi = ours.bounds
+    np.testing.assert_array_equal(lo, ref.xl)
+    np.testing.assert_array_equal(hi, ref.xu)
+    X = lo + rng.random((25, ours.n_var)) * (hi - lo)
+    F, G = (np.asarray(t) for t in ours.evaluate(jnp.asarray(X)))
+    out = ref.evaluate(X, return_values_of=["F", "G"])
+    np.testing.assert_allclose(F, out[0], rtol=1e-12, atol=1e-12)
+    if gscale is None:
+        assert G.shape == (25, 0)
+    else:
+        # pymoo scales the constraints; the sign (feasibility) is what the problem defines
+        np.testing.assert_allclose(G * gscale, out[1], rtol=1e-12, atol=1e-12)

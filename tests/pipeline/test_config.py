@@ -1,0 +1,137 @@
+"""TOML design configuration: defaults, round trip and every kind of bad input named clearly."""
+
+import numpy as np
+import pytest
+
+from jaxmode.pipeline._checkpoint import load_checkpoint, save_checkpoint
+from jaxmode.pipeline._config import ConfigError, config_from_dict, default_config, load_config
+from jaxmode.plants import uuv
+from jaxmode.robust._perturb import ParametricSet
+
+DISTILLATION = """
+name = "column"
+[plant]
+A = [[-0.0133, 0.0], [0.0, -0.0133]]
+B = [[0.0133, 0.0], [0.0, 0.0133]]
+C = [[0.878, -0.864], [1.082, -1.096]]
+[weights]
+integrators = [true, true]
+"""
+
+
+def test_default_is_the_paper():
+    cfg = default_config()
+    np.testing.assert_array_equal(cfg.plant.A, uuv.A_PAPER)
+    assert cfg.mode.runs == 6 and cfg.mode.generations == 10 and cfg.mode.pop_size == 80
+    assert cfg.mode.CR == 0.5 and cfg.mode.alpha == 50 and cfg.mode.archive_size == 50
+    assert cfg.mode.reduce_to == 5 and cfg.synthesis.gamma_max == 3.0
+    assert config_from_dict({}).to_dict() == cfg.to_dict()
+
+
+def test_toml_file(tmp_path):
+    f = tmp_path / "column.toml"
+    f.write_text(DISTILLATION)
+    cfg = load_config(f)
+    assert cfg.name == "column"
+    assert cfg.weights.integrators == (True, True)
+    assert len(cfg.weights.lower) == 3 * 2 + 2
+    assert cfg.uncertainty.B_column_groups == ((0,), (1,))
+    assert cfg.simulation.track == 1
+
+
+@pytest.mark.parametrize(
+    "raw, message",
+    [
+        ({"plant": {"A": [[1.0]]}}, r"plant: missing key\(s\) \['B', 'C'\]"),
+        ({"bogus": {}}, "unknown table or key 'bogus'"),
+        ({"mode": {"popsize": 10}}, "unknown key mode.'popsize'"),
+        ({"mode": {"CR": 1.5}}, r"mode.CR: must lie in \[0, 1\]"),
+        ({"mode": {"pop_size": 2.5}}, "mode.pop_size: expected an integer"),
+        ({"synthesis": {"factor": float("nan")}}, "synthesis.factor: must be finite"),
+        ({"weights": {"lower": [0.0] * 11}}, "weights.lower: expected 12 entries"),
+        ({"weights": {"lower": [10.0] * 12, "upper": [5.0] * 12}}, "upside down"),
+        ({"selection": {"rule": "best"}}, "selection.rule: expected one of"),
+        (
+            {"plant": {"A": [[1.0, 0.0], [0.0, -1.0]], "B": [[0.0], [1.0]], "C": [[1.0, 1.0]]}},
+            "not stabilizable",
+        ),
+        (
+            {"plant": {"A": [[1.0, 0.0], [0.0, -1.0]], "B": [[1.0], [1.0]], "C": [[0.0, 1.0]]}},
+            "not detectable",
+        ),
+        ({"plant": {"A": [[1.0, 2.0]], "B": [[1.0]], "C": [[1.0]]}}, "plant.A: must be square"),
+        ({"plant": {"A": [[-1.0]], "B": [[float("inf")]], "C": [[1.0]]}}, "plant.B: contains non"),
+        ({"simulation": {"track": 3}}, "simulation.track: output index 3"),
+        ({"uncertainty": {"percent": 120}}, "uncertainty.percent: must be below 100"),
+    ],
+)
+def test_bad_config_names_the_key(raw, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict(raw)
+
+
+def test_missing_and_malformed_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="config file not found"):
+        load_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[plant\nA = 1")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+
+
+def test_checkpoint_roundtrip_and_mismatch(tmp_path):
+    import jax.numpy as jnp
+
+    state = {"x": jnp.arange(6.0).reshape(2, 3), "g": jnp.asarray(3), "m": jnp.array([True])}
+    save_checkpoint(tmp_path / "ck.npz", state, {"generation": 3})
+    back, meta = load_checkpoint(tmp_path / "ck.npz", state)
+    assert meta == {"generation": 3}
+    np.testing.assert_array_equal(np.asarray(back["x"]), np.asarray(state["x"]))
+    assert not list(tmp_path.glob("*.tmp"))
+    with pytest.raises(ValueError, match="expected"):
+        load_checkpoint(tmp_path / "ck.npz", {**state, "x": jnp.zeros((3, 3))})
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "none.npz", state)
+
+
+def test_parametric_set_uuv():
+    ps = ParametricSet.from_exact(uuv.A_PAPER, uuv.B_PAPER, 30.0, ((3, 2),), ((0,), (1, 2)))
+    assert len(ps.a_entries) == 10 and len(ps.b_groups) == 2  # ten hydrodynamic entries
+    A, B = ps.sample(64, seed=1)
+    assert A.shape == (64, 4, 4) and B.shape == (64, 4, 3)
+    ratio = A / np.where(uuv.A_PAPER == 0, 1, uuv.A_PAPER)
+    assert np.all(A[:, 3, 2] == 1.0) and np.all(A[:, uuv.A_PAPER == 0] == 0)
+    assert np.all(ratio[:, uuv.A_PAPER != 0] >= 0.7 - 1e-12)
+    assert np.all(ratio[:, uuv.A_PAPER != 0] <= 1.3 + 1e-12)
+    assert np.all(np.linalg.matrix_rank(B) == 2)  # thrusters 2 and 3 keep sharing geometry
+    np.testing.assert_array_equal(ps.sample(64, seed=1)[0], A)  # seeded
+    corners = np.abs(ratio[:32][:, uuv.A_PAPER != 0] - 1.0)
+    np.testing.assert_allclose(corners[:, :9], 0.3, atol=1e-12)
+
+
+def test_cli_overrides_keep_the_rest_and_are_validated():
+    """``--generations`` etc. (``with_overrides``): the defaults' tuples survive the round
+    trip through to_dict (a regression: priorities came back as a tuple and were rejected)."""
+    from jaxmode.pipeline._config import with_overrides
+
+    base = default_config()
+    cfg = with_overrides(base, mode={"generations": 30})
+    assert cfg.mode.generations == 30 and cfg.mode.runs == base.mode.runs
+    assert cfg.selection == base.selection and cfg.plant is base.plant
+    cfg = with_overrides(base, selection={"rule": "priorities", "priorities": [1, 0, 0, 0, 2]})
+    assert cfg.selection.priorities == (1.0, 0.0, 0.0, 0.0, 2.0)
+    with pytest.raises(ConfigError, match="mode.generations"):
+        with_overrides(base, mode={"generations": 0})
+    with pytest.raises(ConfigError, match="selection.priorities"):
+        with_overrides(base, selection={"priorities": [1, 2]})
+
+
+def test_public_api_names_resolve():
+    """Every name in ``jaxmode.__all__`` exists, and the pipeline is public (no private
+    imports needed to run a design from Python, as the notebooks and README do)."""
+    import jaxmode as jm
+
+    assert [n for n in jm.__all__ if not hasattr(jm, n)] == []
+    assert len(set(jm.__all__)) == len(jm.__all__)
+    pipeline = {"Problem", "design", "select", "validate_and_report", "load_config"}
+    assert pipeline <= set(jm.__all__)

@@ -1,0 +1,212 @@
+"""The design pipeline: the problem's batched evaluation, a tiny end-to-end design with its
+results schema, kill-and-resume, and the CLI's handling of bad input."""
+
+import json
+import re
+from dataclasses import replace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import jaxmode as jm
+from jaxmode.cli import app
+from jaxmode.pipeline._config import config_from_dict, default_config
+from jaxmode.pipeline._design import design
+from jaxmode.pipeline._problem import Problem
+from jaxmode.pipeline._report import validate_and_report, weakly_dominated
+from jaxmode.plants import uuv
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return Problem.from_config()
+
+
+@pytest.fixture(scope="module")
+def paper_eval(problem):
+    return jax.tree_util.tree_map(np.asarray, problem.evaluate(uuv.paper_candidates()))
+
+
+def test_paper_candidates_through_the_evaluator(problem, paper_eval):
+    ev = paper_eval
+    # Table IV's RRNC column (γ_min) and the margins of ../shared/DESIGN.md at 1.1 γ_min
+    np.testing.assert_allclose(ev.gamma_min, [2.2674, 2.8948, 2.3021, 1.9136, 2.3915], atol=5e-4)
+    np.testing.assert_allclose(ev.margin, [0.403, 0.316, 0.398, 0.477, 0.382], atol=1e-3)
+    # the constraints are exactly the documented formulas
+    np.testing.assert_allclose(ev.G[:, 0], ev.gamma_min - 3.0)
+    np.testing.assert_allclose(ev.G[:, 1], ev.nugap - ev.margin)
+    assert np.all(ev.ok) and np.all(ev.reason == 0)
+    # ν-gap constraint: K2, K4, K5 robust (DESIGN.md: 0.18, 0.33, 0.28 < b), K1, K3 not
+    assert list(ev.G[:, 1] < 0) == [False, True, False, True, True]
+
+
+def test_evaluation_parts_match_the_kernels(problem, paper_eval):
+    th = uuv.paper_candidates()[1]
+    syn = jm.synthesize(problem.data.plant, problem.weights, th, 1.1, (2,))
+    obj = jm.step_objectives(problem.data.plant, syn.K2dof, problem.sim)
+    F = np.asarray(paper_eval.F[1])
+    # batched and single evaluation differ by rounding only (a 9e-5 % overshoot to 2e-11)
+    np.testing.assert_allclose(
+        F[[0, 1, 3, 4]], np.asarray(obj.F)[[0, 1, 3, 4]], rtol=1e-9, atol=1e-9
+    )
+    # e_ss is the worst steady-state error over the perturbed set, recomputed here in numpy
+    Ak, Bk, Ck, Dk = (np.asarray(M) for M in syn.K2dof)
+    Bky, Bkr, Dky, Dkr = Bk[:, :3], Bk[:, 3:], Dk[:, :3], Dk[:, 3:]
+    C = np.asarray(problem.data.plant.C)
+    worst = 0.0
+    for A, B in zip(np.asarray(problem.data.pert_A), np.asarray(problem.data.pert_B), strict=True):
+        # u = Ck xk + Dky C x + Dkr r (the plant has D = 0)
+        Acl = np.block([[A + B @ Dky @ C, B @ Ck], [Bky @ C, Ak]])
+        Bcl = np.vstack([B @ Dkr, Bkr])
+        z = -np.linalg.solve(Acl, Bcl[:, 0] * 0.2)
+        worst = max(worst, abs(0.2 - z[3]))
+    assert worst > 1e-6  # off-nominal plants really track with an offset
+    np.testing.assert_allclose(F[2], worst, rtol=1e-7)
+
+
+def _lapack_calls(problem) -> set[str]:
+    syn, nug, obj, ess, _ = problem._stages
+    lo, hi = problem.bounds
+    th = jnp.asarray(np.stack([lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo)]))
+    s = jax.eval_shape(syn, th, problem.data.plant)  # shapes only: nothing is compiled
+    found: set[str] = set()
+    for f, args in (
+        (syn, (th, problem.data.plant)),
+        (nug, (th, problem.data)),
+        (obj, (s.K2dof, problem.data.plant)),
+        (ess, (s.K2dof, problem.data)),
+    ):
+        txt = f.lower(*args).as_text()
+        calls = set(re.findall(r"custom_call @(\w+)", txt))
+        calls |= set(re.findall(r'custom_call_target\s*=\s*"([^"]+)"', txt))
+        found |= {c for c in calls if "lapack" in c or "blas" in c}
+    return found
+
+
+def test_stages_contain_no_lapack_custom_calls(problem):
+    """cc check: batched LAPACK custom calls deadlock XLA's 2-core CPU thread pool (jaxlib
+    0.10.2, see jaxmode/lti/_smallla.py); the population stages must be plain arithmetic."""
+    assert _lapack_calls(problem) == set()
+
+
+def test_stages_of_a_four_channel_plant_contain_no_lapack_calls():
+    """Plants with more than 3 inputs/outputs take the sizes without closed forms (σ̄, λmax
+    by normalized squarings; det by elimination): still no LAPACK custom call."""
+    rng = np.random.default_rng(0)
+    A = -np.eye(4) + 0.3 * rng.standard_normal((4, 4))
+    raw = {"plant": {"A": A.tolist(), "B": np.eye(4).tolist(), "C": np.eye(4).tolist()}}
+    cfg = config_from_dict({**raw, "uncertainty": {"n_plants": 4}})
+    assert _lapack_calls(Problem.from_config(cfg)) == set()
+
+
+def test_batched_equals_single_and_failures_are_data(problem):
+    rng = np.random.default_rng(3)
+    th = rng.uniform(1.0, 500.0, (6, 12))
+    th[1, 9] = 0.0  # a zero output weight: the shaped plant loses an output
+    th[2, 0] = np.nan  # a NaN candidate
+    th[3] = 0.0  # every weight zero
+    ev = jax.tree_util.tree_map(np.asarray, problem.evaluate(th))
+    for k in (0, 4, 5):
+        single = jax.tree_util.tree_map(np.asarray, problem.evaluate(th[k : k + 1]))
+        np.testing.assert_allclose(single.F[0], ev.F[k], rtol=1e-9)
+        np.testing.assert_allclose(single.G[0], ev.G[k], rtol=1e-9)
+    for leaf in (ev.F, ev.G, ev.gamma_min, ev.margin, ev.nugap):
+        assert not np.any(np.isnan(leaf))
+    for k in (2, 3):
+        assert not ev.ok[k] and ev.reason[k] != 0
+        assert np.all(np.isinf(ev.F[k])) and np.all(np.isinf(ev.G[k]))
+    with pytest.raises(ValueError, match=r"theta must be \[pop, 12\]"):
+        problem.evaluate(np.zeros((3, 11)))
+
+
+def _tiny(seed=0, generations=2):
+    cfg = default_config()
+    return replace(
+        cfg, mode=replace(cfg.mode, runs=2, generations=generations, pop_size=8, seed=seed)
+    )
+
+
+def test_design_end_to_end_and_schema(problem, tmp_path):
+    res = design(_tiny(), checkpoint=tmp_path / "ck.npz", problem=problem)
+    assert res.front_x.shape[1] == 12 and len(res.reduced_index) <= 5
+    assert np.all(res.front.G <= 0) and np.all(np.isfinite(res.front.F))
+    # the merged front is non-dominated
+    F = res.front.F
+    for i in range(len(F)):
+        others = np.delete(F, i, axis=0)
+        assert not np.any(np.all(others <= F[i], axis=1) & np.any(others < F[i], axis=1))
+    out = validate_and_report(res, tmp_path / "out", robust=False)
+    saved = json.loads((tmp_path / "out" / "results.json").read_text())
+    for key in (
+        "settings",
+        "versions",
+        "seeds",
+        "timings",
+        "runs",
+        "front",
+        "reduced",
+        "selected",
+        "paper_candidates",
+        "validation",
+        "figures",
+    ):
+        assert key in saved
+    assert len(saved["runs"]) == 2 and len(saved["paper_candidates"]) == 5
+    keys = {"weakly_dominated_by_front", "constraint_dominated_by_front", "paper_table_iv"}
+    assert keys <= set(saved["paper_candidates"][0])
+    sel = saved["selected"]
+    assert sel["nugap_max"] < sel["margin"] and sel["gamma_min"] <= 3.0
+    for f in saved["figures"].values():
+        assert (tmp_path / "out" / f).stat().st_size > 10_000  # a real PNG, not a stub
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "## Verdict" in report and "K5" in report
+    assert out["validation"]["monte_carlo"]["stable"] == 64
+
+
+def test_resume_gives_the_same_archive(problem, tmp_path):
+    ck = tmp_path / "ck.npz"
+    full = design(_tiny(seed=5, generations=3), problem=problem)
+
+    calls = []
+
+    def kill_after_two(info):
+        calls.append(info["generation"])
+        if info["generation"] == 1:
+            raise KeyboardInterrupt  # the run is killed after generation 1 was checkpointed
+
+    with pytest.raises(KeyboardInterrupt):
+        design(
+            _tiny(seed=5, generations=3), checkpoint=ck, progress=kill_after_two, problem=problem
+        )
+    assert ck.exists()
+    resumed = design(_tiny(seed=5, generations=3), checkpoint=ck, resume=True, problem=problem)
+    a, b = full.state.mode.archive, resumed.state.mode.archive
+    np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
+    np.testing.assert_array_equal(np.asarray(a.x), np.asarray(b.x))
+    np.testing.assert_array_equal(np.asarray(a.F), np.asarray(b.F))
+    with pytest.raises(ValueError, match="other settings"):
+        design(_tiny(seed=6, generations=3), checkpoint=ck, resume=True, problem=problem)
+
+
+def test_weak_domination():
+    front = np.array([[1.0, 2.0], [2.0, 1.0]])
+    assert weakly_dominated(front, np.array([1.0, 2.0]))
+    assert weakly_dominated(front, np.array([3.0, 3.0]))
+    assert not weakly_dominated(front, np.array([0.5, 3.0]))
+
+
+def test_cli_help_and_bad_config(tmp_path):
+    runner = CliRunner()
+    r = runner.invoke(app, ["design", "--help"])
+    assert r.exit_code == 0 and "--config" in r.output and "--resume" in r.output
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[weights]\nlower = [1.0]\n")
+    r = runner.invoke(app, ["design", "--config", str(bad)])
+    assert r.exit_code == 2 and "weights.lower: expected 12 entries" in r.output
+    r = runner.invoke(app, ["design", "--config", str(tmp_path / "none.toml")])
+    assert r.exit_code == 2 and "config file not found" in r.output
+    r = runner.invoke(app, ["design", "--rule", "best"])
+    assert r.exit_code == 2 and "selection.rule" in r.output

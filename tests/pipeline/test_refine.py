@@ -1,0 +1,153 @@
+"""Gradient refinement: surrogate gradients against central finite differences, the merge's
+guarantees (HV never decreases; no infeasible, dominated or NaN point enters) and the CLI.
+
+One small UUV problem (8 perturbed plants instead of 64: the same kernels, a quarter of the
+work) serves every test, so the surrogate Jacobian compiles once.
+"""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from jaxmode import RefineResult, refine
+from jaxmode.cli import app
+from jaxmode.pipeline._config import config_from_dict
+from jaxmode.pipeline._problem import Problem
+from jaxmode.pipeline._refine import feasible_mask
+from jaxmode.pipeline._surrogates import chunked, make_value_and_jacobian, make_values
+from jaxmode.plants import uuv
+
+#: Feasible UUV candidates: paper K2 and K4 (Table III) and a point near K4.
+K = uuv.paper_candidates()
+CANDIDATES = np.stack([K[1], K[3], K[3] * np.linspace(0.9, 1.1, 12)])
+
+
+@pytest.fixture(scope="module")
+def prob():
+    cfg = config_from_dict({"uncertainty": {"n_plants": 8}})
+    return Problem.from_config(cfg)
+
+
+@pytest.fixture(scope="module")
+def jac(prob):
+    return chunked(make_value_and_jacobian(prob), CANDIDATES, prob.data, 8)
+
+
+def test_surrogates_track_the_true_objectives(prob, jac):
+    ev = prob.evaluate(CANDIDATES)
+    F = np.asarray(ev.F)
+    assert jac.ok.all()
+    # settling times within 0.3 s (the soft exit time is T* − 1/λ, λ = 10/s), e_ss exact up to
+    # the smooth max over 8 plants (≤ 8^(1/128) − 1 = 1.6 %), overshoot within 1 % point
+    np.testing.assert_allclose(jac.S[:, 0], F[:, 0], atol=0.3)
+    np.testing.assert_allclose(jac.S[:, 2], F[:, 2], rtol=0.017)
+    np.testing.assert_allclose(jac.S[:, 1], F[:, 1], atol=1.0)
+    # thruster peak: a generalized mean, a lower bound within N^(-1/64) (~13 %)
+    assert np.all(jac.S[:, 4] <= F[:, 4] * 1.001) and np.all(jac.S[:, 4] >= 0.8 * F[:, 4])
+    # constraints: z1 = log(γmax/γmin) exactly, z2 > 0 ⇔ feasible (these are)
+    np.testing.assert_allclose(jac.z[:, 0], np.log(3.0 / np.asarray(ev.gamma_min)), rtol=1e-12)
+    assert np.all((jac.z[:, 1] > 0) == (np.asarray(ev.G)[:, 1] < 0))
+
+
+def test_gradients_match_central_differences(prob, jac):
+    """Forward-mode Jacobians (through Riccati, ZOH and simulation) vs central differences."""
+    vals = make_values(prob)
+    for c, th in enumerate(CANDIDATES[:2]):
+        # fourth-order central differences (f(-2h), f(-h), f(h), f(2h)): truncation error
+        # O(h^4), so the reference itself is good to ~1e-8 at h = 1e-4 relative
+        h = 1e-4 * np.maximum(np.abs(th), 1.0)
+        E = np.diag(h)
+        rows = np.concatenate([th + 2 * E, th + E, th - E, th - 2 * E])
+        s = chunked(vals, rows, prob.data, 8)
+        v = np.concatenate([s.S, s.z], axis=1).reshape(4, 12, -1)
+        fd = ((-v[0] + 8 * v[1] - 8 * v[2] + v[3]) / (12 * h[:, None])).T  # [7, 12]
+        ad = np.concatenate([jac.dS[c], jac.dz[c]])
+        # relative agreement of each output's gradient (θ-scaled: the parameters differ by
+        # decades), and entrywise where the entries matter
+        scale = np.abs(th)[None, :]
+        rel = np.linalg.norm((ad - fd) * scale, axis=1) / np.linalg.norm(fd * scale, axis=1)
+        assert np.all(rel <= 1e-4), (c, rel)
+
+
+def test_refine_never_lowers_hv_nor_admits_bad_points(prob):
+    res = refine(prob, CANDIDATES, n_starts=2, weightings=np.eye(5)[[0, 4]], steps=3)
+    assert isinstance(res, RefineResult)
+    assert res.hv_after >= res.hv_before > 0
+    assert res.surrogate_evaluations == 4 * 4
+    # every front point is feasible and finite; no refined point that is infeasible entered
+    assert np.all(feasible_mask(res.front_F, res.front_G))
+    assert not np.any(res.entered & ~res.candidates_feasible)
+    assert np.all(np.isfinite(res.front_F)) and np.all(np.isfinite(res.front_x))
+    # the merged front is mutually non-dominated
+    F = res.front_F
+    dom = np.all(F[:, None] <= F[None], -1) & np.any(F[:, None] < F[None], -1)
+    assert not dom.any()
+    # an original point dominated by an entered refined point has left the front
+    gone = res.dominates[res.entered].any(axis=0)
+    for x in res.original_x[gone]:
+        assert not np.any(np.all(res.front_x == x, axis=1))
+
+
+def test_refine_rejects_bad_input(prob):
+    with pytest.raises(ValueError, match="theta0 must be"):
+        refine(prob, np.zeros((3, 5)))
+    with pytest.raises(ValueError, match="no point of theta0 is feasible"):
+        # the front's own constraint values say infeasible (K1 breaks the ν-gap constraint
+        # with 64 plants; with this module's 8 it may not, so G0 is given)
+        refine(prob, K[:1], F0=np.ones((1, 5)), G0=np.array([[-0.5, 0.1]]))
+    with pytest.raises(ValueError, match="scalarization"):
+        refine(prob, CANDIDATES, scalarization="max")
+
+
+def _results_json(tmp_path, prob_cfg_dict, theta):
+    d = tmp_path / "design"
+    d.mkdir()
+    (d / "results.json").write_text(
+        json.dumps({"settings": prob_cfg_dict, "front": {"theta": np.asarray(theta).tolist()}})
+    )
+    return d
+
+
+def test_cli_refine(tmp_path, prob, monkeypatch):
+    cfg = config_from_dict({"uncertainty": {"n_plants": 8}})
+    # reuse the compiled problem of this module (the CLI would otherwise rebuild it)
+    monkeypatch.setattr(Problem, "from_config", staticmethod(lambda c=None, omega=None: prob))
+    d = _results_json(tmp_path, cfg.to_dict(), CANDIDATES)
+    runner = CliRunner()
+    out = runner.invoke(
+        app,
+        ["refine", str(d), "--starts", "1", "--steps", "2", "--quiet", "--weightings", "1,1,1,1,1"],
+    )
+    assert out.exit_code == 0, out.output
+    assert "hypervolume" in out.output and "extra cost" in out.output
+    for name in ("refine.json", "refine.md", "refine.png"):
+        assert (d / name).is_file()
+    data = json.loads((d / "refine.json").read_text())
+    assert data["hv_after"] >= data["hv_before"]
+    assert data["surrogate_evaluations"] == 3
+
+    help_ = runner.invoke(app, ["refine", "--help"])
+    assert help_.exit_code == 0 and "--starts" in help_.output
+
+
+def test_cli_refine_bad_input(tmp_path):
+    runner = CliRunner()
+    out = runner.invoke(app, ["refine", str(tmp_path / "missing")])
+    assert out.exit_code == 2 and "is not a folder" in out.output
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "results.json does not exist" in out.output
+    (tmp_path / "results.json").write_text("{not json")
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "not valid JSON" in out.output
+    (tmp_path / "results.json").write_text(json.dumps({"front": {}}))
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "lacks the design keys" in out.output
+    cfg = config_from_dict({})
+    (tmp_path / "results.json").write_text(
+        json.dumps({"settings": cfg.to_dict(), "front": {"theta": [[1.0, 2.0]]}})
+    )
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "front.theta must be" in out.output
+    assert "Traceback" not in out.output

@@ -1,0 +1,150 @@
+"""Population sharding (jaxmode.pipeline._sharding): sharded evaluation and design equal unsharded.
+
+The two-device runs happen in a SUBPROCESS with
+``XLA_FLAGS=--xla_force_host_platform_device_count=2``: the flag is read when jax initializes
+its CPU backend, and this test process already has one device.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmode.pipeline._sharding import padded_size, population_mesh, shard_population
+
+SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    from dataclasses import replace
+    import jax, numpy as np
+    import jaxmode  # noqa: F401  (float64)
+    from jaxmode.pipeline._config import default_config
+    from jaxmode.pipeline._design import design
+    from jaxmode.pipeline._problem import Problem
+    from jaxmode.pipeline._sharding import evaluate_sharded, population_mesh, shard_population
+
+    out = {"n_devices": len(jax.devices())}
+    # padding to a multiple of the device count and the placement of the rows
+    xs, n = shard_population(jax.numpy.arange(10.0).reshape(5, 2), population_mesh(2))
+    out["pad_shape"] = list(xs.shape)
+    out["pad_n"] = n
+    out["pad_devices"] = len(xs.sharding.device_set)
+    out["pad_rows"] = np.asarray(xs).tolist()
+
+    base = default_config()
+    cfg = replace(
+        base,
+        uncertainty=replace(base.uncertainty, n_plants=8),
+        mode=replace(base.mode, runs=1, generations=2, pop_size=8, archive_size=8, alpha=8,
+                     reduce_to=3),
+    )
+    prob = Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, 64))
+    rng = np.random.default_rng(3)
+    lo, hi = prob.bounds
+    th = rng.uniform(lo, hi, size=(7, 12))
+    th[:5] = jaxmode.plants.uuv.paper_candidates()  # feasible rows next to random ones
+    ev1 = jax.tree_util.tree_map(np.asarray, prob.evaluate(th))
+    ev2 = evaluate_sharded(prob, th, devices=2)
+    out["eval_devices"] = len(ev2.F.sharding.device_set)
+    ev2 = jax.tree_util.tree_map(np.asarray, ev2)
+    out["eval_max_abs"] = max(
+        float(np.max(np.abs(np.where(np.isfinite(a), a, 0) - np.where(np.isfinite(b), b, 0))))
+        for a, b in ((ev1.F, ev2.F), (ev1.G, ev2.G), (ev1.gamma_min, ev2.gamma_min),
+                     (ev1.margin, ev2.margin), (ev1.nugap, ev2.nugap))
+    )
+    out["eval_same_pattern"] = bool(
+        np.array_equal(np.isfinite(ev1.F), np.isfinite(ev2.F))
+        and np.array_equal(ev1.reason, ev2.reason) and np.array_equal(ev1.ok, ev2.ok)
+        and np.array_equal(ev1.nugap_index, ev2.nugap_index)
+    )
+    out["n_ok"] = int(ev1.ok.sum())
+
+    r1 = design(cfg, problem=prob)
+    r2 = design(cfg, problem=prob, devices=2)
+    a1, a2 = r1.state.mode.archive, r2.state.mode.archive
+    out["archive_valid"] = int(np.asarray(a1.valid).sum())
+    out["archive_same_valid"] = bool(np.array_equal(np.asarray(a1.valid), np.asarray(a2.valid)))
+    out["archive_x_max_abs"] = float(np.max(np.abs(np.asarray(a1.x) - np.asarray(a2.x))))
+    f1, f2 = np.asarray(a1.F), np.asarray(a2.F)
+    out["archive_F_max_abs"] = float(np.max(np.abs(np.where(np.isfinite(f1), f1 - f2, 0))))
+    out["archive_F_inf_same"] = bool(np.array_equal(np.isfinite(f1), np.isfinite(f2)))
+    out["front_equal"] = bool(np.array_equal(r1.front_x, r2.front_x))
+    out["selected_equal"] = r1.selected == r2.selected
+    print("RESULT" + json.dumps(out))
+    """
+)
+
+
+@pytest.fixture(scope="module")
+def two_device_run():
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (
+        env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    ).strip()
+    env["JAX_PLATFORMS"] = "cpu"
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT")][-1]
+    return json.loads(line[len("RESULT") :])
+
+
+# two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)
+@pytest.mark.slow
+def test_two_devices_visible_and_padding(two_device_run):
+    r = two_device_run
+    assert r["n_devices"] == 2
+    # 5 rows on 2 devices: padded to 6 with a copy of the first row, 5 kept
+    assert r["pad_shape"] == [6, 2] and r["pad_n"] == 5 and r["pad_devices"] == 2
+    assert r["pad_rows"] == [[0, 1], [2, 3], [4, 5], [6, 7], [8, 9], [0, 1]]
+
+
+# two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)
+@pytest.mark.slow
+def test_sharded_evaluation_equals_unsharded(two_device_run):
+    r = two_device_run
+    assert r["eval_devices"] == 1  # gathered back to the default device
+    assert r["n_ok"] >= 5  # the paper's candidates evaluate: the comparison is not vacuous
+    assert r["eval_same_pattern"]
+    # same kernels on the same rows; SPMD partitioning may only reorder nothing per row, so
+    # agreement is to rounding (absolute, objectives are O(1e-3..1e4))
+    assert r["eval_max_abs"] <= 1e-9
+
+
+# two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)
+@pytest.mark.slow
+def test_sharded_design_same_archive(two_device_run):
+    r = two_device_run
+    assert r["archive_valid"] >= 1
+    assert r["archive_same_valid"] and r["archive_F_inf_same"]
+    assert r["archive_x_max_abs"] == 0.0
+    assert r["archive_F_max_abs"] <= 1e-9
+    assert r["front_equal"] and r["selected_equal"]
+
+
+def test_mesh_arguments_validated():
+    assert population_mesh().devices.size == len(jax.devices())
+    assert population_mesh(0).devices.size == len(jax.devices())
+    assert population_mesh(jax.devices()[:1]).devices.size == 1
+    with pytest.raises(ValueError, match="devices"):
+        population_mesh(len(jax.devices()) + 1)
+    with pytest.raises(ValueError, match="devices"):
+        population_mesh(-1)
+    with pytest.raises(TypeError, match="devices"):
+        population_mesh("2")
+    with pytest.raises(TypeError, match="devices"):
+        population_mesh(True)
+
+
+def test_padded_size_and_single_device_shard():
+    assert [padded_size(p, 4) for p in (1, 4, 5, 8, 9)] == [4, 4, 8, 8, 12]
+    x = jnp.arange(6.0).reshape(3, 2)
+    xs, n = shard_population(x, population_mesh(1))
+    assert n == 3 and np.array_equal(np.asarray(xs), np.asarray(x))

@@ -1,0 +1,230 @@
+"""Loop-shaping synthesis against published numbers and independent python-control/slycot checks."""
+
+import control
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxmode as jm
+from jaxmode.plants import uuv
+from jaxmode.robust._lsdp import Reason
+
+# Paper Table IV, RRNC column = γ_min (K3 from the unrounded parameters, see DESIGN.md)
+GAMMA_MIN_TABLE_IV = [2.2674, 2.8948, 2.3021, 1.9136, 2.3915]
+# DESIGN.md: b(Ps, K∞) at γ = 1.1 γ_min for K1..K5 (3 decimals)
+MARGIN_DESIGN = [0.403, 0.316, 0.398, 0.477, 0.382]
+
+_synth_batched = jax.jit(jax.vmap(jm.synthesize, in_axes=(None, None, 0)), static_argnums=(1,))
+_synth_single = jax.jit(jm.synthesize, static_argnums=(1,))
+
+
+def _uuv_thetas():
+    """K1..K5, then K2 with θ7 = 0 (integrator gain), θ8 = 0 (zero cancels the integrator),
+    θ12 = 0 (θ not fed back: no reference DC gain)."""
+    th = uuv.paper_candidates()
+    bad = np.repeat(th[1:2], 3, axis=0)
+    bad[0, 6] = bad[1, 7] = bad[2, 11] = 0.0
+    return np.concatenate([th, bad])
+
+
+@pytest.fixture(scope="module")
+def uuv_batch():
+    P = jm.as_ss(uuv.nominal_plant())
+    return P, jax.device_get(_synth_batched(P, jm.PaperWeights(), jnp.asarray(_uuv_thetas())))
+
+
+def _pick(tree, k):
+    return jax.tree_util.tree_map(lambda v: np.asarray(v)[k], tree)
+
+
+def _b_slycot(Gs: control.StateSpace, Kpos: control.StateSpace) -> float:
+    """b(G, K) for positive feedback from python-control: the LFT of [y; u] w.r.t. [d1; d2]
+    (y = G(u + d2) + d1, u = K y), its stability from poles, its H∞ norm by slycot ab13dd."""
+    n, p, m = Gs.nstates, Gs.noutputs, Gs.ninputs
+    A, B, C, D = Gs.A, Gs.B, Gs.C, Gs.D
+    Baug = np.hstack([np.zeros((n, p)), B, B])
+    Caug = np.vstack([C, np.zeros((m, n)), C])
+    Daug = np.block(
+        [
+            [np.eye(p), D, D],
+            [np.zeros((m, p)), np.zeros((m, m)), np.eye(m)],
+            [np.eye(p), D, D],
+        ]
+    )
+    # lower LFT P11 + P12 K (I - P22 K)^-1 P21 (S&P App. A.7): positive feedback
+    cl = control.ss(A, Baug, Caug, Daug).lft(Kpos, nu=m, ny=p)
+    if np.max(control.poles(cl).real) >= 0:
+        return 0.0
+    return 1.0 / control.norm(cl, "inf", tol=1e-10)
+
+
+def test_uuv_gamma_min_reproduces_table_iv(uuv_batch):
+    _, out = uuv_batch
+    np.testing.assert_allclose(out.gamma_min[:5], GAMMA_MIN_TABLE_IV, atol=5e-4)
+    np.testing.assert_allclose(out.gamma[:5], 1.1 * out.gamma_min[:5], rtol=1e-14)
+    assert np.all(out.ok[:5]) and np.all(out.reason[:5] == Reason.OK)
+
+
+def test_uuv_margins_and_closed_loops(uuv_batch):
+    P, out = uuv_batch
+    np.testing.assert_allclose(out.margin[:5], MARGIN_DESIGN, atol=6e-4)
+    Pc = uuv.nominal_plant()
+    for k in range(5):
+        r = _pick(out, k)
+        assert 1.0 / r.gamma - 1e-9 <= r.margin <= 1.0 / r.gamma_min + 1e-9
+        # independent: python-control LFT + slycot H∞ norm (ab13dd)
+        b_ref = _b_slycot(jm.SS(*r.Gs).to_control(), jm.SS(*r.Kinf).to_control())
+        assert abs(r.margin - b_ref) <= 1e-6 * b_ref
+        # Ks stabilizes the nominal plant in negative feedback (python-control's feedback)
+        Ks = jm.SS(*r.Ks).to_control()
+        assert np.max(control.poles(control.feedback(Pc, Ks)).real) < 0
+
+
+def test_uuv_two_dof_tracks_theta(uuv_batch):
+    _, out = uuv_batch
+    Pc = uuv.nominal_plant()
+    p, t = 3, uuv.THETA_OUTPUT
+    sel = control.ss([], [], [], np.vstack([np.eye(p), np.zeros((1, p))]))  # y -> [y; 0]
+    for k in range(5):
+        r = _pick(out, k)
+        K2 = jm.SS(*r.K2dof).to_control()
+        assert K2.ninputs == p + 1 and K2.noutputs == 3
+        # plant input u = K2dof [y; r] exactly: close y -> K2's first p inputs (python-control)
+        cl = control.feedback(Pc * K2, sel, sign=1)
+        assert np.max(control.poles(cl).real) < 0
+        dc = control.dcgain(cl)[t, p]
+        assert abs(dc - 1.0) <= 1e-8
+        # the feedback part of K2dof is exactly -Ks (u = -Ks y when r = 0)
+        Ks = jm.SS(*r.Ks).to_control()
+        for w in (0.01, 1.0, 100.0):
+            np.testing.assert_allclose(
+                K2(1j * w)[:, :p], -Ks(1j * w), rtol=1e-9, atol=1e-9 * np.abs(Ks(1j * w)).max()
+            )
+        assert r.S.shape == (1, 1) and r.Kff.shape == (3, 1)
+
+
+def test_zero_weights_are_infeasible_without_nan(uuv_batch):
+    _, out = uuv_batch
+    assert not np.any(out.ok[5:])
+    assert list(out.reason[5:]) == [
+        Reason.NOT_STABILIZABLE,  # θ7 = 0: W1's integrator unobservable
+        Reason.NOT_STABILIZABLE,  # θ8 = 0: its zero at s = 0 cancels the integrator
+        Reason.DC_GAIN_SINGULAR,  # θ12 = 0: θ not fed back, no steady-state tracking
+    ]
+    assert np.all(np.isinf(out.gamma_min[5:7])) and np.all(out.margin[5:7] == 0)
+    for leaf in jax.tree_util.tree_leaves(out):
+        assert not np.any(np.isnan(leaf))
+
+
+def _assert_same(a_tree, b_tree, k=None):
+    """Leaves equal to 1e-10; omega_peak, the argmax of a maximum that is flat (at the grid's
+    end for K2, K3), to 1e-2."""
+    pa = jax.tree_util.tree_flatten_with_path(a_tree)[0]
+    pb = jax.tree_util.tree_leaves(b_tree)
+    for (path, a), b in zip(pa, pb, strict=True):
+        b = np.asarray(b) if k is None else np.asarray(b)[k]
+        tol = 1e-2 if "omega_peak" in jax.tree_util.keystr(path) else 1e-10
+        np.testing.assert_allclose(a, b, rtol=tol, atol=1e-10)
+
+
+def test_batched_equals_loop(uuv_batch):
+    P, out = uuv_batch
+    ws = jm.PaperWeights()
+    for k in (1, 5):  # a feasible and an infeasible candidate
+        one = jax.device_get(_synth_single(P, ws, jnp.asarray(_uuv_thetas()[k])))
+        _assert_same(one, out, k)
+
+
+def _sp_example_9_3():
+    G = control.tf([200.0], [10.0, 1.0]) * control.tf([1.0], [0.05, 1.0]) ** 2
+    return G, control.tf([1.0, 2.0], [1.0, 0.0])
+
+
+def test_skogestad_postlethwaite_example_9_3():
+    # Skogestad & Postlethwaite, Multivariable Feedback Control (2nd ed.), Example 9.3:
+    # G = 200/((10s+1)(0.05s+1)^2), W1 = (s+2)/s gives γ_min = 2.34 (also the value
+    # RobustAndOptimalControl.jl's glover_mcfarlane docs test)
+    G, W1 = _sp_example_9_3()
+    K, gamma, info = jm.ncfsyn(G, W1)
+    assert abs(info.gamma_min - 2.34) < 5e-3
+    assert gamma == pytest.approx(1.1 * info.gamma_min, rel=1e-14)
+    assert info.converged
+    assert np.max(control.poles(control.feedback(G, K)).real) < 0  # negative feedback
+    assert 1.0 / gamma <= info.margin <= 1.0 / info.gamma_min
+    assert info.margin == pytest.approx(_b_slycot(info.Gs, info.Kinf), rel=1e-6)
+    # K = -W1 K∞ W2: the same transfer function built by python-control
+    Kref = -(control.tf2ss(W1) * info.Kinf)
+    for w in (0.1, 3.0, 50.0):
+        np.testing.assert_allclose(K(1j * w), Kref(1j * w), rtol=1e-10)
+
+
+# SLICOT SB10ID documentation example plant (N=6, M=2, NP=3, D ≠ 0): A, B, C, D
+_SB10ID_PLANT = (
+    [[-1, 0, 4, 5, -3, -2], [-2, 4, -7, -2, 0, 3], [-6, 9, -5, 0, 2, -1],
+     [-8, 4, 7, -1, -3, 0], [2, 5, 8, -9, 1, -4], [3, -5, 8, 0, 2, -6]],
+    [[-3, -4], [2, 0], [-5, -7], [4, -6], [-3, 9], [1, -2]],
+    [[1, -1, 2, -4, 0, -3], [-3, 0, 5, -1, 1, 1], [-7, 5, 0, -8, 2, -2]],
+    [[1, -2], [0, 4], [5, -3]],
+)  # fmt: skip
+
+
+def test_general_d_optimal_controller_matches_slicot_sb10id():
+    # SLICOT SB10ID documentation example (N=6, M=2, NP=3, FACTOR=1): the published 5-state
+    # positive-feedback controller, printed to 4 decimals, compared by frequency response
+    a, b, c, d = _SB10ID_PLANT
+    ak = [[-39.0671, 9.9293, 22.2322, -27.4113, 43.8655],
+          [-6.6117, 3.0006, 11.0878, -11.4130, 15.4269],
+          [33.6805, -6.6934, -23.9953, 14.1438, -33.4358],
+          [-32.3191, 9.7316, 25.4033, -24.0473, 42.0517],
+          [-44.1655, 18.7767, 34.8873, -42.4369, 50.8437]]  # fmt: skip
+    bk = [[-10.2905, -16.5382, -10.9782], [-4.3598, -8.7525, -5.1447],
+          [6.5962, 1.8975, 6.2316], [-9.8770, -14.7041, -11.8778],
+          [-9.6726, -22.7309, -18.2692]]  # fmt: skip
+    ck = [[-0.6647, -0.0599, -1.0376, 0.5619, 1.7297],
+          [-8.4202, 3.9573, 7.3094, -7.6283, 10.6768]]  # fmt: skip
+    dk = [[0.8466, 0.4979, -0.6993], [-1.2226, -4.8689, -4.5056]]
+    Kref = control.ss(ak, bk, ck, dk)
+    K, gamma, info = jm.ncfsyn(control.ss(a, b, c, d), factor=1.0)
+    Kinf = info.Kinf
+    assert Kinf.nstates == 5
+    for w in (0.0, 0.3, 3.0, 30.0, 1e4):
+        Kw, Rw = Kinf(1j * w), Kref(1j * w)
+        assert np.max(np.abs(Kw - Rw)) <= 2e-4 * np.max(np.abs(Rw))
+    assert info.margin == pytest.approx(1.0 / gamma, rel=1e-6)
+    np.testing.assert_allclose(K.D, -info.Kinf.D, rtol=1e-12)  # W1 = W2 = I: K = -K∞
+
+
+def test_random_plants_with_feedthrough():
+    # 4-state SISO plants with D ≠ 0, mostly unstable: the shape of the S&P shaped plant, so
+    # ncfsyn reuses that compilation; margins against python-control/slycot
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        G = control.ss(rng.standard_normal((4, 4)), rng.standard_normal((4, 1)),
+                       rng.standard_normal((1, 4)), [[rng.uniform(0.3, 2.0)]])  # fmt: skip
+        K, gamma, info = jm.ncfsyn(G)
+        assert info.converged
+        assert 1.0 / gamma - 1e-9 <= info.margin <= 1.0 / info.gamma_min + 1e-9
+        assert info.margin == pytest.approx(_b_slycot(G, info.Kinf), rel=1e-6)
+        assert np.max(control.poles(control.feedback(G, K)).real) < 0
+
+
+def test_ncfsyn_validates_input():
+    G, W1 = _sp_example_9_3()
+    with pytest.raises(TypeError, match="G:"):
+        jm.ncfsyn("not a plant")
+    with pytest.raises(ValueError, match="W1 must have 1 outputs"):
+        jm.ncfsyn(G, np.eye(2))
+    with pytest.raises(ValueError, match="W2 must have 1 inputs"):
+        jm.ncfsyn(G, W1, np.ones((1, 3)))
+    with pytest.raises(ValueError, match="factor"):
+        jm.ncfsyn(G, W1, factor=0.9)
+    with pytest.raises(ValueError, match="omega"):
+        jm.ncfsyn(G, W1, omega=[1.0, 0.5, 2.0])
+    # an uncontrollable integrator: not stabilizable (4 states, SISO: the S&P compilation)
+    bad = control.ss(np.diag([0.0, -1.0, -2.0, -3.0]), [[0.0], [1.0], [1.0], [1.0]],
+                     np.ones((1, 4)), [[0.0]])  # fmt: skip
+    with pytest.raises(ValueError, match="NOT_STABILIZABLE"):
+        jm.ncfsyn(bad)
+    with pytest.raises(ValueError, match="track"):
+        jm.synthesize(jm.as_ss(uuv.nominal_plant()), jm.PaperWeights(), jnp.ones(12), track=(3,))

@@ -1,0 +1,106 @@
+"""b(P, K) against a closed loop assembled with python-control and normed by slycot (ab13dd)."""
+
+import control
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from jaxmode.robust._margin import ncfmargin, ncfmargin_frd, robustness_constraint
+from tests.conftest import random_stable_ss
+from tests.robust.test_nugap import frd
+
+
+def _observer_controller(P):
+    """A stabilizing controller for ``u = K y`` (positive feedback): LQR + Kalman observer."""
+    A, B, C, D = (np.asarray(M) for M in (P.A, P.B, P.C, P.D))
+    X = sla.solve_continuous_are(A, B, C.T @ C, np.eye(B.shape[1]))
+    F = -B.T @ X
+    Y = sla.solve_continuous_are(A.T, C.T, B @ B.T, np.eye(C.shape[0]))
+    L = -Y @ C.T
+    # x̂' = A x̂ + B u + L (C x̂ + D u − y), u = F x̂  (separation principle: stable loop)
+    return control.ss(A + B @ F + L @ C + L @ D @ F, -L, F, np.zeros((B.shape[1], C.shape[0])))
+
+
+def _gain(M):
+    return control.ss(np.zeros((0, 0)), np.zeros((0, M.shape[1])), np.zeros((M.shape[0], 0)), M)
+
+
+def _reference_margin(P, K):
+    """1/‖[I; −K](I + PK)⁻¹[I, P]‖∞ for u = −K y, built and normed with python-control."""
+    p = P.noutputs
+    S = control.feedback(_gain(np.eye(p)), P * K, sign=-1)  # (I + PK)⁻¹
+    left = control.append(_gain(np.eye(p)), -K) * _gain(np.vstack([np.eye(p)] * 2))
+    right = _gain(np.hstack([np.eye(p), np.eye(p)])) * control.append(_gain(np.eye(p)), P)
+    H = left * S * right
+    if np.max(control.feedback(P, K, sign=-1).poles().real) >= 0:
+        return 0.0
+    return 1.0 / control.linfnorm(H)[0]
+
+
+def test_ncfmargin_matches_python_control_closed_loop():
+    rng = np.random.default_rng(3)
+    for p, m in ((1, 1), (2, 2), (3, 2)):
+        for _ in range(3):
+            P = random_stable_ss(rng, 3, m, p)
+            P = control.ss(P.A + 0.5 * np.eye(3), P.B, P.C, P.D)  # often unstable
+            Kpos = _observer_controller(P)  # u = Kpos y
+            b_neg, _ = ncfmargin(P, -Kpos, sign=-1)
+            b_pos, _ = ncfmargin(P, Kpos, sign=+1)
+            ref = _reference_margin(P, -Kpos)
+            assert ref > 0
+            np.testing.assert_allclose(b_neg, ref, rtol=1e-6)
+            np.testing.assert_allclose(b_pos, ref, rtol=1e-6)
+
+
+def test_siso_closed_form():
+    # b(P, K) = inf_ω |1 + P K| / sqrt((1 + |P|²)(1 + |K|²)) for u = −K y (Vinnicombe 2001 §2.3)
+    P, K = control.tf([2.0], [1.0, 0.5, 4.0]), control.tf([1.0, 1.0], [1.0, 5.0])
+    w = np.logspace(-3, 3, 200001)
+    p, k = P(1j * w), K(1j * w)
+    ref = np.min(np.abs(1 + p * k) / np.sqrt((1 + abs(p) ** 2) * (1 + abs(k) ** 2)))
+    b, w_peak = ncfmargin(P, K)
+    np.testing.assert_allclose(b, ref, rtol=1e-8)
+    assert 1.0 < w_peak < 3.0
+
+
+def test_unstable_loop_gives_zero():
+    assert ncfmargin(control.tf([1.0], [1.0, -1.0]), 0.5) == (
+        0.0,
+        pytest.approx(np.nan, nan_ok=True),
+    )
+    # 1/(s+1)³ with gain 10: s³ + 3s² + 3s + 11 fails Routh-Hurwitz (3·3 < 11)
+    assert ncfmargin(control.tf([1.0], [1.0, 3.0, 3.0, 1.0]), 10.0)[0] == 0.0
+    # positive feedback of 1/(s+1) with unit gain puts a pole at s = 0
+    assert ncfmargin(control.tf([1.0], [1.0, 1.0]), 1.0, sign=+1)[0] == 0.0
+
+
+def test_frequency_response_margin_matches_state_space():
+    rng = np.random.default_rng(5)
+    w = jnp.logspace(-3, 3, 2000)
+    for p, m in ((3, 3), (3, 3)):  # one compiled shape; two random plants
+        P = random_stable_ss(rng, 4, m, p)
+        K = _observer_controller(P)
+        b_ss, _ = ncfmargin(P, K, sign=+1)
+        b_fr, _ = ncfmargin_frd(frd(P, w), frd(K, w), w, +1)
+        np.testing.assert_allclose(float(b_fr), b_ss, rtol=1e-6)
+        b0, _ = ncfmargin_frd(frd(P, w), frd(K, w), w, +1, stable=False)
+        assert float(b0) == 0.0
+
+
+def test_robustness_constraint():
+    g = robustness_constraint(
+        jnp.array([0.18, 0.33, 0.5, jnp.nan, 0.1]), jnp.array([0.31, 0.48, 0.4, 0.3, 0.0])
+    )
+    np.testing.assert_allclose(np.asarray(g[:3]), [-0.13, -0.15, 0.1], atol=1e-15)
+    assert np.all(np.isinf(np.asarray(g[3:])))
+
+
+def test_input_validation():
+    P = control.tf([1.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="sign"):
+        ncfmargin(P, 1.0, sign=0)
+    with pytest.raises(ValueError, match="K must map"):
+        ncfmargin(P, np.ones((2, 1)))
+    with pytest.raises(TypeError, match="K"):
+        ncfmargin(P, "controller")

@@ -1,0 +1,385 @@
+"""ν-gap: textbook cases, an independent normalized-coprime-factor reference, identities, and
+the batched frequency-response kernel against a loop over the exact routine on the UUV."""
+
+import control
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.optimize import minimize_scalar
+
+import jaxmode as jm
+from jaxmode.robust._nugap import (
+    PoleCounts,
+    chordal_distance,
+    nugap,
+    nugap_frd,
+    nugap_population,
+    pole_counts,
+    shaped_nugap_max,
+)
+from tests.conftest import random_stable_ss
+
+# --- independent reference: normalized coprime factors from scipy Riccati solutions --------
+
+
+def _right_graph(A, B, C, D):
+    """Normalized right coprime factors G = N M⁻¹ as one system with outputs [N; M].
+
+    Zhou, Doyle & Glover, *Robust and Optimal Control*, Thm. 13.37 (D ≠ 0 form):
+    X solves the LQR Riccati equation of cost |Cx + Du|² + |u|², F = −R⁻¹(DᵀC + BᵀX).
+    """
+    m = B.shape[1]
+    R = np.eye(m) + D.T @ D
+    X = sla.solve_continuous_are(A, B, C.T @ C, R, s=C.T @ D)
+    F = -np.linalg.solve(R, D.T @ C + B.T @ X)
+    Rm = np.linalg.inv(sla.sqrtm(R).real)
+    return A + B @ F, B @ Rm, np.vstack([C + D @ F, F]), np.vstack([D @ Rm, Rm])
+
+
+def _left_graph(A, B, C, D):
+    """Normalized left coprime factors G = M̃⁻¹ Ñ as one system [Ñ, M̃] (inputs [u; y])."""
+    p = C.shape[0]
+    Rt = np.eye(p) + D @ D.T
+    Z = sla.solve_continuous_are(A.T, C.T, B @ B.T, Rt, s=B @ D.T)
+    H = -(Z @ C.T + B @ D.T) @ np.linalg.inv(Rt)
+    Rtm = np.linalg.inv(sla.sqrtm(Rt).real)
+    return A + H @ C, np.hstack([B + H @ D, H]), Rtm @ C, np.hstack([Rtm @ D, Rtm])
+
+
+def _fr(sys, w):
+    A, B, C, D = sys
+    n = A.shape[0]
+    X = np.linalg.solve(
+        1j * w[:, None, None] * np.eye(n) - A, np.broadcast_to(B, (w.size, *B.shape))
+    )
+    return C @ X + D
+
+
+def frd(G, w):
+    """``G(jω)`` [n_ω, p, m] by NumPy solves; batched SS gives [batch, n_ω, p, m]. (A jitted,
+    vmapped ``jnp.linalg.solve`` can deadlock XLA's CPU pool on 2 cores: see _nugap.SchurSS.)"""
+    S = G if isinstance(G, jm.SS) else jm.as_ss(G)
+    w = np.asarray(w)
+    if S.A.ndim == 3:
+        return jnp.stack([frd(S[k], w) for k in range(S.A.shape[0])])
+    return jnp.asarray(_fr(tuple(np.asarray(M) for M in S), w))
+
+
+def nugap_reference(G1, G2):
+    """δν = ‖Ñ2 M1 − M̃2 N1‖∞ (slycot ab13dd) if det(G2* G1) ≠ 0 on jℝ and its winding number
+    is 0 (Vinnicombe 2001, Def. 3.1 / Thm. 3.5, G_i = [N_i; M_i]), else 1. The winding number
+    is the unwrapped phase of det(N2* N1 + M2* M1) on a dense grid: this function is continuous
+    on the whole axis (the factors are stable), conjugate-symmetric and real at 0 and ∞."""
+    s1 = [np.asarray(M) for M in (G1.A, G1.B, G1.C, G1.D)]
+    s2 = [np.asarray(M) for M in (G2.A, G2.B, G2.C, G2.D)]
+    p, m = s1[3].shape
+    g1, g2 = _right_graph(*s1), _right_graph(*s2)
+    w = np.concatenate([[0.0], np.logspace(-6, 6, 30000)])
+    d = np.linalg.det(np.conj(np.swapaxes(_fr(g2, w), -1, -2)) @ _fr(g1, w))
+    winding = np.sum(np.angle(d[1:] / d[:-1])) * 2 / (2 * np.pi)
+    if np.min(np.abs(d)) < 1e-9 or abs(winding) > 0.5:
+        return 1.0
+    # Ψ = [Ñ2, M̃2] [M1; −N1]
+    a, b, c, dd = g1
+    g1r = control.ss(a, b, np.vstack([c[p:], -c[:p]]), np.vstack([dd[p:], -dd[:p]]))
+    psi = control.ss(*_left_graph(*s2)) * g1r
+    # slycot's ab13dd (control.linfnorm) under-reports on a few of these pairs, so the
+    # reference is the larger of it and a dense grid refined by Brent's method
+    psi_m = (psi.A, psi.B, psi.C, psi.D)
+    ws = np.concatenate([[0.0], np.logspace(-5, 5, 4000)])
+    sv = np.linalg.svd(_fr(psi_m, ws), compute_uv=False)[:, 0]
+    k = int(np.argmax(sv))
+    lo, hi = ws[max(k - 1, 0)], ws[min(k + 1, ws.size - 1)]
+    res = minimize_scalar(
+        lambda x: -np.linalg.svd(_fr(psi_m, np.array([x])), compute_uv=False)[0, 0],
+        bounds=(lo, hi),
+        method="bounded",
+        options={"xatol": 1e-12 * max(hi, 1e-3)},
+    )
+    return max(float(control.linfnorm(psi)[0]), -res.fun, sv[k])
+
+
+# --- seeded random pairs ----------------------------------------------------------------------
+
+
+def _perturb(rng, sys, eps):
+    A, B, C, D = (np.array(M) for M in (sys.A, sys.B, sys.C, sys.D))
+    return control.ss(
+        A + eps * rng.standard_normal(A.shape),
+        B + eps * rng.standard_normal(B.shape),
+        C + eps * rng.standard_normal(C.shape),
+        D + eps * rng.standard_normal(D.shape),
+    )
+
+
+def _transpose(g):
+    return control.ss(g.A.T, g.C.T, g.B.T, g.D.T)
+
+
+def _inverse(g):
+    Di = np.linalg.inv(g.D)
+    return control.ss(g.A - g.B @ Di @ g.C, g.B @ Di, -Di @ g.C, Di)
+
+
+def _integrate_first_input(sys):
+    m = sys.ninputs
+    w = control.ss([[0.0]], np.eye(1, m), np.eye(m, 1), np.diag(np.r_[0.0, np.ones(m - 1)]))
+    return sys * w  # integrator on input channel 1
+
+
+def _make_pairs():
+    rng = np.random.default_rng(20260401)
+    pairs = []
+    for n, p, m in ((2, 1, 1), (3, 2, 2), (3, 3, 2)):
+        for kind in ("stable", "unstable", "integrator"):
+            for eps in (0.01, 0.05, 0.2, 0.5, 1.0, 2.0):
+                base = random_stable_ss(rng, n, m, p)
+                if kind == "unstable":  # push the slowest poles into the right half plane
+                    lam = np.linalg.eigvals(base.A)
+                    base = control.ss(
+                        base.A + (0.3 - lam.real.max()) * np.eye(n), base.B, base.C, base.D
+                    )
+                other = _perturb(rng, base, eps)
+                if kind == "integrator":
+                    base, other = _integrate_first_input(base), _integrate_first_input(other)
+                pairs.append((base, other))
+    return pairs
+
+
+PAIRS = _make_pairs()
+
+
+@pytest.fixture(scope="module")
+def exact_and_reference():
+    ours = [nugap(g1, g2) for g1, g2 in PAIRS]
+    refs = [nugap_reference(g1, g2) for g1, g2 in PAIRS]
+    return ours, refs
+
+
+# --- tests -----------------------------------------------------------------------------------
+
+
+def test_matlab_gapmetric_example():
+    # MATLAB gapmetric doc: P1 = 1/(s - 0.001), P2 = 1/(s + 0.001) -> nugap 0.0020. The chordal
+    # distance is 0.002 / (ω² + 1 + 1e-6), so the supremum is 0.002 / (1 + 1e-6) at ω = 0.
+    g1, g2 = control.tf([1.0], [1.0, -0.001]), control.tf([1.0], [1.0, 0.001])
+    for a, b in ((g1, g2), (g2, g1)):
+        v, w = nugap(a, b)
+        assert round(v, 4) == 0.0020
+        np.testing.assert_allclose(v, 0.002 / (1 + 1e-6), rtol=1e-9)
+        assert w < 1e-6
+
+
+def test_winding_failure_although_chordal_distance_is_small():
+    # 1/(s+10) vs 1/(s-10): κ(ω) = 20 / (ω² + 101) ≤ 20/101 ≈ 0.198, yet δν = 1 because the
+    # winding-number condition fails (η(G1) − η(G2) = −1 is not compensated).
+    g1, g2 = control.tf([1.0], [1.0, 10.0]), control.tf([1.0], [1.0, -10.0])
+    w = jnp.concatenate([jnp.zeros(1), jnp.logspace(-3, 3, 600)])
+    kap = chordal_distance(frd(g1, w), frd(g2, w))
+    sup_chordal = float(jnp.max(kap))
+    value, w_peak = nugap(g1, g2)
+    print(f"sup chordal distance = {sup_chordal:.6f}, nu-gap = {value}")
+    np.testing.assert_allclose(sup_chordal, 20 / 101, rtol=1e-12)
+    assert value == 1.0 and np.isnan(w_peak)
+    assert nugap_reference(jm.as_ss(g1), jm.as_ss(g2)) == 1.0
+    r = nugap_frd(
+        frd(g1, w[1:]), frd(g2, w[1:]), w[1:],
+        pole_counts(g1), pole_counts(g2),
+    )  # fmt: skip
+    assert float(r.value) == 1.0 and not bool(r.winding_ok)
+
+
+def test_agreement_with_coprime_factor_reference(exact_and_reference):
+    ours, refs = exact_and_reference
+    assert len(PAIRS) >= 50
+    vals = np.array([v for v, _ in ours])
+    refs = np.array(refs)
+    np.testing.assert_allclose(vals, refs, rtol=1e-6, atol=1e-9)
+    # the set exercises both branches, including unstable pairs where the condition holds
+    n_unstable_ok = sum(
+        1
+        for (g1, _), v in zip(PAIRS, vals, strict=True)
+        if v < 1 and np.max(np.linalg.eigvals(g1.A).real) > 0
+    )
+    assert np.sum(vals == 1.0) >= 5 and np.sum(vals < 0.999) >= 30 and n_unstable_ok >= 5
+
+
+@pytest.mark.parametrize(
+    "g1, g2",
+    [
+        ([1.0], [1.0, 0.0, 1.0]),  # undamped oscillator vs a damped, shifted one
+        ([1.0], [1.0, 0.0, 0.0]),  # double integrator vs a perturbed one
+        ([2.0], [1.0, 0.0]),  # shared integrator, different gain
+    ],
+)
+def test_imaginary_axis_poles(g1, g2):
+    G1 = control.tf(g1, g2)
+    den2 = np.array(g2, float) + np.r_[0.0, 0.05, 0.1][: len(g2)]
+    G2 = control.tf(np.array(g1) * 1.1, den2)
+    for a, b in ((G1, G2), (G2, G1), (G1, G1)):
+        v, _ = nugap(a, b)
+        ref = nugap_reference(jm.as_ss(a), jm.as_ss(b)) if a is not b else 0.0
+        np.testing.assert_allclose(v, ref, rtol=1e-6, atol=1e-9)
+
+
+def test_identities(exact_and_reference):
+    ours, _ = exact_and_reference
+    for (g1, g2), (v12, _) in list(zip(PAIRS, ours, strict=True))[::2]:
+        assert 0.0 <= v12 <= 1.0
+        assert nugap(g1, g1)[0] < 1e-7
+        np.testing.assert_allclose(nugap(g2, g1)[0], v12, rtol=1e-7, atol=1e-10)
+        np.testing.assert_allclose(
+            nugap(_transpose(g1), _transpose(g2))[0], v12, rtol=1e-7, atol=1e-10
+        )
+
+
+def test_inverse_invariance():
+    rng = np.random.default_rng(7)
+    for p in (1, 2):
+        for eps in (0.05, 0.3, 1.0):
+            g = random_stable_ss(rng, 3, p, p)
+            g = control.ss(g.A, g.B, g.C, g.D + 2.0 * np.eye(p))  # invertible D
+            h = _perturb(rng, g, eps)
+            np.testing.assert_allclose(
+                nugap(_inverse(g), _inverse(h))[0],
+                nugap(g, h)[0],
+                rtol=1e-7,
+                atol=1e-10,
+            )
+
+
+def test_frequency_response_kernel_matches_exact(exact_and_reference):
+    # the batched kernel's winding test (phase of det, counts only) against the exact count,
+    # and its parabolic peak against the golden-section one, on the same random pairs
+    ours, _ = exact_and_reference
+    w = jnp.logspace(-5, 5, 4000)
+    groups: dict = {}
+    for k, (g1, _) in enumerate(PAIRS):
+        groups.setdefault((g1.noutputs, g1.ninputs), []).append(k)
+    fn = jax.jit(jax.vmap(nugap_frd, in_axes=(0, 0, None, 0, 0)))
+    for idx in groups.values():
+        G1 = [jm.as_ss(PAIRS[k][0]) for k in idx]  # orders differ within a group
+        G2 = [jm.as_ss(PAIRS[k][1]) for k in idx]
+        stack = lambda cs: PoleCounts(*(jnp.stack(x) for x in zip(*cs, strict=True)))  # noqa: E731
+        res = fn(
+            jnp.stack([frd(g, w) for g in G1]),
+            jnp.stack([frd(g, w) for g in G2]),
+            w,
+            stack([pole_counts(g) for g in G1]),
+            stack([pole_counts(g) for g in G2]),
+        )
+        exact = np.array([ours[k][0] for k in idx])
+        np.testing.assert_array_equal(np.asarray(res.winding_ok), exact < 1.0)
+        np.testing.assert_allclose(np.asarray(res.value), exact, rtol=2e-5, atol=1e-9)
+
+
+# --- UUV: batched population kernel vs a loop over nugap ------------------------------------
+
+
+def uuv_corners(rng, n):
+    """±30 % corners: the ten hydrodynamic entries of A independently, one factor per thruster
+    column with thrusters 2 and 3 sharing one (B keeps rank 2) — ../shared/DESIGN.md."""
+    A0, B0 = jm.uuv.A_PAPER, jm.uuv.B_PAPER
+    hydro = (A0 != 0) & (np.arange(4)[:, None] < 3)  # row 4 is kinematic (θ' = q)
+    assert hydro.sum() == 10
+    out = []
+    for _ in range(n):
+        fa = rng.choice([0.7, 1.3], size=A0.shape)
+        f1, f23 = rng.choice([0.7, 1.3], size=2)
+        A = np.where(hydro, A0 * fa, A0)
+        B = B0 * np.array([f1, f23, f23])
+        out.append((A, B))
+    return out
+
+
+@pytest.fixture(scope="module")
+def uuv_setup():
+    rng = np.random.default_rng(4)
+    plants = uuv_corners(rng, 6)
+    A0 = jm.uuv.A_PAPER
+    flip = np.ones((4, 4))
+    flip[2, 2] = -1.0  # negative pitch damping: an unstable pair at 0.31 ± 0.15j
+    plants.append((A0 * flip, jm.uuv.B_PAPER))
+    plants.append((A0 + 0.06 * np.eye(4), jm.uuv.B_PAPER))  # pitch pair just unstable
+    C, D = jm.uuv.C_PAPER, np.zeros((3, 3))
+    P = jm.as_ss(jm.uuv.nominal_plant())
+    Pi = [jm.ss(A, B, C, D) for A, B in plants]
+    thetas = np.vstack(
+        [
+            jm.uuv.paper_candidates()[[1, 3, 4]],  # K2, K4, K5
+            np.r_[jm.uuv.paper_candidates()[1][:2], 0.0, jm.uuv.paper_candidates()[1][3:]],
+            rng.uniform(1.0, 500.0, 12),
+        ]
+    )
+    return P, Pi, thetas
+
+
+def test_population_kernel_matches_loop_over_nugap(uuv_setup):
+    P, Pi, thetas = uuv_setup
+    w = jnp.logspace(-4, 4, 512)
+    P_jw = frd(P, w)
+    Pi_ss = jm.SS(*(jnp.stack([getattr(g, f) for g in Pi]) for f in "ABCD"))
+    Pi_jw = frd(Pi_ss, w)
+    c0, ci = pole_counts(P), pole_counts(Pi_ss)
+    assert int(ci.n_rhp[-2]) > 0 and int(ci.n_rhp[-1]) == 2  # two perturbed plants unstable
+    weights = jm.PaperWeights()
+    fn = jax.jit(lambda th: nugap_population(weights, th, P_jw, Pi_jw, w, c0, ci, batch_size=4))
+    # degenerate candidates ride along: they must give finite values in [0, 1], never NaN
+    bad = np.stack([np.zeros(12), np.full(12, np.nan), np.full(12, 1e300)])
+    values, index = fn(jnp.asarray(np.vstack([thetas, bad])))
+    assert np.all(np.isfinite(np.asarray(values))) and np.all((values >= 0) & (values <= 1))
+    values, index = values[: len(thetas)], index[: len(thetas)]
+    loop = np.zeros((len(thetas), len(Pi)))
+    for a, th in enumerate(thetas):
+        W1, W2 = weights(jnp.asarray(th))
+        Ps = jm.series(jm.series(W1, P), W2)
+        for i, g in enumerate(Pi):
+            loop[a, i] = nugap(Ps, jm.series(jm.series(W1, g), W2))[0]
+    print("max nu-gap per candidate (loop over nugap):", np.round(loop.max(axis=1), 4))
+    np.testing.assert_allclose(np.asarray(values), loop.max(axis=1), rtol=1e-4)
+    np.testing.assert_array_equal(np.asarray(index), loop.argmax(axis=1))
+    # the unstable perturbed plants (last two) pass the winding test with δν < 1 here (the
+    # failing branch is checked against the exact count on the random pairs above)
+    assert np.any(loop[:, -2:] < 1.0)
+    # full-matrix weights give the same numbers as the diagonal fast path
+    W1f, W2f = weights.freqresp(jnp.asarray(thetas[1]), w)
+    v_full, _ = shaped_nugap_max(P_jw, Pi_jw, w, c0, ci, W1f, W2f)
+    np.testing.assert_allclose(float(v_full), float(values[1]), rtol=1e-12)
+
+
+def test_input_validation():
+    g = control.tf([1.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="same I/O sizes"):
+        nugap(g, control.ss(-np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2))))
+    with pytest.raises(TypeError, match="G2"):
+        nugap(g, "plant")
+    with pytest.raises(ValueError, match="omega"):
+        nugap(g, g, omega=[3.0, 2.0, 1.0])
+    with pytest.raises(ValueError, match="nonzero frequency"):
+        pole_counts(control.tf([1.0], [1.0, 0.0, 4.0]))
+
+
+@pytest.mark.parametrize("shape", [(3, 3), (3, 2), (2, 3), (1, 3), (2, 2)])
+def test_pair_arithmetic_chordal_matches_lapack_path(shape):
+    """The (re, im)-pair kernel (jaxmode/lti/_pairs.py) against LAPACK QR + eigvalsh, including
+    gains up to 1e8 in one direction (an integrator near ω = 0), where a factor of the formed
+    Gram matrix I + G*G would lose its unit eigenvalues."""
+    rng = np.random.default_rng(7)
+    p, m = shape
+    n = 400
+    G1 = rng.standard_normal((n, p, m)) + 1j * rng.standard_normal((n, p, m))
+    G2 = G1 + 10.0 ** rng.uniform(-3, 0.5, (n, 1, 1)) * (
+        rng.standard_normal((n, p, m)) + 1j * rng.standard_normal((n, p, m))
+    )
+    scale = 10.0 ** rng.uniform(0, 8, (n, 1, 1))
+    G1[:, :, 0:1] *= scale  # one huge column (input integrator) ...
+    G2[:, :, 0:1] *= scale
+    fast = np.asarray(chordal_distance(jnp.asarray(G1), jnp.asarray(G2)))
+    ref = np.asarray(chordal_distance(jnp.asarray(G1), jnp.asarray(G2), unroll=False))
+    assert np.all(np.isfinite(fast))
+    # both factorizations are backward stable column by column (error ~ ε‖column‖), so the
+    # problem itself is only determined to ~ε·scale: 2e-8 at a gain of 1e8
+    tol = 1e-12 + 1e-15 * scale[:, 0, 0]
+    assert np.all(np.abs(fast - ref) <= tol), np.max(np.abs(fast - ref) / tol)
