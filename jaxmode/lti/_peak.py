@@ -127,16 +127,10 @@ def sup_over_frequency(
     return best_v, from_u(u_best)
 
 
-def sigma_max(M: Array) -> Array:
-    """Largest singular value of a (complex) matrix, without LAPACK (closed form up to a
-    short side of 3, normalized squarings beyond: :func:`jaxmode.lti._smallla.sigma_max`)."""
-    return _smallla.sigma_max(M)
-
-
 def hinfnorm_grid(G: SS, omega: Array, n_refine: int = 40) -> tuple[Array, Array]:
     """``‖G‖∞`` of a STABLE system by :func:`sup_over_frequency` of ``σ_max(G(jω))``.
 
     The caller is responsible for stability (the norm of an unstable system is infinite; this
     returns the supremum of the frequency response only). Returns ``(norm, omega_peak)``.
     """
-    return sup_over_frequency(lambda w: sigma_max(evalfr(G, 1j * w)), omega, n_refine)
+    return sup_over_frequency(lambda w: _smallla.sigma_max(evalfr(G, 1j * w)), omega, n_refine)

@@ -253,7 +253,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
 
     # μ analysis of the selected design (Figure 10, Table V)
     robust_res = None
-    if robust and is_uuv:
+    if robust and is_uuv and problem.parametric is not None:
         robust_res = _robust_stability(problem, result.selected_x, fig, sel_name)
         if robust_res is not None:
             figs["mu"] = robust_res.pop("figure")
@@ -324,14 +324,16 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
 
 
 def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict | None:
-    """robstab of the uncertain UUV closed loop with the design's final controller."""
+    """robstab of the uncertain closed loop (the problem's own parametric set, as a USS) with
+    the design's final controller."""
     import matplotlib.pyplot as plt
 
     from ..robust._robstab import plot_mu, robstab
 
     syn = problem.synthesize(np.asarray(theta)[None])
     Ks = jax.tree_util.tree_map(lambda a: np.asarray(a[0]), syn.Ks).to_control()
-    unc = uuv.uncertain_plant(percent=problem.parametric.percent if problem.parametric else 30.0)
+    P = problem.data.plant
+    unc = problem.parametric.uncertain(np.asarray(P.C), np.asarray(P.D))
     cl = unc.feedback(Ks)
     # quick settings: 64 box directions, 80 D,G iterations (the defaults take minutes on 2 cores)
     res = robstab(cl, n_directions=64, n_iter=80)

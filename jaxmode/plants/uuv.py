@@ -16,6 +16,8 @@ from __future__ import annotations
 import control
 import numpy as np
 
+from ..robust._perturb import ParametricSet
+
 #: Operating point of the linearization (paper Section II-B).
 OPERATING_POINT = {"U0_m_per_s": 1.5, "depth_m": 50.0}
 
@@ -231,34 +233,33 @@ def uncertain_plant(percent: float = 30.0, b_model: str = "shared"):
     >>> len(P.blocks), P.nominal.nstates
     (12, 4)
     """
-    from ..robust._uncertain import ureal, uss
+    return parametric_set(percent, b_model).uncertain(C_PAPER, np.zeros((3, 3)))
 
+
+def parametric_set(percent: float = 30.0, b_model: str = "shared") -> ParametricSet:
+    """The UUV's uncertainty as a :class:`~jaxmode.robust._perturb.ParametricSet`: the ten
+    hydrodynamic entries of A (all but :data:`EXACT_A`) and B by ``b_model``
+    (:data:`B_MODELS`). :func:`uncertain_plant` and :func:`perturbed_plants` are views of it,
+    and the default design configuration describes the same set.
+
+    Raises
+    ------
+    ValueError
+        For a non-positive or non-finite ``percent`` or an unknown ``b_model``.
+
+    Examples
+    --------
+    >>> from jaxmode import uuv
+    >>> uuv.parametric_set().names[-3:]
+    ('a_44', 'b_T1', 'b_T23')
+    """
     pct = float(percent)
     if not (np.isfinite(pct) and pct > 0):
         raise ValueError(f"percent must be a positive number, got {percent!r}")
     if b_model not in B_MODELS:
         raise ValueError(f"b_model must be one of {B_MODELS}, got {b_model!r}")
-    n, m = B_PAPER.shape
-    A = np.empty((n, n), dtype=object)
-    for i in range(n):
-        for j in range(n):
-            a = A_PAPER[i, j]
-            exact = a == 0.0 or (i, j) in EXACT_A
-            A[i, j] = float(a) if exact else ureal(f"a_{i + 1}{j + 1}", a, percent=pct)
-    B = np.empty((n, m), dtype=object)
-    if b_model == "entries":
-        for i in range(n):
-            for j in range(m):
-                b = B_PAPER[i, j]
-                B[i, j] = 0.0 if b == 0.0 else ureal(f"b_{i + 1}{j + 1}", b, percent=pct)
-    else:
-        groups = ((0,), (1, 2)) if b_model == "shared" else ((0,), (1,), (2,))
-        for g in groups:
-            f = ureal("b_T" + "".join(str(j + 1) for j in g), 1.0, percent=pct)
-            for j in g:
-                for i in range(n):
-                    B[i, j] = 0.0 if B_PAPER[i, j] == 0.0 else float(B_PAPER[i, j]) * f
-    return uss(A, B, C_PAPER, np.zeros((3, 3)))
+    groups = {"shared": ((0,), (1, 2)), "columns": ((0,), (1,), (2,)), "entries": "entries"}
+    return ParametricSet.from_exact(A_PAPER, B_PAPER, pct, EXACT_A, groups[b_model])
 
 
 def perturbed_plants(
@@ -269,10 +270,10 @@ def perturbed_plants(
     b_model: str = "shared",
     as_control: bool = False,
 ):
-    """``n`` perturbed UUV models drawn from :func:`uncertain_plant` (host side, seeded).
+    """``n`` perturbed UUV models drawn from :func:`parametric_set` (host side, seeded).
 
-    A fraction ``corners`` of them sits at random vertices of the parameter box (where the
-    worst case of a multi-affine dependence tends to lie), the rest is uniform inside.
+    ``⌊corners·n⌋`` of them sit at random vertices of the parameter box (where the worst case
+    of a multi-affine dependence tends to lie), the rest is uniform inside.
 
     Returns
     -------
@@ -290,19 +291,7 @@ def perturbed_plants(
         raise ValueError(f"n must be a positive int, got {n!r}")
     if not 0.0 <= float(corners) <= 1.0:
         raise ValueError(f"corners must be a fraction in [0, 1], got {corners!r}")
-    P = uncertain_plant(percent, b_model)
-    names = [b[0] for b in P.blocks]
-    rng = np.random.default_rng(seed)
-    n_c = int(round(float(corners) * n))
-    D = np.concatenate(
-        [
-            rng.choice([-1.0, 1.0], size=(n_c, len(names))),
-            rng.uniform(-1.0, 1.0, size=(n - n_c, len(names))),
-        ]
-    )
-    nx = A_PAPER.shape[0]
-    S = np.stack([P.S.evaluate(dict(zip(names, d, strict=True))) for d in D])
-    A, B = S[:, :nx, :nx], S[:, :nx, nx:]
+    A, B = parametric_set(percent, b_model).sample(int(n), seed, corners)
     if as_control:
         return [control.ss(a, b, C_PAPER, np.zeros((3, 3))) for a, b in zip(A, B, strict=True)]
     return A, B

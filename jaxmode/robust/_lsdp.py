@@ -37,8 +37,9 @@ import numpy as np
 
 from ..lti import _pairs, _smallla
 from ..lti._hessfr import evalfr_jw, hessenberg
-from ..lti._peak import sigma_max, sup_over_frequency
+from ..lti._peak import sup_over_frequency
 from ..lti._riccati import CareInfo, CareStatus, care, is_hurwitz
+from ..lti._smallla import sigma_max
 from ..lti._ss import SS, as_ss, feedback, series, static_gain
 
 Array = jax.Array
