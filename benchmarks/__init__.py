@@ -1,0 +1,12 @@
+"""Benchmarks: scripts run as ``python -m benchmarks.<name>`` (see ``run_all``).
+
+Importing the package turns on JAX's persistent compilation cache (as the command line does),
+so a rerun does not pay for compiling again; ``JAXMODE_NO_CACHE=1`` turns it off, which is how
+the cold compile times are measured. Each benchmark's compile figure is therefore a cold
+compile only when the cache was off or empty: ``run_all`` prints which.
+"""
+
+from jaxmode.pipeline._cache import disabled_by_env, enable_cache
+
+if not disabled_by_env():
+    enable_cache()

@@ -100,6 +100,14 @@ def main(argv=None) -> dict:
     if first is not None:
         m = first["machine"]
         print(f"\nmachine: {m['platform']}, {m['device']}; jax {m['jax']}, {m['date_utc']}")
+    from jaxmode.pipeline._cache import cache_info
+
+    c = cache_info()
+    print(
+        f"compilation cache: on ({c.path}); compile times are cold only where it was empty"
+        if c.enabled
+        else f"compilation cache: off ({c.reason}); compile times are cold"
+    )
     tab = table(results)
     print(tab)
     results["_table"] = tab

@@ -50,6 +50,7 @@ from .moo._mode import run as mode_run  # noqa: E402
 from .moo._mode import run_scan as mode_run_scan  # noqa: E402
 from .moo._mode import tell as mode_tell  # noqa: E402
 from .moo._select import select  # noqa: E402
+from .pipeline._cache import CacheInfo, cache_info, disable_cache, enable_cache  # noqa: E402
 from .pipeline._config import (  # noqa: E402
     ConfigError,
     DesignConfig,
@@ -108,6 +109,10 @@ from .timedomain._simulate import ClosedLoop, SimResult, closed_loop, simulate  
 
 __all__ = [
     # the design pipeline (jaxmode design)
+    "CacheInfo",
+    "cache_info",
+    "disable_cache",
+    "enable_cache",
     "ConfigError",
     "DesignConfig",
     "DesignResult",

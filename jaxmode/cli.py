@@ -26,6 +26,25 @@ def _fail(msg: str) -> None:
     raise typer.Exit(2)
 
 
+_CACHE_HELP = (
+    "Keep compiled programs on disk (JAX's persistent compilation cache, in "
+    "$JAXMODE_CACHE_DIR, else $XDG_CACHE_HOME/jaxmode, else ~/.cache/jaxmode), so that a "
+    "second run does not compile again. $JAXMODE_NO_CACHE=1 turns it off too."
+)
+
+
+def _setup_cache(enabled: bool) -> None:
+    """Turn the persistent compilation cache on unless --no-cache or $JAXMODE_NO_CACHE."""
+    from .pipeline._cache import disabled_by_env, enable_cache
+
+    if not enabled or disabled_by_env():
+        return
+    try:
+        enable_cache()
+    except ValueError as exc:  # an unusable folder costs speed, not the run
+        typer.secho(f"warning: compilation cache off: {exc}", fg=typer.colors.YELLOW, err=True)
+
+
 @app.command()
 def design(
     config: Path | None = typer.Option(
@@ -56,6 +75,7 @@ def design(
         help="Split the population over this many devices (0: all, also across hosts "
         "under jax.distributed). Default: one device.",
     ),
+    cache: bool = typer.Option(True, "--cache/--no-cache", help=_CACHE_HELP),
 ) -> None:
     """Run the MODE-based H∞ loop-shaping design and write its report.
 
@@ -66,6 +86,7 @@ def design(
     """
     from .pipeline._config import ConfigError, default_config, load_config, with_overrides
 
+    _setup_cache(cache)
     try:
         cfg = load_config(config) if config is not None else default_config()
         mode_over = {
@@ -164,6 +185,7 @@ def refine(
         "every iterate: fewer true evaluations, fewer candidates for the front.",
     ),
     quiet: bool = typer.Option(False, help="No progress output."),
+    cache: bool = typer.Option(True, "--cache/--no-cache", help=_CACHE_HELP),
 ) -> None:
     """Polish a design's Pareto front by gradient descent (optax Adam) on smooth surrogates.
 
@@ -178,6 +200,7 @@ def refine(
 
     from .pipeline._config import ConfigError, config_from_dict
 
+    _setup_cache(cache)
     path = results_dir / "results.json"
     if not results_dir.is_dir():
         _fail(f"{results_dir} is not a folder (pass a design's results folder)")

@@ -22,6 +22,7 @@ from ..robust._lsdp import Reason
 from ..timedomain._signals import current_input_matrix, square_pitch, wave_disturbance
 from ..timedomain._simulate import simulate
 from . import _plots
+from ._cache import cache_info
 from ._config import OBJECTIVE_NAMES
 from ._design import DesignResult, normalized_hv
 from ._problem import EvalReason, Problem
@@ -292,6 +293,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "versions": _versions(),
         "seeds": {"mode": cfg.mode.seed, "uncertainty": cfg.uncertainty.seed},
         "timings": result.timings,
+        "compilation_cache": cache_info().to_dict(),
         "objective_names": list(OBJECTIVE_NAMES),
         "hv_reference": result.hv_ref.tolist(),
         "runs": runs,
@@ -357,6 +359,17 @@ def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict
     return d
 
 
+def _cache_line(c: dict | None) -> str:
+    """One sentence on the persistent compilation cache of this run."""
+    if not c or not c["enabled"]:
+        why = c["reason"] if c else "not enabled"
+        return f"Compilation cache: off ({why}); every program was compiled in this run."
+    return (
+        f"Compilation cache: on (`{c['path']}`): {c['hits']} compiled programs loaded from "
+        f"disk, {c['misses']} compiled in this run and stored."
+    )
+
+
 def _fmt(v: float, nd: int = 4) -> str:
     if v is None or not np.isfinite(v):
         return "∞" if v is not None and v > 0 else "–"
@@ -394,6 +407,8 @@ def _markdown(res: dict, name: str) -> str:
         f"reduced to {s['reduce_to']}; seed {s['seed']}. Total time "
         f"{res['timings']['total_s']:.1f} s (first generation incl. compile "
         f"{res['timings']['first_generation_s']:.1f} s).",
+        "",
+        _cache_line(res.get("compilation_cache")),
         "",
         f"Merged front: {len(res['front']['F'])} non-dominated feasible designs, normalized "
         f"hypervolume {res['front']['hv']:.4f} (reference point {res['hv_reference']}).",

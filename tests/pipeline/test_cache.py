@@ -1,0 +1,108 @@
+"""The persistent compilation cache (jaxmode.pipeline._cache) and its command-line switch."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import jaxmode as jm
+from jaxmode import cli
+from jaxmode.pipeline import _cache
+from jaxmode.pipeline._report import _cache_line
+
+
+@pytest.fixture
+def restore_cache():
+    """Tests here move the process-wide cache; put the session's back afterwards."""
+    before = jax.config.jax_compilation_cache_dir
+    yield
+    if before:
+        jm.enable_cache(before)
+    else:
+        jm.disable_cache()
+
+
+def test_default_folder_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.delenv(_cache.ENV_DIR, raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert _cache.default_cache_dir() == tmp_path / "xdg" / "jaxmode"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert str(_cache.default_cache_dir()) == os.path.expanduser("~/.cache/jaxmode")
+    monkeypatch.setenv(_cache.ENV_DIR, str(tmp_path / "mine"))
+    assert _cache.default_cache_dir() == tmp_path / "mine"
+    for on in ("1", "true", "YES"):
+        monkeypatch.setenv(_cache.ENV_OFF, on)
+        assert _cache.disabled_by_env()
+    monkeypatch.setenv(_cache.ENV_OFF, "0")
+    assert not _cache.disabled_by_env()
+
+
+def test_enable_use_and_disable(tmp_path, restore_cache):
+    info = jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0)
+    assert info.enabled and info.path == str(tmp_path / "c") and (info.hits, info.misses) == (0, 0)
+    x = jnp.arange(5.0)
+    jax.jit(lambda v: jnp.cumsum(jnp.sin(v)) * 3.0)(x).block_until_ready()
+    jax.jit(lambda v: jnp.cumsum(jnp.sin(v)) * 3.0)(x).block_until_ready()  # same program
+    info = jm.cache_info()
+    assert info.misses >= 1 and info.hits >= 1  # a new jit of the same program: from disk
+    assert any(p.name.endswith("-cache") for p in (tmp_path / "c").iterdir())
+    off = jm.disable_cache()
+    assert not off.enabled and off.path is None
+    assert "every program was compiled" in _cache_line(off.to_dict())
+    assert "loaded from disk" in _cache_line(info.to_dict())
+
+
+def test_bad_folders_and_limits_are_named(tmp_path, restore_cache):
+    f = tmp_path / "file"
+    f.write_text("")
+    with pytest.raises(ValueError, match="exists and is not a folder"):
+        jm.enable_cache(f)
+    with pytest.raises(ValueError, match="cannot create the cache folder"):
+        jm.enable_cache(f / "below")
+    with pytest.raises(ValueError, match="max_bytes"):
+        jm.enable_cache(tmp_path, max_bytes=0)
+    with pytest.raises(ValueError, match="min_compile_seconds"):
+        jm.enable_cache(tmp_path, min_compile_seconds=float("nan"))
+
+
+def test_cli_switch_and_environment(tmp_path, monkeypatch, restore_cache):
+    jm.disable_cache()
+    monkeypatch.setenv(_cache.ENV_DIR, str(tmp_path / "cli"))
+    monkeypatch.setenv(_cache.ENV_OFF, "1")
+    cli._setup_cache(True)
+    assert not jm.cache_info().enabled  # the environment wins
+    monkeypatch.delenv(_cache.ENV_OFF)
+    cli._setup_cache(False)  # --no-cache
+    assert not jm.cache_info().enabled
+    cli._setup_cache(True)
+    assert jm.cache_info().path == str(tmp_path / "cli")
+
+
+def test_a_second_process_loads_instead_of_compiling(tmp_path):
+    """Two processes, one program: the second one finds it on disk (JAX keys it by the
+    program, so nothing stale can be loaded)."""
+    prog = textwrap.dedent(
+        """
+        import jax, jax.numpy as jnp
+        import jaxmode as jm
+        jm.enable_cache(min_compile_seconds=0.0)
+        f = jax.jit(lambda x: jnp.linalg.norm(jnp.cumprod(x + 1.0)))
+        f(jnp.arange(7.0)).block_until_ready()
+        i = jm.cache_info()
+        print(i.hits, i.misses)
+        """
+    )
+    env = {**os.environ, _cache.ENV_DIR: str(tmp_path / "shared")}
+    env.pop(_cache.ENV_OFF, None)
+    runs = [
+        subprocess.run([sys.executable, "-c", prog], env=env, capture_output=True, text=True)
+        for _ in range(2)
+    ]
+    for r in runs:
+        assert r.returncode == 0, r.stderr
+    (h1, m1), (h2, m2) = (map(int, r.stdout.split()) for r in runs)
+    assert m1 >= 1 and h2 >= 1 and m2 == 0
