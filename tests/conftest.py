@@ -1,10 +1,34 @@
-"""Shared fixtures. Importing jaxmode turns on float64 before any test builds an array."""
+"""Shared fixtures. Importing jaxmode turns on float64 before any test builds an array.
+
+Most of the suite's time is XLA compiling. Every test process — this one, pytest-xdist's
+workers, and the subprocesses the tests start (the CLI, the notebooks' kernels, the two-device
+run) — shares one persistent compilation cache, so a program compiled once is loaded wherever
+the same program comes back: a new ``Problem`` of the same shapes, another worker, a notebook.
+The folder is ``.jax_cache/tests`` in the checkout (``$JAXMODE_CACHE_DIR`` overrides it); a fresh
+clone starts cold, and a rerun is served from disk. ``JAXMODE_NO_CACHE=1`` runs the suite
+without it.
+"""
+
+import os
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
-import jaxmode  # noqa: F401  (enables jax_enable_x64)
+_CACHE = os.environ.setdefault(
+    "JAXMODE_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache" / "tests")
+)
+if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "yes", "on"}:
+    # JAX reads these when a subprocess imports it; the values match jaxmode.enable_cache
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE)
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(4 * 1024**3))
+
+import jaxmode  # noqa: E402  (enables jax_enable_x64)
+
+if "JAX_COMPILATION_CACHE_DIR" in os.environ:
+    jaxmode.enable_cache(os.environ["JAX_COMPILATION_CACHE_DIR"], max_bytes=4 * 1024**3)
 
 
 def random_stable_ss(rng: np.random.Generator, n: int, m: int, p: int, strictly_proper=False):
