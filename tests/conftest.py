@@ -42,3 +42,12 @@ def random_stable_ss(rng: np.random.Generator, n: int, m: int, p: int, strictly_
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``make test`` runs two workers, ``--dist loadgroup``) a module's
+    tests stay on one worker, so its module-scoped fixtures (compiled problems) are built
+    once; the notebooks, which share nothing, may run on both workers."""
+    for item in items:
+        group = item.nodeid if "test_notebooks.py" in item.nodeid else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))

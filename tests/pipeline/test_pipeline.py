@@ -25,9 +25,17 @@ def problem():
     return Problem.from_config()
 
 
+#: Rows of one evaluation in this module: the tiny designs' 2 runs × 8. Evaluating the paper's
+#: five candidates padded to it compiles the stages once for every test here (a population
+#: that fits a compiled chunk size reuses it).
+ROWS = 16
+
+
 @pytest.fixture(scope="module")
 def paper_eval(problem):
-    return jax.tree_util.tree_map(np.asarray, problem.evaluate(uuv.paper_candidates()))
+    K = uuv.paper_candidates()
+    ev = problem.evaluate(np.resize(K, (ROWS, K.shape[1])))
+    return jax.tree_util.tree_map(lambda a: np.asarray(a)[: len(K)], ev)
 
 
 def test_paper_candidates_through_the_evaluator(problem, paper_eval):
@@ -45,8 +53,13 @@ def test_paper_candidates_through_the_evaluator(problem, paper_eval):
 
 def test_evaluation_parts_match_the_kernels(problem, paper_eval):
     th = uuv.paper_candidates()[1]
-    syn = jm.synthesize(problem.data.plant, problem.weights, th, 1.1, (2,))
-    obj = jm.step_objectives(problem.data.plant, syn.K2dof, problem.sim)
+
+    @jax.jit  # one compile instead of op-by-op dispatch of every primitive
+    def single(th):
+        syn = jm.synthesize(problem.data.plant, problem.weights, th, 1.1, (2,))
+        return syn, jm.step_objectives(problem.data.plant, syn.K2dof, problem.sim)
+
+    syn, obj = single(jnp.asarray(th))
     F = np.asarray(paper_eval.F[1])
     # batched and single evaluation differ by rounding only (a 9e-5 % overshoot to 2e-11)
     np.testing.assert_allclose(
