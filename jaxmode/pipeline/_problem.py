@@ -75,6 +75,9 @@ class ProblemData(NamedTuple):
     counts_pert : PoleCounts  # [n_pert] of each P_i
     pert_A : Array  # [n_pert, n, n] perturbed state matrices (for the steady-state error)
     pert_B : Array  # [n_pert, n, m]
+    nom_dc : Array  # [p, m] DC gain P(0) = D − C A⁻¹ B of the nominal plant (NaN: A singular)
+    pert_dc : Array  # [n_pert, p, m] DC gains P_i(0)
+    pert_xdc : Array  # [n_pert, n, m] DC state maps −A_i⁻¹ B_i (x∞ = pert_xdc u∞)
     """
 
     plant: SS
@@ -85,6 +88,16 @@ class ProblemData(NamedTuple):
     counts_pert: PoleCounts
     pert_A: Array
     pert_B: Array
+    nom_dc: Array
+    pert_dc: Array
+    pert_xdc: Array
+
+    @property
+    def dc_ok(self) -> bool:
+        """Host: every plant's ``A`` is invertible, so :func:`robust_ess` may use the DC gains."""
+        return bool(np.all(np.isfinite(np.asarray(self.pert_xdc)))) and bool(
+            np.all(np.isfinite(np.asarray(self.nom_dc)))
+        )
 
 
 class Evaluation(NamedTuple):
@@ -203,7 +216,8 @@ class Problem:
         )
         nug = jax.jit(jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None)))
         obj = jax.jit(jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None)))
-        ess = jax.jit(jax.vmap(lambda K, data: robust_ess(K, data, sim), in_axes=(0, None)))
+        ess_fn = robust_ess if self.data.dc_ok else robust_ess_closed_loop
+        ess = jax.jit(jax.vmap(lambda K, data: ess_fn(K, data, sim), in_axes=(0, None)))
         merge = jax.jit(jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax)))
         return syn, nug, obj, ess, merge
 
@@ -331,6 +345,8 @@ def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> Probl
             jnp.broadcast_to(P.D, (len(Ai), *P.D.shape)),
         )
     )
+    nom_dc, _ = _dc_maps(np.asarray(P.A), np.asarray(P.B), np.asarray(P.C), np.asarray(P.D))
+    dcs = [_dc_maps(a, b, np.asarray(P.C), np.asarray(P.D)) for a, b in zip(Ai, Bi, strict=True)]
     return ProblemData(
         plant=P,
         omega=jnp.asarray(omega),
@@ -340,7 +356,20 @@ def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> Probl
         counts_pert=counts_pert,
         pert_A=jnp.asarray(Ai),
         pert_B=jnp.asarray(Bi),
+        nom_dc=jnp.asarray(nom_dc),
+        pert_dc=jnp.asarray(np.stack([g for g, _ in dcs])),
+        pert_xdc=jnp.asarray(np.stack([h for _, h in dcs])),
     )
+
+
+def _dc_maps(A, B, C, D) -> tuple[np.ndarray, np.ndarray]:
+    """Host: ``(P(0), −A⁻¹ B)`` of one plant, NaN when ``A`` is (numerically) singular."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    if A.shape[0] and np.linalg.cond(A) < 1e12:
+        H = -np.linalg.solve(A, B)
+    else:
+        H = np.full(B.shape, np.nan if A.shape[0] else 0.0)
+    return np.asarray(C, float) @ H + np.asarray(D, float), H
 
 
 def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tuple[Array, Array]:
@@ -356,6 +385,55 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
 
 def robust_ess(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
     """Worst steady-state error of the tracked state over the perturbed plant set.
+
+    The 2-DOF reference scaling makes the NOMINAL steady-state error zero by construction
+    (its computed value is rounding noise, ~1e-16, which would make the objective a random
+    tie-breaker). What distinguishes candidates is how much tracking degrades when the plant
+    is off nominal: with W1's single integrator on a thruster channel, perturbed plants track
+    with an offset. So eq. 34's e_ss is taken as ``max_i |r0 − x∞_i|`` over the same perturbed
+    plants as the ν-gap constraint, each final value exact from the DC equations of the loop.
+    A perturbed loop that is singular at DC gives +inf (stability is not tested here, as in
+    :func:`robust_ess_closed_loop`, its reference).
+
+    Why not one ``(n + n_k)``-state solve per plant (:func:`robust_ess_closed_loop`): the
+    plant's DC equations ``0 = A_i x + B_i u``, ``y = C x + D u`` give ``x = H_i u`` and
+    ``y = P_i(0) u`` (``H_i = −A_i⁻¹ B_i``, precomputed, candidate-independent), and the
+    controller's ``0 = A_k x_k + B_ky y + B_kr r``, ``u = C_k x_k + D_ky y + D_kr r`` leave the
+    ``(n_k + m)`` unknowns ``v = [x_k; u]`` with ``M_i v = −[B_kr; D_kr] r`` and
+    ``M_i = M_0 + U Δ_i V``, ``U = [B_ky; D_ky]``, ``V = [0  I_m]``, ``Δ_i = P_i(0) − P(0)``.
+    One factorization of the nominal ``M_0`` per candidate, then Woodbury's identity
+    (Golub & Van Loan, *Matrix Computations*, 4th ed., §2.1.4) for each plant:
+    ``u_i = u_0 − X_u (I_p + Δ_i X_u)⁻¹ Δ_i u_0`` with ``X = M_0⁻¹ U``, ``u_0 = V M_0⁻¹ b``: a
+    ``p × p`` solve per plant instead of an ``(n + n_k)``-state one. By the determinant lemma
+    ``det M_i = det M_0 · det(I_p + Δ_i X_u)``, so a singular perturbed loop is exactly a
+    singular ``p × p`` system here. Needs every ``A_i`` invertible (:attr:`ProblemData.dc_ok`;
+    :class:`Problem` falls back to :func:`robust_ess_closed_loop` otherwise).
+    """
+    P = data.plant
+    n_y, n_u = P.noutputs, P.ninputs
+    w = jnp.zeros(K2dof.ninputs - n_y).at[sim.reference_channel].set(sim.r_amplitude)
+    Ak, Bk, Ck, Dk = K2dof
+    Bky, Bkr, Dky, Dkr = Bk[:, :n_y], Bk[:, n_y:], Dk[:, :n_y], Dk[:, n_y:]
+    n_k = Ak.shape[0]
+    G0 = data.nom_dc
+    M0 = jnp.block([[Ak, Bky @ G0], [Ck, Dky @ G0 - jnp.eye(n_u)]])
+    U = jnp.concatenate([Bky, Dky], axis=0)  # [n_k + m, p]
+    b = -jnp.concatenate([Bkr @ w, Dkr @ w])
+    X = _smallla.solve(M0, jnp.concatenate([U, b[:, None]], axis=1))
+    Xu, u0 = X[n_k:, :n_y], X[n_k:, n_y]  # V M0⁻¹ U [m, p], V M0⁻¹ b [m]
+
+    def one(G_i, H_i):
+        dG = G_i - G0
+        c = _smallla.solve(jnp.eye(n_y) + dG @ Xu, dG @ u0)
+        u = u0 - Xu @ c
+        return jnp.abs(sim.r_amplitude - H_i[sim.tracked_state] @ u)
+
+    e = jnp.max(jax.vmap(one)(data.pert_dc, data.pert_xdc))
+    return jnp.where(jnp.isfinite(e), e, jnp.inf)
+
+
+def robust_ess_closed_loop(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
+    """:func:`robust_ess` by one closed-loop DC solve per perturbed plant (any ``A_i``).
 
     The 2-DOF reference scaling makes the NOMINAL steady-state error zero by construction
     (its computed value is rounding noise, ~1e-16, which would make the objective a random
