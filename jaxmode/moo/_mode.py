@@ -44,6 +44,7 @@ from ._archive import (
     violation,
 )
 from ._hypervolume import hypervolume, hypervolume_mc
+from ._survival import reference_directions, survive
 
 Array = jax.Array
 
@@ -56,6 +57,7 @@ __all__ = [
     "MODEParams",
     "MODERun",
     "MODEState",
+    "ENGINES",
     "ask",
     "init",
     "run",
@@ -66,8 +68,19 @@ __all__ = [
 PAPER_N_GEN = 10  # paper Section IV: "generation size G = 10"
 PAPER_N_REDUCED = 5  # "the final fifty non-dominated solutions ... reduced to five"
 
-_SELECTIONS = ("spmode", "gde3")
+_SELECTIONS = ("spmode", "gde3", "survival")
+_ADAPTS = ("none", "jde")
+_VARIATIONS = ("rand1", "pbest1")
 _BOUND_RULES = ("clip", "midpoint", "reflect")
+ENGINES = ("default", "spmode")
+
+# jDE (Brest, Greiner, Bošković, Žumer & Maučec, IEEE TEC 10(6), 2006, eq. 4-5): each member
+# carries its own F and CR; a trial draws a fresh F in [F_l, F_l + F_u] with probability τ1 and
+# a fresh CR in [0, 1] with probability τ2, and keeps its parent's otherwise
+_JDE_TAU1 = 0.1
+_JDE_TAU2 = 0.1
+_JDE_FL = 0.1
+_JDE_FU = 0.9
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,7 +106,11 @@ class MODEConfig:
         trials dominate their parent, leaves the front's gaps unexplored). ``'gde3'``: the
         trial replaces a parent it constraint-dominates, is dropped if the parent dominates
         it, and otherwise both stay; the ``2·pop`` pool is cut back to ``pop`` by
-        non-domination rank and crowding.
+        non-domination rank and crowding. ``'survival'`` (the default engine,
+        :meth:`MODEConfig.default`): (μ + λ) survival of parents and trials by constraint-
+        domination rank, the cut front thinned by least hypervolume contribution for 2
+        objectives and by NSGA-III reference-direction niching for 3 or more
+        (:mod:`jaxmode.moo._survival`).
     F, CR : float
         Default DE scale factor and crossover rate, copied into ``state.params`` (traced).
     p_archive : float
@@ -118,6 +135,16 @@ class MODEConfig:
         Reference point of the hypervolume metric; ``None`` disables it (metric ``hv`` = 0).
     n_mc : int
         Monte Carlo samples of the in-JAX hypervolume estimate.
+    variation : {'rand1', 'pbest1'}
+        ``'rand1'``: DE/rand/1 (spMODE). ``'pbest1'``: DE/current-to-pbest/1, the elite a
+        random archive member (JADE, Zhang & Sanderson 2009).
+    pm_eta : float
+        Distribution index of polynomial mutation applied after crossover (rate 1/n_var);
+        ``0`` (default) disables it.
+    adapt : {'none', 'jde'}
+        ``'none'``: every trial uses ``params.F`` and ``params.CR``. ``'jde'``: self-adaptive
+        F and CR per member (Brest et al., IEEE TEC 2006), initialized uniformly in
+        [0.1, 1] and [0, 1]; ``params.F`` / ``params.CR`` are then unused.
 
     Examples
     --------
@@ -141,6 +168,9 @@ class MODEConfig:
     tradeoff: float = 0.0
     hv_ref: tuple[float, ...] | None = None
     n_mc: int = 4096
+    adapt: str = "none"
+    variation: str = "rand1"
+    pm_eta: float = 0.0
 
     def __post_init__(self):
         for name in ("n_var", "n_obj", "pop_size", "archive_size", "alpha", "n_mc"):
@@ -155,6 +185,12 @@ class MODEConfig:
             raise ValueError("MODEConfig.archive_size must be >= n_obj (the extremes are kept)")
         if self.selection not in _SELECTIONS:
             raise ValueError(f"MODEConfig.selection must be one of {_SELECTIONS}")
+        if self.variation not in _VARIATIONS:
+            raise ValueError(f"MODEConfig.variation must be one of {_VARIATIONS}")
+        if not (self.pm_eta >= 0.0 and math.isfinite(self.pm_eta)):
+            raise ValueError(f"MODEConfig.pm_eta must be finite and >= 0, got {self.pm_eta}")
+        if self.adapt not in _ADAPTS:
+            raise ValueError(f"MODEConfig.adapt must be one of {_ADAPTS}")
         if self.bound_rule not in _BOUND_RULES:
             raise ValueError(f"MODEConfig.bound_rule must be one of {_BOUND_RULES}")
         if self.prune_norm not in (1.0, 2.0, math.inf):
@@ -172,6 +208,43 @@ class MODEConfig:
             if len(ref) != self.n_obj or not all(math.isfinite(r) for r in ref):
                 raise ValueError(f"MODEConfig.hv_ref must be {self.n_obj} finite numbers")
             object.__setattr__(self, "hv_ref", ref)
+
+    @classmethod
+    def default(cls, n_var: int, n_obj: int, n_con: int = 0, **overrides) -> MODEConfig:
+        """The default engine: DE/current-to-pbest/1/bin (elite from the archive) with jDE
+        self-adaptive F and CR and polynomial mutation (η 20, rate 1/n_var), (μ + λ) survival
+        by constraint-domination rank with hypervolume-contribution (2 objectives) or
+        reference-direction (3 or more) niching, and the spMODE archive beside it.
+
+        Chosen by measurement against pymoo's NSGA-II, NSGA-III, MOEA/D, SMS-EMOA and
+        pymoode's GDE3 (``benchmarks/suite.py``); the same settings for every problem class.
+
+        Examples
+        --------
+        >>> cfg = MODEConfig.default(n_var=12, n_obj=3)
+        >>> cfg.selection, cfg.adapt
+        ('survival', 'jde')
+        """
+        base = dict(
+            selection="survival", adapt="jde", variation="pbest1", pm_eta=20.0, bound_rule="clip"
+        )
+        base.update(overrides)
+        return cls(n_var=n_var, n_obj=n_obj, n_con=n_con, **base)
+
+    @classmethod
+    def engine(cls, name: str, n_var: int, n_obj: int, n_con: int = 0, **overrides) -> MODEConfig:
+        """A named engine: ``'default'`` (:meth:`default`) or ``'spmode'`` (:meth:`paper`).
+
+        Examples
+        --------
+        >>> MODEConfig.engine("spmode", 12, 5, 2).selection
+        'spmode'
+        """
+        if name == "default":
+            return cls.default(n_var, n_obj, n_con, **overrides)
+        if name == "spmode":
+            return cls.paper(n_var, n_obj, n_con, **overrides)
+        raise ValueError(f"engine must be one of {ENGINES}, got {name!r}")
 
     @classmethod
     def paper(cls, n_var: int = 12, n_obj: int = 5, n_con: int = 2, **overrides) -> MODEConfig:
@@ -229,6 +302,10 @@ class MODEState:
     G: Array  # [pop, n_con], +inf until evaluated or where not finite
     v: Array  # [pop], total constraint violation (0 feasible, +inf non-finite)
     archive: Archive
+    Fi: Array  # [pop], jDE scale factor of each member (``params.F`` unless adapt='jde')
+    CRi: Array  # [pop], jDE crossover rate of each member
+    tFi: Array  # [pop], F of the trials of the last ask (carried to tell)
+    tCRi: Array  # [pop], CR of the trials of the last ask
     generation: Array  # int32 scalar, number of tells
     n_evals: Array  # int32 scalar
     hv_u: Array  # [n_mc, n_obj] fixed uniform samples of the MC hypervolume ([0, n_obj] if off)
@@ -320,6 +397,13 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
     x = lo + u[: cfg.pop_size * cfg.n_var].reshape(cfg.pop_size, cfg.n_var) * (hi - lo)
     hv_u = u[cfg.pop_size * cfg.n_var :].reshape(n_mc, cfg.n_obj)
     archive = archive_empty(cfg.archive_size, cfg.n_var, cfg.n_obj, cfg.n_con)
+    if cfg.adapt == "jde":
+        # a separate stream, so the population matches that of the other engines
+        uj = jax.random.uniform(jax.random.fold_in(key, 1), (2, cfg.pop_size))
+        Fi, CRi = _JDE_FL + _JDE_FU * uj[0], uj[1]
+    else:
+        Fi = jnp.full(cfg.pop_size, cfg.F, jnp.float64)
+        CRi = jnp.full(cfg.pop_size, cfg.CR, jnp.float64)
     zero = jnp.zeros((), jnp.int32)
     metrics = MODEMetrics(
         generation=zero,
@@ -343,6 +427,10 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
         G=jnp.full((cfg.pop_size, cfg.n_con), jnp.inf),
         v=jnp.full(cfg.pop_size, jnp.inf),
         archive=archive,
+        Fi=Fi,
+        CRi=CRi,
+        tFi=Fi,
+        tCRi=CRi,
         generation=zero,
         n_evals=zero,
         hv_u=hv_u,
@@ -373,6 +461,8 @@ class _DEDraws(NamedTuple):
     arch_u: Array  # uniform [0, 1): archive base vector if < p_archive
     j_rand: Array  # int in [0, n_var): the forced gene
     cross_u: Array  # [n_var] uniform [0, 1)
+    F: Array  # scale factor of this trial
+    CR: Array  # crossover rate of this trial
 
 
 def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
@@ -393,9 +483,16 @@ def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
     u = jnp.minimum(jnp.floor(d.slot_u * n_valid), jnp.maximum(n_valid - 1, 0))
     slot = jnp.argmax(jnp.cumsum(a.valid) > u)
     use_arch = (d.arch_u < p.p_archive) & (n_valid > 0)
-    base = jnp.where(use_arch, a.x[slot], state.x[r1])
-    v = base + p.F * (state.x[r2] - state.x[r3])
-    cross = (d.cross_u < p.CR) | (jnp.arange(cfg.n_var) == d.j_rand)
+    if cfg.variation == "pbest1":
+        # DE/current-to-pbest/1 (Zhang & Sanderson, JADE, IEEE TEC 13(5), 2009, eq. 7) with
+        # the elite drawn from the archive of non-dominated feasible points (the population
+        # member r3 while the archive is empty)
+        best = jnp.where(n_valid > 0, a.x[slot], state.x[r3])
+        v = state.x[i] + d.F * (best - state.x[i]) + d.F * (state.x[r1] - state.x[r2])
+    else:
+        base = jnp.where(use_arch, a.x[slot], state.x[r1])
+        v = base + d.F * (state.x[r2] - state.x[r3])
+    cross = (d.cross_u < d.CR) | (jnp.arange(cfg.n_var) == d.j_rand)
     t = jnp.where(cross, v, state.x[i])
     lo, hi, xi = state.lower, state.upper, state.x[i]
     if cfg.bound_rule == "midpoint":
@@ -405,6 +502,25 @@ def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
         y = jnp.mod(t - lo, 2.0 * w)  # periodic reflection handles far excursions too
         t = lo + jnp.where(y > w, 2.0 * w - y, y)
     return jnp.clip(t, lo, hi)  # also guards rounding at the bounds
+
+
+def _polynomial_mutation(x, u_apply, u, lo, hi, eta):
+    """Polynomial mutation of each gene with probability 1/n_var (Deb & Goyal 1996; the
+    bounded form of Deb & Deb, IJAISC 4(1), 2014, eq. 10-11, as in NSGA-II and pymoo's PM).
+
+    Added after DE crossover to keep a little per-coordinate exploration when the population's
+    differences have collapsed in some variables (multimodal distance functions, as DTLZ3's).
+    """
+    w = hi - lo
+    d1 = (x - lo) / w
+    d2 = (hi - x) / w
+    p = 1.0 / (eta + 1.0)
+    lo_side = u < 0.5
+    val_lo = 2.0 * u + (1.0 - 2.0 * u) * (1.0 - d1) ** (eta + 1.0)
+    val_hi = 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * (1.0 - d2) ** (eta + 1.0)
+    dq = jnp.where(lo_side, val_lo**p - 1.0, 1.0 - val_hi**p)
+    y = jnp.clip(x + dq * w, lo, hi)
+    return jnp.where(u_apply < 1.0 / x.shape[1], y, x)
 
 
 @jax.jit
@@ -425,10 +541,13 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
     Jitted (the configuration is static metadata of the state); inside ``lax.scan`` or a
     larger ``jit`` it is inlined.
     """
-    n, nv = state.config.pop_size, state.config.n_var
+    cfg = state.config
+    n, nv = cfg.pop_size, cfg.n_var
+    jde = cfg.adapt == "jde"
     # a single uniform draw for everything (threefry kernels are slow to compile on CPU);
     # an integer in [0, m) is floor(m u), whose bias for float64 u is below 2^-52 m
-    u = jax.random.uniform(key, (n, nv + 6))
+    pm = cfg.pm_eta > 0.0
+    u = jax.random.uniform(key, (n, nv + (10 if jde else 6) + (2 * nv if pm else 0)))
     to_int = lambda col, m: jnp.minimum(jnp.floor(u[:, col] * m), m - 1).astype(jnp.int32)  # noqa: E731
     draws = _DEDraws(
         u1=to_int(0, n - 1),
@@ -437,11 +556,29 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
         slot_u=u[:, 3],
         arch_u=u[:, 4],
         j_rand=to_int(5, nv),
-        cross_u=u[:, 6:],
+        cross_u=u[:, 6 : 6 + nv],
+        F=jnp.broadcast_to(state.params.F, (n,)),
+        CR=jnp.broadcast_to(state.params.CR, (n,)),
     )
+    if jde:  # jDE eq. (4)-(5): a trial keeps its parent's F / CR or draws new ones
+        c = 6 + nv
+        tF = jnp.where(u[:, c] < _JDE_TAU1, _JDE_FL + _JDE_FU * u[:, c + 1], state.Fi)
+        tCR = jnp.where(u[:, c + 2] < _JDE_TAU2, u[:, c + 3], state.CRi)
+        draws = draws._replace(F=tF, CR=tCR)
+        state = dataclasses.replace(state, tFi=tF, tCRi=tCR)
     trials = jax.vmap(_de_trial, in_axes=(0, 0, None))(jnp.arange(n), draws, state)
+    if pm:
+        c = nv + (10 if jde else 6)
+        trials = _polynomial_mutation(
+            trials, u[:, c : c + nv], u[:, c + nv :], state.lower, state.upper, cfg.pm_eta
+        )
     trials = jnp.where(state.generation == 0, state.x, trials)
     return trials, state
+
+
+def _ref_dirs(cfg: MODEConfig) -> np.ndarray | None:
+    """Reference directions of the survival niching (static; none for 2 objectives)."""
+    return None if cfg.n_obj == 2 else reference_directions(cfg.n_obj, cfg.pop_size)
 
 
 def _select_spmode(x, F, G, v, tx, tF, tG, tv, archived):
@@ -516,9 +653,22 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
         nx, nF, nG, nv = _select_spmode(
             state.x, state.F, state.G, state.v, trials, tF, tG, tv, archived
         )
-    else:
+        nFi, nCRi = state.Fi, state.CRi
+    elif cfg.selection == "gde3":
         nx, nF, nv, order = _select_gde3(state.x, state.F, state.v, trials, tF, tv, cfg.pop_size)
         nG = jnp.concatenate([state.G, tG])[order]
+        nFi, nCRi = state.Fi, state.CRi
+    else:
+        pF = jnp.concatenate([state.F, tF])
+        pv = jnp.concatenate([state.v, tv])
+        order = survive(pF, pv, cfg.pop_size, _ref_dirs(cfg))
+        nx = jnp.concatenate([state.x, trials])[order]
+        nF, nv = pF[order], pv[order]
+        nG = jnp.concatenate([state.G, tG])[order]
+        nFi = jnp.concatenate([state.Fi, state.tFi])[order]
+        nCRi = jnp.concatenate([state.CRi, state.tCRi])[order]
+    nFi = jnp.where(first, state.tFi, nFi)
+    nCRi = jnp.where(first, state.tCRi, nCRi)
     nx = jnp.where(first, trials, nx)
     nF = jnp.where(first, tF, nF)
     nG = jnp.where(first, tG, nG)
@@ -531,6 +681,8 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
         G=nG,
         v=nv,
         archive=archive,
+        Fi=nFi,
+        CRi=nCRi,
         generation=state.generation + 1,
         n_evals=state.n_evals + cfg.pop_size,
     )

@@ -1,0 +1,207 @@
+"""Environmental selection of the default engine: (μ + λ) survival by rank, then niching.
+
+The pool is the population followed by its trials (``2 pop`` points); ``pop`` survive. Points
+are ranked by constraint domination (:func:`jaxmode.moo._archive.nondominated_rank`: feasible
+fronts first, then the infeasible ones in order of violation, Deb's rules). Whole fronts are
+taken while they fit; the front that does not fit is cut by a niching rule:
+
+- 2 objectives: the points of least exclusive hypervolume contribution are removed one at a
+  time (the SMS-EMOA rule of Beume, Naujoks & Emmerich, EJOR 181, 2007, applied to a whole
+  generation as in its (μ + μ) variant). In 2-D the contribution of a point of a
+  non-dominated set sorted by f1 is ``(f1[i+1] − f1[i]) (f2[i−1] − f2[i])``; the two extremes
+  count ``+inf`` (they hold the front's extent).
+- 3 or more objectives: NSGA-III niching (Deb & Jain, IEEE TEC 18(4), 2014, Alg. 3–4) on
+  Das–Dennis reference directions: objectives translated by the ideal point and scaled by the
+  nadir of the first front, each point associated with the reference line of least
+  perpendicular distance, then the least crowded niche repeatedly receives its nearest
+  unselected point.
+
+Everything is a jittable kernel on fixed shapes (masks, ``while_loop``), so it vmaps over runs
+and runs inside ``lax.scan``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._archive import nondominated_rank
+
+Array = jax.Array
+
+
+def das_dennis(n_obj: int, n_partitions: int) -> np.ndarray:
+    """Das–Dennis simplex-lattice directions: all ``w >= 0``, ``Σ w = 1``, ``w_i = k_i / H``.
+
+    Das & Dennis, "Normal-boundary intersection", SIAM J. Optim. 8(3), 1998; the count is
+    ``C(H + m − 1, m − 1)``. Rows in lexicographic order of ``k`` (descending first entry).
+
+    Examples
+    --------
+    >>> das_dennis(3, 2).tolist()
+    [[1.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 1.0, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]]
+    """  # noqa: E501
+    if n_obj < 1 or n_partitions < 1:
+        raise ValueError(f"need n_obj >= 1 and n_partitions >= 1, got {n_obj}, {n_partitions}")
+    rows = [
+        k
+        for k in itertools.product(range(n_partitions, -1, -1), repeat=n_obj)
+        if sum(k) == n_partitions
+    ]
+    return np.asarray(rows, dtype=np.float64) / n_partitions
+
+
+def reference_directions(n_obj: int, pop_size: int) -> np.ndarray:
+    """The finest Das–Dennis lattice with at most ``pop_size`` directions (at least ``H = 1``).
+
+    NSGA-III sizes its population to the number of directions; here the population is given, so
+    the lattice is the largest that does not exceed it (each niche can then hold one point).
+    """
+    h = 1
+    while math.comb(h + 1 + n_obj - 1, n_obj - 1) <= pop_size:
+        h += 1
+    return das_dennis(n_obj, h)
+
+
+def _cut(rank: Array, pop: int) -> tuple[Array, Array, Array]:
+    """Points of the fronts that fit (``sel``), the front that is cut (``last``), and how many
+    of ``last`` are still needed."""
+    r_star = jnp.sort(rank)[pop - 1]
+    sel = rank < r_star
+    last = rank == r_star
+    return sel, last, pop - jnp.sum(sel)
+
+
+def _niche_hv2(F: Array, last: Array, need: Array) -> Array:
+    """Keep ``need`` points of ``last`` (mutually non-dominated) by removing the least
+    exclusive-hypervolume contributor one at a time.
+
+    The points are sorted by f1 once and kept in a doubly linked list; removing one changes
+    only its two neighbours' contributions, so each step is an argmin and two updates (no
+    re-sort). Extremes contribute ``+inf``; with two points left both are extremes.
+    """
+    n = F.shape[0]
+    f1 = jnp.where(last, F[:, 0], jnp.inf)
+    f2 = jnp.where(last, F[:, 1], jnp.inf)
+    order = jnp.lexsort((f2, f1, ~last))  # the members first, by f1 (then f2)
+    a1, a2 = f1[order], f2[order]
+    k = jnp.sum(last)
+    pos = jnp.arange(n)
+    prv = pos - 1  # -1: none
+    nxt = jnp.where(pos + 1 < k, pos + 1, n)  # n: none
+
+    def contrib(i, prv, nxt):
+        p, q = prv[i], nxt[i]
+        inner = (p >= 0) & (q < n)
+        c = (a1[jnp.minimum(q, n - 1)] - a1[i]) * (a2[jnp.maximum(p, 0)] - a2[i])
+        return jnp.where(inner, c, jnp.inf)
+
+    c0 = jax.vmap(contrib, in_axes=(0, None, None))(pos, prv, nxt)
+    alive0 = pos < k
+
+    def cond(cr):
+        return jnp.sum(cr[0]) > need
+
+    def body(cr):
+        alive, c, prv, nxt = cr
+        # least contributor among the alive (ties and all-inf: the first in f1 order)
+        j = jnp.argmin(jnp.where(alive, c, jnp.inf))
+        j = jnp.where(alive[j], j, jnp.argmax(alive))
+        p, q = prv[j], nxt[j]
+        nxt = jnp.where(p >= 0, nxt.at[jnp.maximum(p, 0)].set(q), nxt)
+        prv = jnp.where(q < n, prv.at[jnp.minimum(q, n - 1)].set(p), prv)
+        alive = alive.at[j].set(False)
+        c = c.at[j].set(jnp.inf)
+        for t in (p, q):
+            ok = (t >= 0) & (t < n)
+            tt = jnp.clip(t, 0, n - 1)
+            c = jnp.where(ok, c.at[tt].set(contrib(tt, prv, nxt)), c)
+        return alive, c, prv, nxt
+
+    alive, _, _, _ = jax.lax.while_loop(cond, body, (alive0, c0, prv, nxt))
+    return jnp.zeros(n, bool).at[order].set(alive)
+
+
+def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need, W):
+    """NSGA-III niching: ``need`` points of ``last`` by least-crowded reference direction."""
+    n = F.shape[0]
+    pts = sel | last
+    # normalization (Deb & Jain 2014, §IV-C, simplified): ideal point over the candidates,
+    # nadir = worst value of the first front; a degenerate span keeps scale 1
+    use = pts & feas
+    Fz = jnp.where(use[:, None], F, 0.0)
+    ideal = jnp.min(jnp.where(use[:, None], F, jnp.inf), axis=0)
+    ideal = jnp.where(jnp.isfinite(ideal), ideal, 0.0)
+    first = use & (rank == jnp.min(jnp.where(use, rank, n)))
+    nadir = jnp.max(jnp.where(first[:, None], F, -jnp.inf), axis=0)
+    span = nadir - ideal
+    span = jnp.where(jnp.isfinite(span) & (span > 1e-12), span, 1.0)
+    Fn = jnp.where(use[:, None], (Fz - ideal) / span, 0.0)
+    # perpendicular distance of each point to each unit reference line (Alg. 3)
+    Wu = W / jnp.linalg.norm(W, axis=1, keepdims=True)  # [H, m]
+    proj = Fn @ Wu.T  # [n, H]
+    d2 = jnp.sum(Fn**2, axis=1, keepdims=True) - proj**2
+    d = jnp.sqrt(jnp.maximum(d2, 0.0))
+    niche = jnp.argmin(d, axis=1)
+    dist = jnp.take_along_axis(d, niche[:, None], axis=1)[:, 0]
+    n_dirs = W.shape[0]
+    rho = jnp.zeros(n_dirs, jnp.int32).at[niche].add(sel.astype(jnp.int32))
+    # Alg. 4 without its loop: it repeatedly gives the least crowded niche its nearest free
+    # candidate, so the q-th nearest candidate of niche j is taken at crowding level
+    # rho_j + q; taking candidates by increasing level (ties: niche index) is the same
+    # selection. (Alg. 4 draws a random member when rho_j > 0; the nearest is deterministic.)
+    cand = last & feas
+    key_niche = jnp.where(cand, niche, n_dirs)
+    order = jnp.lexsort((dist, key_niche))  # by niche, then distance; non-candidates last
+    ks = key_niche[order]
+    start = jnp.searchsorted(ks, ks, side="left")
+    q = jnp.arange(n) - start  # position within its niche
+    level_sorted = jnp.where(ks < n_dirs, rho[jnp.minimum(ks, n_dirs - 1)] + q, n + n_dirs)
+    level = jnp.zeros(n, jnp.int32).at[order].set(level_sorted.astype(jnp.int32))
+    pick = jnp.lexsort((key_niche, level))
+    rank_in = jnp.zeros(n, jnp.int32).at[pick].set(jnp.arange(n, dtype=jnp.int32))
+    return cand & (rank_in < need)
+
+
+def survive(F: Array, v: Array, pop: int, ref_dirs: np.ndarray | None) -> Array:
+    """Indices of the ``pop`` survivors of a pool (in pool order).
+
+    Parameters
+    ----------
+    F : Array  # [n, m], objectives (``+inf`` where not finite)
+    v : Array  # [n], total violation (0 feasible, ``+inf`` non-finite)
+    pop : int
+        Survivors (static, ``<= n``).
+    ref_dirs : ndarray [H, m], optional
+        Reference directions for ``m >= 3`` (static); ``None`` for 2 objectives.
+
+    Returns
+    -------
+    Array  # [pop] int, indices into the pool
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> F = jnp.array([[0.0, 1.0], [0.5, 0.5], [0.51, 0.49], [1.0, 0.0], [2.0, 2.0]])
+    >>> survive(F, jnp.zeros(5), 3, None).tolist()
+    [0, 2, 3]
+    """
+    n, m = F.shape
+    mask = jnp.ones(n, bool)
+    rank = nondominated_rank(jnp.where(jnp.isfinite(F), F, 0.0), v, mask)
+    sel, last, need = _cut(rank, pop)
+    feas = v == 0.0
+    # an infeasible front is a single point (Deb's rules order infeasible points in a chain),
+    # so niching only ever cuts a feasible front
+    if m == 2:
+        chosen = _niche_hv2(jnp.where(feas[:, None], F, 0.0), last & feas, need)
+        chosen = jnp.where(jnp.any(last & feas), chosen, last)
+    else:
+        chosen = _niche_refdirs(F, feas, rank, sel, last, need, jnp.asarray(ref_dirs))
+        chosen = jnp.where(jnp.any(last & feas), chosen, last)
+    keep = sel | chosen
+    return jnp.argsort(~keep, stable=True)[:pop]
