@@ -34,6 +34,11 @@ def design(
     out: Path | None = typer.Option(
         None, "--out", "-o", help="Results folder (default: results/<name>/)."
     ),
+    engine: str | None = typer.Option(
+        None,
+        help="Search engine: 'default' (self-adaptive DE with reference-direction survival) "
+        "or 'spmode' (the paper's algorithm: rand/1/bin, CR 0.5, F 0.5, spherical pruning).",
+    ),
     runs: int | None = typer.Option(None, help="Independent MODE runs (paper: 6)."),
     generations: int | None = typer.Option(None, help="Generations per run (paper: 10)."),
     pop_size: int | None = typer.Option(None, "--pop", help="Population size (paper: 80)."),
@@ -71,6 +76,7 @@ def design(
         mode_over = {
             k: v
             for k, v in {
+                "engine": engine,
                 "runs": runs,
                 "generations": generations,
                 "pop_size": pop_size,

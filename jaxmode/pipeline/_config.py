@@ -38,10 +38,11 @@ The file format (every table and key optional; omitted ones take the UUV default
     n_steps = 2000
 
     [mode]
+    engine = "default"      # or "spmode": the paper's algorithm (rand/1/bin, CR 0.5, F 0.5)
     runs = 6
     generations = 10
     pop_size = 80
-    CR = 0.5
+    CR = 0.5                # spmode only (the default engine self-adapts F and CR)
     F = 0.5
     alpha = 50
     archive_size = 50
@@ -51,6 +52,9 @@ The file format (every table and key optional; omitted ones take the UUV default
     [selection]
     rule = "knee"           # or "priorities"
     priorities = [1, 1, 1, 1, 1]   # weights of the 5 objectives for rule = "priorities"
+    # objective limits applied to the merged front before the reduction and the selection
+    # (front members beyond a limit are removed, and the report lists them); UUV default:
+    limits = { ts_theta = 10.0, overshoot = 30.0 }   # seconds, percent; {} for none
 """
 
 from __future__ import annotations
@@ -73,6 +77,10 @@ class ConfigError(ValueError):
 
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
+ENGINES = ("default", "spmode")
+# UUV defaults of [selection] limits: a pitch response still 27 % off at 20 s, or one with
+# 90-120 % overshoot, is no design an engineer would keep (issue 16); 10 s is half the horizon
+UUV_LIMITS = (("ts_theta", 10.0), ("overshoot", 30.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +126,7 @@ class SimulationConfig:
 
 @dataclass(frozen=True)
 class ModeConfig:
+    engine: str = "default"
     runs: int = 6
     generations: int = 10
     pop_size: int = 80
@@ -133,6 +142,7 @@ class ModeConfig:
 class SelectionConfig:
     rule: str = "knee"
     priorities: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
+    limits: tuple[tuple[str, float], ...] = UUV_LIMITS
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,6 +190,7 @@ _SCHEMA: dict[str, set[str]] = {
     "synthesis": {"factor", "gamma_max"},
     "simulation": {"track", "step", "horizon", "n_steps"},
     "mode": {
+        "engine",
         "runs",
         "generations",
         "pop_size",
@@ -190,7 +201,7 @@ _SCHEMA: dict[str, set[str]] = {
         "reduce_to",
         "seed",
     },
-    "selection": {"rule", "priorities"},
+    "selection": {"rule", "priorities", "limits"},
     "name": set(),
 }
 
@@ -463,6 +474,10 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
             if k == "F" and not 0 < v <= 2:
                 raise ConfigError(f"mode.F: must lie in (0, 2], got {v}")
             kw[k] = v
+    if "engine" in mo:
+        if mo["engine"] not in ENGINES:
+            raise ConfigError(f"mode.engine: expected one of {ENGINES}, got {mo['engine']!r}")
+        kw["engine"] = mo["engine"]
     md = replace(md, **kw)
     if md.reduce_to > md.archive_size:
         raise ConfigError(
@@ -480,7 +495,25 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     )
     if min(prio) < 0 or sum(prio) <= 0:
         raise ConfigError("selection.priorities: must be ≥ 0 with a positive sum")
-    sel = SelectionConfig(rule=rule, priorities=prio)
+    limits = cfg.selection.limits if not p else ()
+    if "limits" in se:
+        lim = se["limits"]
+        if isinstance(lim, list | tuple):  # the to_dict() form: [[name, value], ...]
+            try:
+                lim = {str(k): v for k, v in lim}
+            except (TypeError, ValueError):
+                raise ConfigError("selection.limits: expected a table name = value") from None
+        if not isinstance(lim, dict):
+            raise ConfigError("selection.limits: expected a table, e.g. { ts_theta = 10.0 }")
+        for k in lim:
+            if k not in OBJECTIVE_NAMES:
+                raise ConfigError(
+                    f"selection.limits: unknown objective {k!r} (known: {list(OBJECTIVE_NAMES)})"
+                )
+        limits = tuple(
+            (k, _number(f"selection.limits.{k}", lim[k])) for k in OBJECTIVE_NAMES if k in lim
+        )
+    sel = SelectionConfig(rule=rule, priorities=prio, limits=limits)
 
     return DesignConfig(
         plant=cfg.plant,

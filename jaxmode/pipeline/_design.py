@@ -30,7 +30,7 @@ from ..moo._hypervolume import hypervolume
 from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
 from ._checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from ._config import DesignConfig, default_config
+from ._config import OBJECTIVE_NAMES, DesignConfig, default_config
 from ._problem import Evaluation, Problem
 from ._sharding import evaluate_on_mesh, population_mesh
 
@@ -59,9 +59,24 @@ def normalized_hv(F: np.ndarray, ref: np.ndarray, valid: np.ndarray | None = Non
 
 
 def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
+    """The engine of ``cfg.mode.engine`` with the configured sizes.
+
+    Both repair bounds by ``'midpoint'``: a trial never lands exactly on the lower bound 0,
+    where a weight would vanish. ``'spmode'`` is the paper's preset with the configured rates;
+    ``'default'`` is :meth:`MODEConfig.default` (F and CR self-adapt; ``mode.F``/``mode.CR``
+    are not used).
+    """
     m = cfg.mode
-    # the paper preset (midpoint bound repair: a trial never lands exactly on the lower bound
-    # 0, where a weight would vanish), with the configured sizes and rates
+    if m.engine == "default":
+        return MODEConfig.default(
+            n_var=problem.n_params,
+            n_obj=problem.n_obj,
+            n_con=problem.n_con,
+            pop_size=m.pop_size,
+            archive_size=m.archive_size,
+            alpha=m.alpha,
+            bound_rule="midpoint",
+        )
     return MODEConfig.paper(
         n_var=problem.n_params,
         n_obj=problem.n_obj,
@@ -72,6 +87,38 @@ def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
         F=m.F,
         CR=m.CR,
     )
+
+
+def apply_limits(
+    F: np.ndarray, limits: tuple[tuple[str, float], ...]
+) -> tuple[tuple[tuple[int, str], ...], np.ndarray]:
+    """Front rows within the objective limits, and the removed rows with the limit they break.
+
+    Parameters
+    ----------
+    F : ndarray [n, 5], objectives in :data:`OBJECTIVE_NAMES` order
+    limits : tuple of (name, value)
+        A row is removed when ``F[:, name] > value`` for any limit.
+
+    Returns
+    -------
+    (removed, within) : (tuple of (row, name), ndarray [n] bool)
+
+    Examples
+    --------
+    >>> F = np.array([[5.0, 10, 0, 5, 1], [15.0, 10, 0, 5, 1], [5.0, 90, 0, 5, 1]])
+    >>> apply_limits(F, (("ts_theta", 10.0), ("overshoot", 30.0)))
+    (((1, 'ts_theta'), (2, 'overshoot')), array([ True, False, False]))
+    """
+    F = np.asarray(F, float)
+    within = np.ones(len(F), bool)
+    first: dict[int, str] = {}
+    for name, value in limits:
+        bad = F[:, OBJECTIVE_NAMES.index(name)] > value
+        for i in np.flatnonzero(bad & within):
+            first[int(i)] = name
+        within &= ~bad
+    return tuple(sorted(first.items())), within
 
 
 class DesignState(NamedTuple):
@@ -95,6 +142,9 @@ class DesignResult:
     selected: int  # row of the front chosen by the selection rule
     timings: dict[str, float]
     hv_ref: np.ndarray
+    # rows of the front removed by [selection] limits before the reduction (with the name of
+    # the first limit each one exceeds)
+    limited: tuple[tuple[int, str], ...] = ()
 
     @property
     def reduced_x(self) -> np.ndarray:
@@ -154,7 +204,8 @@ def design(
     resume : bool
         Continue from ``checkpoint`` if it exists (the settings must be the same).
     progress : callable, optional
-        Called after every generation with a dict (generation, hv, feasible, seconds).
+        Called after every generation with a dict (generation, hv, feasible, archive,
+        seconds, archive_F: the feasible archived objectives of all runs).
     problem : Problem, optional
         A prebuilt problem for ``cfg`` (saves rebuilding it).
     devices : int, optional
@@ -227,6 +278,9 @@ def design(
                     "feasible": float(np.mean(feas)),
                     "archive": int(valid.sum()),
                     "seconds": time.perf_counter() - tg,
+                    # feasible archived points of every run (a superset of this generation's
+                    # merged front), e.g. to see when it first dominates a given design
+                    "archive_F": F_arch[valid],
                 }
             )
     timings["first_generation_s"] = compile_s
@@ -236,6 +290,11 @@ def design(
     A = state.mode.archive
     X = np.asarray(A.x).reshape(-1, problem.n_params)
     valid = np.asarray(A.valid).reshape(-1)
+    if cfg.mode.engine != "spmode":
+        # the default engine's population holds the front too (its survival keeps the best
+        # non-dominated points); spMODE's front is its archive alone, as in the paper
+        X = np.concatenate([X, np.asarray(state.mode.x).reshape(-1, problem.n_params)])
+        valid = np.concatenate([valid, np.asarray(state.mode.v).reshape(-1) == 0.0])
     Xv = X[valid]
     if Xv.shape[0] == 0:
         raise RuntimeError(
@@ -250,9 +309,13 @@ def design(
     idx = idx[np.sort(first)]
     front_x = Xv[idx]
     front = jax.tree_util.tree_map(lambda a: a[idx], ev_all)
-    k = min(cfg.mode.reduce_to, len(idx))
-    reduced_index, _ = reduce_front(front.F, k=k)
-    reduced_index = np.asarray(reduced_index)[:k]
+    limited, within = apply_limits(front.F, cfg.selection.limits)
+    if not within.any():  # nothing passes: keep the whole front (the report says so)
+        within = np.ones(len(front.F), bool)
+    rows = np.flatnonzero(within)
+    k = min(cfg.mode.reduce_to, len(rows))
+    reduced_index, _ = reduce_front(front.F[rows], k=k)
+    reduced_index = rows[np.asarray(reduced_index)[:k]]
     pick = select(front.F[reduced_index], cfg.selection.rule, cfg.selection.priorities)
     timings["total_s"] = time.perf_counter() - t0
     return DesignResult(
@@ -265,4 +328,5 @@ def design(
         selected=int(reduced_index[pick]),
         timings=timings,
         hv_ref=hv_ref,
+        limited=limited,
     )

@@ -303,6 +303,15 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             "margin": front.margin.tolist(),
             "hv": normalized_hv(front.F, result.hv_ref),
         },
+        # [selection] limits: the front rows removed before the reduction, and why
+        "limits": {
+            "limits": dict(cfg.selection.limits),
+            "removed": [
+                {"row": int(i), "limit": name, "objectives": front.F[i].tolist()}
+                for i, name in result.limited
+            ],
+            "all_removed": len(result.limited) == len(front.F) and len(front.F) > 0,
+        },
         "reduced": [
             _candidate(front, int(i), result.front_x[i], n) for n, i in zip(names, red, strict=True)
         ],
@@ -387,8 +396,10 @@ def _markdown(res: dict, name: str) -> str:
         f"Created {res['created']} with jaxmode {res['versions']['jaxmode']} "
         f"(jax {res['versions']['jax']}, {res['versions']['backend']}).",
         "",
-        f"MODE: {s['runs']} runs × {s['generations']} generations × population {s['pop_size']}, "
-        f"CR {s['CR']}, F {s['F']}, α {s['alpha']}, archive {s['archive_size']}, "
+        f"MODE ({s.get('engine', 'spmode')} engine): {s['runs']} runs × {s['generations']} "
+        f"generations × population {s['pop_size']}, "
+        + (f"CR {s['CR']}, F {s['F']}, " if s.get("engine", "spmode") == "spmode" else "")
+        + f"α {s['alpha']}, archive {s['archive_size']}, "
         f"reduced to {s['reduce_to']}; seed {s['seed']}. Total time "
         f"{res['timings']['total_s']:.1f} s (first generation incl. compile "
         f"{res['timings']['first_generation_s']:.1f} s).",
@@ -397,6 +408,25 @@ def _markdown(res: dict, name: str) -> str:
         f"hypervolume {res['front']['hv']:.4f} (reference point {res['hv_reference']}).",
         "",
     ]
+    lim = res.get("limits") or {}
+    if lim.get("limits"):
+        spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim["limits"].items())
+        rm = lim["removed"]
+        if lim.get("all_removed"):
+            L += [f"Objective limits ({spec}) remove every front member: they were ignored.", ""]
+        elif rm:
+            L += [
+                f"Objective limits ({spec}) removed {len(rm)} of {len(res['front']['F'])} front "
+                "members before the reduction: "
+                + ", ".join(
+                    f"row {r['row']} ({r['limit']} {r['objectives'][obj.index(r['limit'])]:.4g})"
+                    for r in rm
+                )
+                + ".",
+                "",
+            ]
+        else:
+            L += [f"Objective limits ({spec}) removed no front member.", ""]
     sel = res["selected"]
     verdict = (
         "robustly stable for every plant of the perturbed set: max δν "
