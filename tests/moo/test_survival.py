@@ -1,0 +1,132 @@
+"""Survival selection of the default engine against independent references.
+
+- Das–Dennis directions: pymoo's ``get_reference_directions("das-dennis", ...)``.
+- 2-objective niching: removing least exclusive hypervolume contributors one at a time, each
+  contribution computed by moocore as HV(S) − HV(S \\ {i}) at a far reference point (where the
+  extremes' contributions are huge, matching the kernel's +inf).
+- reference-direction niching: a plain loop over NSGA-III's Algorithm 4 (Deb & Jain 2014)
+  written here, with the nearest member taken from the least crowded niche.
+- fronts: pymoo's NonDominatedSorting; whole fronts survive before the cut front.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+from pymoo.util.ref_dirs import get_reference_directions
+
+from jaxmode import hypervolume
+from jaxmode.moo._survival import (
+    _niche_hv2,
+    _niche_refdirs,
+    das_dennis,
+    reference_directions,
+    survive,
+)
+
+
+@pytest.mark.parametrize("m,h", [(2, 7), (3, 12), (5, 4)])
+def test_das_dennis_matches_pymoo(m, h):
+    mine = das_dennis(m, h)
+    ref = get_reference_directions("das-dennis", m, n_partitions=h)
+    assert mine.shape == ref.shape
+    key = lambda a: np.lexsort(np.round(a, 12).T)  # noqa: E731
+    np.testing.assert_allclose(mine[key(mine)], ref[key(ref)], atol=1e-12)
+    assert reference_directions(3, 100).shape == (91, 3)
+    assert reference_directions(5, 100).shape == (70, 5)
+
+
+def test_hv2_niching_equals_greedy_moocore_removal():
+    rng = np.random.default_rng(1)
+    for trial in range(5):
+        n = 30
+        t = np.sort(rng.random(n))
+        F = np.stack([t, (1.0 - t) ** (0.5 + trial * 0.4)], 1)
+        last = rng.random(n) < 0.8
+        need = int(last.sum()) // 2
+        got = np.asarray(jax.jit(_niche_hv2)(jnp.asarray(F), jnp.asarray(last), need))
+        alive = list(np.flatnonzero(last))
+        ref = np.array([1e3, 1e3])
+        while len(alive) > need:
+            tot = hypervolume(F[alive], ref)
+            c = [tot - hypervolume(F[[a for a in alive if a != i]], ref) for i in alive]
+            alive.pop(int(np.argmin(c)))
+        assert sorted(np.flatnonzero(got).tolist()) == sorted(alive)
+
+
+def _alg4_loop(F, feas, rank, sel, last, need, W):
+    """NSGA-III niching as a loop (the kernel's normalization, Algorithm 4's order)."""
+    use = (sel | last) & feas
+    ideal = F[use].min(0)
+    first = use & (rank == rank[use].min())
+    span = F[first].max(0) - ideal
+    span = np.where(span > 1e-12, span, 1.0)
+    Fn = (F - ideal) / span
+    Wu = W / np.linalg.norm(W, axis=1, keepdims=True)
+    proj = Fn @ Wu.T
+    d = np.sqrt(np.maximum((Fn**2).sum(1)[:, None] - proj**2, 0))
+    niche, dist = d.argmin(1), d.min(1)
+    rho = np.bincount(niche[sel], minlength=len(W))
+    free = last & feas
+    chosen = np.zeros(len(F), bool)
+    for _ in range(need):
+        has = np.zeros(len(W), bool)
+        has[niche[free]] = True
+        j = np.flatnonzero(has)[np.argmin(rho[has])]
+        cand = np.flatnonzero(free & (niche == j))
+        i = cand[np.argmin(dist[cand])]
+        rho[j] += 1
+        free[i] = False
+        chosen[i] = True
+    return chosen
+
+
+def test_refdir_niching_equals_the_loop_of_algorithm_4():
+    rng = np.random.default_rng(2)
+    W = das_dennis(3, 6)
+    for _ in range(4):
+        n = 60
+        F = np.abs(rng.standard_normal((n, 3)))
+        F /= np.linalg.norm(F, axis=1, keepdims=True) * (1.0 + 0.1 * rng.random((n, 1)))
+        rank = rng.integers(0, 3, n)
+        sel, last = rank < 1, rank == 1
+        need = int(last.sum()) // 3
+        feas = np.ones(n, bool)
+        got = jax.jit(_niche_refdirs, static_argnums=())(
+            jnp.asarray(F),
+            jnp.asarray(feas),
+            jnp.asarray(rank),
+            jnp.asarray(sel),
+            jnp.asarray(last),
+            need,
+            jnp.asarray(W),
+        )
+        want = _alg4_loop(F, feas, rank, sel, last, need, W)
+        np.testing.assert_array_equal(np.asarray(got), want)
+
+
+@pytest.mark.parametrize("m", [2, 3, 5])
+def test_survive_keeps_whole_fronts_and_feasible_first(m):
+    rng = np.random.default_rng(3)
+    n, pop = 40, 20
+    F = rng.random((n, m))
+    v = np.where(rng.random(n) < 0.3, rng.random(n), 0.0)
+    v[5] = np.inf  # a non-finite evaluation: last of all
+    F[5] = np.inf
+    W = None if m == 2 else reference_directions(m, pop)
+    # survive is jitted through the engine; here eagerly (ref_dirs is a host array)
+    idx = np.asarray(survive(jnp.asarray(F), jnp.asarray(v), pop, W))
+    assert len(set(idx.tolist())) == pop and 5 not in idx
+    feas = np.flatnonzero(v == 0)
+    fronts = NonDominatedSorting().do(F[feas])
+    kept = set(idx.tolist())
+    n_kept = 0
+    for fr in fronts:
+        members = set(feas[fr].tolist())
+        if n_kept + len(members) <= pop:
+            assert members <= kept  # a front that fits survives whole
+            n_kept += len(members)
+        else:
+            assert len(members & kept) == pop - n_kept  # the cut front fills the rest
+            break
