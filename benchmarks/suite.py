@@ -156,13 +156,13 @@ def run_pymoo(algo, prob, pop, n_gen, seed):
     return F, np.asarray(cv).reshape(-1) <= 0.0
 
 
-def bench_problem(name, algos, seeds, pop, gens=None, log=print):
+def bench_problem(name, algos, seeds, pop, gens=None, log=print, sms_max_obj=3):
     prob, ref, g_default = make_problem(name)
     n_gen = gens or g_default
     row = dict(problem=name, n_var=prob.n_var, n_obj=prob.n_obj, pop=pop, n_gen=n_gen)
     row.update(evals=pop * (n_gen + 1), ref=ref.tolist(), algos={})
     for algo in algos:
-        if algo == "smsemoa" and prob.n_obj > 3:
+        if algo == "smsemoa" and prob.n_obj > sms_max_obj:
             continue
         hvs, walls, compile_s = [], [], 0.0
         if algo == "jaxmode":
@@ -252,6 +252,13 @@ def main(argv=None):
     ap.add_argument("--gens", type=int, default=None, help="override every problem's budget")
     ap.add_argument("--json", default=None)
     ap.add_argument("--list", action="store_true")
+    ap.add_argument(
+        "--sms-max-obj",
+        type=int,
+        default=3,
+        help="run SMS-EMOA only up to this many objectives (pymoo's 3-objective SMS-EMOA "
+        "takes minutes per run: 142 s for 5 100 evaluations on this machine)",
+    )
     args = ap.parse_args(argv)
     if args.list:
         print("\n".join(_PROBLEMS))
@@ -263,7 +270,16 @@ def main(argv=None):
     algos = args.algos.split(",")
     rows = []
     for name in names:
-        rows.append(bench_problem(name, algos, list(range(args.seeds)), args.pop, args.gens))
+        rows.append(
+            bench_problem(
+                name,
+                algos,
+                list(range(args.seeds)),
+                args.pop,
+                args.gens,
+                sms_max_obj=args.sms_max_obj,
+            )
+        )
         if args.json:  # written after every problem, so a cut run keeps what it measured
             chk, summary = checks(rows)
             out = dict(benchmark="suite", backend=jax.default_backend(), rows=rows)

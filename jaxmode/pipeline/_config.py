@@ -39,6 +39,9 @@ The file format (every table and key optional; omitted ones take the UUV default
 
     [mode]
     engine = "default"      # or "spmode": the paper's algorithm (rand/1/bin, CR 0.5, F 0.5)
+    search = "auto"         # "log": the engine searches log(θ + s), s = 0.002·(upper − lower);
+                            # "linear": θ itself; "auto": log for the default engine, linear
+                            # for spmode (the paper's); bounds and results stay in user units
     runs = 6
     generations = 10
     pop_size = 80
@@ -78,6 +81,7 @@ class ConfigError(ValueError):
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
 ENGINES = ("default", "spmode")
+SEARCH_SCALES = ("auto", "log", "linear")
 # UUV defaults of [selection] limits: a pitch response still 27 % off at 20 s, or one with
 # 90-120 % overshoot, is no design an engineer would keep (issue 16); 10 s is half the horizon
 UUV_LIMITS = (("ts_theta", 10.0), ("overshoot", 30.0))
@@ -127,6 +131,7 @@ class SimulationConfig:
 @dataclass(frozen=True)
 class ModeConfig:
     engine: str = "default"
+    search: str = "auto"
     runs: int = 6
     generations: int = 10
     pop_size: int = 80
@@ -191,6 +196,7 @@ _SCHEMA: dict[str, set[str]] = {
     "simulation": {"track", "step", "horizon", "n_steps"},
     "mode": {
         "engine",
+        "search",
         "runs",
         "generations",
         "pop_size",
@@ -478,6 +484,10 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         if mo["engine"] not in ENGINES:
             raise ConfigError(f"mode.engine: expected one of {ENGINES}, got {mo['engine']!r}")
         kw["engine"] = mo["engine"]
+    if "search" in mo:
+        if mo["search"] not in SEARCH_SCALES:
+            raise ConfigError(f"mode.search: expected one of {SEARCH_SCALES}, got {mo['search']!r}")
+        kw["search"] = mo["search"]
     md = replace(md, **kw)
     if md.reduce_to > md.archive_size:
         raise ConfigError(

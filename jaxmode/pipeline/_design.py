@@ -121,6 +121,47 @@ def apply_limits(
     return tuple(sorted(first.items())), within
 
 
+# log-scale search: the engine works in z = log(θ + s), s = LOG_SHIFT · (upper − lower), so
+# that the bound 0 of a weight maps to a finite z and values from 0.7 to 500 (Table III) are
+# equally easy to reach; for the UUV's [0, 500] bounds s = 1
+LOG_SHIFT = 2e-3
+
+
+class SearchSpace(NamedTuple):
+    """Map between the engine's coordinates and the user's parameters (bounds in user units)."""
+
+    log: bool
+    lower: np.ndarray  # user units
+    upper: np.ndarray
+
+    @property
+    def shift(self) -> np.ndarray:
+        return LOG_SHIFT * (self.upper - self.lower)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The engine's box."""
+        if not self.log:
+            return self.lower, self.upper
+        s = self.shift
+        return np.log(self.lower + s), np.log(self.upper + s)
+
+    def to_user(self, z):
+        """Engine coordinates → parameters, clipped into the user's box (works on jax and
+        numpy arrays)."""
+        if not self.log:
+            return z
+        xp = jnp if isinstance(z, jax.Array) else np
+        return xp.clip(xp.exp(z) - self.shift, self.lower, self.upper)
+
+
+def search_space(cfg: DesignConfig, problem: Problem) -> SearchSpace:
+    lo, hi = (np.asarray(b, float) for b in problem.bounds)
+    log = cfg.mode.search == "log" or (cfg.mode.search == "auto" and cfg.mode.engine != "spmode")
+    if log and np.any(lo < 0):
+        raise ValueError("mode.search = 'log' needs weights.lower >= 0")
+    return SearchSpace(log, lo, hi)
+
+
 class DesignState(NamedTuple):
     """Everything that must survive an interruption (a pytree; ``runs`` leading axis)."""
 
@@ -162,7 +203,7 @@ def _keys(seed: int, runs: int) -> tuple[Array, Array]:
     return pairs[:, 0], pairs[:, 1]
 
 
-def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
+def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpace | None = None):
     """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
     trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
     :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs)."""
@@ -174,6 +215,8 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
     def step(states, k_loop, g):
         trials, states = ask(states, k_loop, g)
         flat = trials.reshape(runs * pop, -1)
+        if space is not None:
+            flat = space.to_user(flat)
         if mesh is None:
             ev = problem.evaluate_traced(flat)
         else:
@@ -229,7 +272,8 @@ def design(
     mcfg = mode_config(cfg, problem)
     runs, n_gen = cfg.mode.runs, cfg.mode.generations
     k_init, k_loop = _keys(cfg.mode.seed, runs)
-    bounds = tuple(jnp.asarray(b) for b in problem.bounds)
+    space = search_space(cfg, problem)
+    bounds = tuple(jnp.asarray(b) for b in space.bounds())
     init = jax.jit(jax.vmap(lambda k: _mode.init(k, mcfg, bounds)))
     state = DesignState(
         mode=init(k_init),
@@ -250,7 +294,7 @@ def design(
     hv_ref = hv_reference(problem)
 
     mesh = None if devices is None else population_mesh(devices)
-    step = _step_fn(problem, runs, cfg.mode.pop_size, mesh)
+    step = _step_fn(problem, runs, cfg.mode.pop_size, mesh, space)
     compile_s = 0.0
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()
@@ -295,7 +339,7 @@ def design(
         # non-dominated points); spMODE's front is its archive alone, as in the paper
         X = np.concatenate([X, np.asarray(state.mode.x).reshape(-1, problem.n_params)])
         valid = np.concatenate([valid, np.asarray(state.mode.v).reshape(-1) == 0.0])
-    Xv = X[valid]
+    Xv = space.to_user(X[valid])
     if Xv.shape[0] == 0:
         raise RuntimeError(
             "no feasible candidate was found in any run: widen the bounds, relax "

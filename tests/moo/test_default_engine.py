@@ -1,0 +1,105 @@
+"""The default engine (``MODEConfig.default``) on several problem classes, and its invariances.
+
+Thresholds are set below what two seeds measured (comment on each line) and well above what
+a broken engine gives: for instance spMODE's settings reach 0.79 on ZDT1 (pop 80, 100
+generations) and collapse to 0.13 on ZDT4; pymoo's NSGA-II reaches 0.866 on ZDT4 and 0.136
+on DTLZ1 at these budgets (``benchmarks/suite.py``). Optima: ZDT1/ZDT4 0.87667 at (1.1, 1.1);
+DTLZ1 (3 obj) 0.55³ − 1/48 = 0.14554 at 0.55; DTLZ2 (5 obj) 1.44602 at 1.1.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmode import MODEConfig, hypervolume, mode_ask, mode_init, mode_run, mode_run_scan
+from jaxmode.moo import problems
+
+
+def _pop_hv(states, ref, s):
+    F, v = np.asarray(states.F[s]), np.asarray(states.v[s])
+    assert np.all(np.isfinite(F[v == 0]))
+    return hypervolume(F[v == 0], ref)
+
+
+_CASES = [
+    # problem, reference, pop, generations, threshold (measured, seeds 0 and 1)
+    (problems.zdt1(30), (1.1, 1.1), 80, 100, 0.83),  # 0.843, 0.842
+    (problems.zdt(4), (1.1, 1.1), 100, 200, 0.80),  # 0.847, 0.859 (multimodal)
+    (problems.dtlz(1, 3), (0.55,) * 3, 92, 300, 0.135),  # 0.1397, 0.1399 (multimodal)
+    (problems.dtlz2(5), (1.1,) * 5, 80, 200, 1.20),  # 1.229, 1.223 (5 objectives)
+    (problems.c_dtlz("c2dtlz2", 3), (1.1,) * 3, 92, 150, 0.64),  # 0.666, 0.664 (constrained)
+]
+
+
+@pytest.mark.parametrize("p,ref,pop,n_gen,thr", _CASES, ids=[c[0].name for c in _CASES])
+def test_default_engine_reaches_hypervolume(p, ref, pop, n_gen, thr):
+    cfg = MODEConfig.default(p.n_var, p.n_obj, p.n_con, pop_size=pop, archive_size=pop)
+    keys = jax.random.split(jax.random.key(0), 2)
+    states, _ = jax.vmap(lambda k: mode_run_scan(k, cfg, p.bounds, p.evaluate, n_gen))(keys)
+    for s in range(2):
+        assert _pop_hv(states, ref, s) >= thr
+    # the archive beside the population holds feasible, finite points only
+    a = states.archive
+    assert np.all(np.isfinite(np.asarray(a.F)[np.asarray(a.valid)]))
+
+
+def _holey_bnh(x):
+    f, g = problems.bnh().fn(x)
+    f = jnp.where(x[0] > 4.5, jnp.nan, f)
+    g = g.at[0].set(jnp.where(x[1] > 2.7, jnp.inf, g[0]))
+    return f, g
+
+
+_HOLEY = jax.vmap(_holey_bnh)
+_CFG = MODEConfig.default(2, 2, 2, pop_size=12, archive_size=10, alpha=10)
+_BOUNDS = problems.bnh().bounds
+
+
+def _same(a, b):
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_same_seed_same_bits_scan_host_loop_and_vmap():
+    key = jax.random.key(5)
+    r1 = mode_run(key, _CFG, _BOUNDS, _HOLEY, 12)
+    r2 = mode_run(key, _CFG, _BOUNDS, _HOLEY, 12)
+    _same(r1.state, r2.state)
+    state, metrics = mode_run_scan(key, _CFG, _BOUNDS, _HOLEY, 12)
+    _same(state, r1.state)
+    keys = jnp.stack([key, jax.random.key(6)])
+    batched = jax.vmap(lambda k: mode_run_scan(k, _CFG, _BOUNDS, _HOLEY, 12)[0])(keys)
+    _same(jax.tree_util.tree_map(lambda t: t[0], batched), state)
+    # NaN objectives and infinite constraints are data: infeasible, never NaN in the state
+    assert not np.any(np.isnan(np.asarray(state.F))) and not np.any(np.isnan(state.G))
+    assert np.all(np.asarray(state.v)[np.any(~np.isfinite(np.asarray(state.F)), 1)] == np.inf)
+    # jDE: every member's F in [0.1, 1] and CR in [0, 1]
+    assert np.all((state.Fi >= 0.1) & (state.Fi <= 1.0))
+    assert np.all((state.CRi >= 0.0) & (state.CRi <= 1.0))
+
+
+def test_ask_carries_trial_parameters_and_stays_in_bounds():
+    state = mode_run(jax.random.key(1), _CFG, _BOUNDS, _HOLEY, 5).state
+    x, st = mode_ask(jax.random.key(9), state)
+    lo, hi = _BOUNDS
+    assert np.all(np.asarray(x) >= lo) and np.all(np.asarray(x) <= hi)
+    # about τ = 10 % of the trials draw a new F (and CR); the others keep their parent's
+    same = np.asarray(st.tFi) == np.asarray(state.Fi)
+    assert 0 < same.sum() <= 12
+    first = mode_init(jax.random.key(0), _CFG, _BOUNDS)
+    x0, _ = mode_ask(jax.random.key(1), first)
+    np.testing.assert_array_equal(np.asarray(x0), np.asarray(first.x))
+
+
+def test_presets():
+    d = MODEConfig.engine("default", 12, 5, 2)
+    assert (d.selection, d.adapt, d.variation, d.pm_eta) == ("survival", "jde", "pbest1", 20.0)
+    sp = MODEConfig.engine("spmode", 12, 5, 2)
+    assert sp == MODEConfig.paper()
+    with pytest.raises(ValueError, match="engine"):
+        MODEConfig.engine("nsga2", 2, 2)
+    with pytest.raises(ValueError, match="variation"):
+        MODEConfig(n_var=2, n_obj=2, variation="best2")
+    with pytest.raises(ValueError, match="adapt"):
+        MODEConfig(n_var=2, n_obj=2, adapt="shade")
