@@ -1,4 +1,5 @@
-"""Benchmark: the MODE engine vs pymoo's NSGA-II and pymoode's GDE3 on DTLZ2 (5 objectives).
+"""Benchmark: the MODE engines (default and spMODE) vs pymoo's NSGA-II and pymoode's GDE3 on
+DTLZ2 (5 objectives).
 
 DTLZ2 with 5 objectives and 12 variables (the UUV problem's size) at populations 80 and 1000.
 For each optimizer: the time per generation (jaxmode: one ``lax.scan`` run, compile time
@@ -37,9 +38,12 @@ def _hv(F):
 
 def bench_jaxmode(pop, n_gen, selection="spmode", CR=0.1):
     p = jm.problems.dtlz2(5, 12)
-    cfg = jm.MODEConfig(
-        n_var=12, n_obj=5, pop_size=pop, archive_size=200, alpha=50, CR=CR, selection=selection
-    )
+    if selection == "default":
+        cfg = jm.MODEConfig.default(12, 5, 0, pop_size=pop, archive_size=200, alpha=50)
+    else:
+        cfg = jm.MODEConfig(
+            n_var=12, n_obj=5, pop_size=pop, archive_size=200, alpha=50, CR=CR, selection=selection
+        )
     key = jax.random.key(0)
     t0 = time.perf_counter()
     jax.block_until_ready(jm.mode_run_scan(key, cfg, p.bounds, p.evaluate, n_gen))
@@ -91,6 +95,7 @@ def main(argv=None):
     rows = []
     for pop, n_gen in cases:
         runs = {
+            "jaxmode-default": (bench_jaxmode, (pop, n_gen, "default")),
             "jaxmode-spmode": (bench_jaxmode, (pop, n_gen)),
             "jaxmode-gde3": (bench_jaxmode, (pop, n_gen, "gde3", 0.2)),
             "pymoo-nsga2": (bench_pymoo, ("nsga2", pop, n_gen)),

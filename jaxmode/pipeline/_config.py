@@ -39,9 +39,9 @@ The file format (every table and key optional; omitted ones take the UUV default
 
     [mode]
     engine = "default"      # or "spmode": the paper's algorithm (rand/1/bin, CR 0.5, F 0.5)
-    search = "auto"         # "log": the engine searches log(θ + s), s = 0.002·(upper − lower);
-                            # "linear": θ itself; "auto": log for the default engine, linear
-                            # for spmode (the paper's); bounds and results stay in user units
+    search = "linear"       # or "log": the engine searches log(θ + s), s = 0.002·(upper − lower);
+                            # bounds and results stay in the user's units (log measured no
+                            # better on the UUV: issue 16, README "Search engine")
     runs = 6
     generations = 10
     pop_size = 80
@@ -81,7 +81,7 @@ class ConfigError(ValueError):
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
 ENGINES = ("default", "spmode")
-SEARCH_SCALES = ("auto", "log", "linear")
+SEARCH_SCALES = ("linear", "log")
 # UUV defaults of [selection] limits: a pitch response still 27 % off at 20 s, or one with
 # 90-120 % overshoot, is no design an engineer would keep (issue 16); 10 s is half the horizon
 UUV_LIMITS = (("ts_theta", 10.0), ("overshoot", 30.0))
@@ -131,7 +131,7 @@ class SimulationConfig:
 @dataclass(frozen=True)
 class ModeConfig:
     engine: str = "default"
-    search: str = "auto"
+    search: str = "linear"
     runs: int = 6
     generations: int = 10
     pop_size: int = 80

@@ -156,7 +156,7 @@ class SearchSpace(NamedTuple):
 
 def search_space(cfg: DesignConfig, problem: Problem) -> SearchSpace:
     lo, hi = (np.asarray(b, float) for b in problem.bounds)
-    log = cfg.mode.search == "log" or (cfg.mode.search == "auto" and cfg.mode.engine != "spmode")
+    log = cfg.mode.search == "log"
     if log and np.any(lo < 0):
         raise ValueError("mode.search = 'log' needs weights.lower >= 0")
     return SearchSpace(log, lo, hi)
