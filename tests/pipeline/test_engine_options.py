@@ -1,0 +1,82 @@
+"""[mode] engine / search and [selection] limits: validation, defaults, and what they do."""
+
+import numpy as np
+import pytest
+
+from jaxmode.moo._mode import MODEConfig
+from jaxmode.pipeline._config import (
+    UUV_LIMITS,
+    ConfigError,
+    config_from_dict,
+    default_config,
+    with_overrides,
+)
+from jaxmode.pipeline._design import SearchSpace, apply_limits, mode_config
+from jaxmode.pipeline._problem import Problem
+
+
+def test_defaults_and_overrides():
+    cfg = default_config()
+    assert cfg.mode.engine == "default" and cfg.mode.search == "linear"
+    assert cfg.selection.limits == UUV_LIMITS == (("ts_theta", 10.0), ("overshoot", 30.0))
+    sp = with_overrides(cfg, mode={"engine": "spmode"})
+    assert sp.mode.engine == "spmode" and sp.selection.limits == UUV_LIMITS
+    off = config_from_dict({"selection": {"limits": {}}})
+    assert off.selection.limits == ()
+    one = config_from_dict({"selection": {"limits": {"max_du": 5000}}})
+    assert one.selection.limits == (("max_du", 5000.0),)
+    # a custom plant gets no UUV limits unless it asks for them
+    custom = config_from_dict({"plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]}})
+    assert custom.selection.limits == ()
+
+
+@pytest.mark.parametrize(
+    "raw,message",
+    [
+        ({"mode": {"engine": "nsga2"}}, "mode.engine: expected one of"),
+        ({"mode": {"search": "sqrt"}}, "mode.search: expected one of"),
+        ({"selection": {"limits": {"settling": 3}}}, "selection.limits: unknown objective"),
+        ({"selection": {"limits": {"ts_theta": "ten"}}}, "selection.limits.ts_theta"),
+        ({"selection": {"limits": 3}}, "selection.limits: expected a table"),
+    ],
+)
+def test_bad_values_name_the_key(raw, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict(raw)
+
+
+def test_mode_config_per_engine():
+    cfg = default_config()
+    prob = Problem.from_config(cfg)
+    d = mode_config(cfg, prob)
+    assert (d.selection, d.adapt, d.bound_rule, d.pop_size) == ("survival", "jde", "midpoint", 80)
+    s = mode_config(with_overrides(cfg, mode={"engine": "spmode"}), prob)
+    assert s == MODEConfig.paper()  # the paper's algorithm, unchanged
+
+
+def test_apply_limits_removes_and_names():
+    F = np.array(
+        [
+            [2.5, 0.0, 1e-4, 10.0, 3000.0],
+            [25.0, 0.0, 1e-4, 10.0, 3000.0],  # θ too slow
+            [2.0, 90.0, 1e-4, 10.0, 3000.0],  # 90 % overshoot
+            [12.0, 120.0, 1e-4, 10.0, 3000.0],  # both: the first limit is named
+            [10.0, 30.0, 1e-4, 10.0, 3000.0],  # on the limits: kept
+        ]
+    )
+    removed, within = apply_limits(F, UUV_LIMITS)
+    assert removed == ((1, "ts_theta"), (2, "overshoot"), (3, "ts_theta"))
+    assert within.tolist() == [True, False, False, False, True]
+    assert apply_limits(F, ())[1].all()
+
+
+def test_log_search_space_round_trip_keeps_user_bounds():
+    lo, hi = np.zeros(3), np.array([500.0, 10.0, 1.0])
+    sp = SearchSpace(True, lo, hi)
+    zl, zh = sp.bounds()
+    np.testing.assert_allclose(sp.to_user(zl), lo, atol=1e-12)
+    np.testing.assert_allclose(sp.to_user(zh), hi, rtol=1e-12)
+    theta = np.array([0.7, 3.0, 0.5])
+    np.testing.assert_allclose(sp.to_user(np.log(theta + sp.shift)), theta, rtol=1e-12)
+    lin = SearchSpace(False, lo, hi)
+    assert lin.to_user(theta) is theta and lin.bounds() == (lo, hi)
