@@ -14,8 +14,9 @@ reported apart; the timed runs then reuse the compiled ask/tell.
 
 Peers (pymoo 0.6.1 defaults unless stated): NSGA-II, NSGA-III (Das–Dennis directions, the
 finest lattice with at most ``pop`` directions), MOEA/D (same directions, population = their
-count), SMS-EMOA (only for <= 3 objectives: its exact hypervolume contributions are
-exponential in the objectives), GDE3 (pymoode, DE/rand/1/bin, its defaults).
+count; unconstrained problems only, as pymoo's MOEA/D refuses constraints), SMS-EMOA (only
+for <= 3 objectives: its exact hypervolume contributions are exponential in the objectives),
+GDE3 (pymoode, DE/rand/1/bin, its defaults).
 
 Usage::
 
@@ -164,6 +165,8 @@ def bench_problem(name, algos, seeds, pop, gens=None, log=print, sms_max_obj=3):
     for algo in algos:
         if algo == "smsemoa" and prob.n_obj > sms_max_obj:
             continue
+        if algo == "moead" and prob.has_constraints():
+            continue  # pymoo's MOEA/D does not support constraints (it asserts so)
         hvs, walls, compile_s = [], [], 0.0
         if algo == "jaxmode":
             t0 = time.perf_counter()
