@@ -1,4 +1,7 @@
-"""MODE: functional, vectorized multiobjective differential evolution (spMODE and GDE3).
+"""MODE: functional, vectorized multiobjective differential evolution (default, spMODE, GDE3).
+
+:meth:`MODEConfig.default` is the default engine (self-adaptive DE with (μ + λ) survival,
+:mod:`._survival`); :meth:`MODEConfig.paper` is the paper's spMODE, described next.
 
 The optimizer of the paper (Section IV, ref. [22]): DE/rand/1/bin variation, one-to-one
 parent/trial selection under constraint domination, and an external archive of feasible
