@@ -30,7 +30,7 @@ from ..moo._hypervolume import hypervolume
 from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
 from ._checkpoint import fingerprint, load_checkpoint, save_checkpoint
-from ._config import DesignConfig, default_config
+from ._config import OBJECTIVE_NAMES, DesignConfig, default_config
 from ._problem import Evaluation, Problem
 from ._sharding import evaluate_on_mesh, population_mesh
 
@@ -59,9 +59,24 @@ def normalized_hv(F: np.ndarray, ref: np.ndarray, valid: np.ndarray | None = Non
 
 
 def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
+    """The engine of ``cfg.mode.engine`` with the configured sizes.
+
+    Both repair bounds by ``'midpoint'``: a trial never lands exactly on the lower bound 0,
+    where a weight would vanish. ``'spmode'`` is the paper's preset with the configured rates;
+    ``'default'`` is :meth:`MODEConfig.default` (F and CR self-adapt; ``mode.F``/``mode.CR``
+    are not used).
+    """
     m = cfg.mode
-    # the paper preset (midpoint bound repair: a trial never lands exactly on the lower bound
-    # 0, where a weight would vanish), with the configured sizes and rates
+    if m.engine == "default":
+        return MODEConfig.default(
+            n_var=problem.n_params,
+            n_obj=problem.n_obj,
+            n_con=problem.n_con,
+            pop_size=m.pop_size,
+            archive_size=m.archive_size,
+            alpha=m.alpha,
+            bound_rule="midpoint",
+        )
     return MODEConfig.paper(
         n_var=problem.n_params,
         n_obj=problem.n_obj,
@@ -72,6 +87,79 @@ def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
         F=m.F,
         CR=m.CR,
     )
+
+
+def apply_limits(
+    F: np.ndarray, limits: tuple[tuple[str, float], ...]
+) -> tuple[tuple[tuple[int, str], ...], np.ndarray]:
+    """Front rows within the objective limits, and the removed rows with the limit they break.
+
+    Parameters
+    ----------
+    F : ndarray [n, 5], objectives in :data:`OBJECTIVE_NAMES` order
+    limits : tuple of (name, value)
+        A row is removed when ``F[:, name] > value`` for any limit.
+
+    Returns
+    -------
+    (removed, within) : (tuple of (row, name), ndarray [n] bool)
+
+    Examples
+    --------
+    >>> F = np.array([[5.0, 10, 0, 5, 1], [15.0, 10, 0, 5, 1], [5.0, 90, 0, 5, 1]])
+    >>> apply_limits(F, (("ts_theta", 10.0), ("overshoot", 30.0)))
+    (((1, 'ts_theta'), (2, 'overshoot')), array([ True, False, False]))
+    """
+    F = np.asarray(F, float)
+    within = np.ones(len(F), bool)
+    first: dict[int, str] = {}
+    for name, value in limits:
+        bad = F[:, OBJECTIVE_NAMES.index(name)] > value
+        for i in np.flatnonzero(bad & within):
+            first[int(i)] = name
+        within &= ~bad
+    return tuple(sorted(first.items())), within
+
+
+# log-scale search: the engine works in z = log(θ + s), s = LOG_SHIFT · (upper − lower), so
+# that the bound 0 of a weight maps to a finite z and values from 0.7 to 500 (Table III) are
+# equally easy to reach; for the UUV's [0, 500] bounds s = 1
+LOG_SHIFT = 2e-3
+
+
+class SearchSpace(NamedTuple):
+    """Map between the engine's coordinates and the user's parameters (bounds in user units)."""
+
+    log: bool
+    lower: np.ndarray  # user units
+    upper: np.ndarray
+
+    @property
+    def shift(self) -> np.ndarray:
+        return LOG_SHIFT * (self.upper - self.lower)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The engine's box."""
+        if not self.log:
+            return self.lower, self.upper
+        s = self.shift
+        return np.log(self.lower + s), np.log(self.upper + s)
+
+    def to_user(self, z):
+        """Engine coordinates → parameters, clipped into the user's box (works on jax and
+        numpy arrays)."""
+        if not self.log:
+            return z
+        xp = jnp if isinstance(z, jax.Array) else np
+        return xp.clip(xp.exp(z) - self.shift, self.lower, self.upper)
+
+
+def search_space(cfg: DesignConfig, problem: Problem) -> SearchSpace:
+    lo, hi = (np.asarray(b, float) for b in problem.bounds)
+    log = cfg.mode.search == "log"
+    if log and np.any(lo < 0):
+        raise ValueError("mode.search = 'log' needs weights.lower >= 0")
+    return SearchSpace(log, lo, hi)
 
 
 class DesignState(NamedTuple):
@@ -95,6 +183,9 @@ class DesignResult:
     selected: int  # row of the front chosen by the selection rule
     timings: dict[str, float]
     hv_ref: np.ndarray
+    # rows of the front removed by [selection] limits before the reduction (with the name of
+    # the first limit each one exceeds)
+    limited: tuple[tuple[int, str], ...] = ()
 
     @property
     def reduced_x(self) -> np.ndarray:
@@ -112,7 +203,7 @@ def _keys(seed: int, runs: int) -> tuple[Array, Array]:
     return pairs[:, 0], pairs[:, 1]
 
 
-def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
+def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpace | None = None):
     """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
     trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
     :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs)."""
@@ -124,6 +215,8 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
     def step(states, k_loop, g):
         trials, states = ask(states, k_loop, g)
         flat = trials.reshape(runs * pop, -1)
+        if space is not None:
+            flat = space.to_user(flat)
         if mesh is None:
             ev = problem.evaluate_traced(flat)
         else:
@@ -154,7 +247,8 @@ def design(
     resume : bool
         Continue from ``checkpoint`` if it exists (the settings must be the same).
     progress : callable, optional
-        Called after every generation with a dict (generation, hv, feasible, seconds).
+        Called after every generation with a dict (generation, hv, feasible, archive,
+        seconds, archive_F: the feasible archived objectives of all runs).
     problem : Problem, optional
         A prebuilt problem for ``cfg`` (saves rebuilding it).
     devices : int, optional
@@ -178,7 +272,8 @@ def design(
     mcfg = mode_config(cfg, problem)
     runs, n_gen = cfg.mode.runs, cfg.mode.generations
     k_init, k_loop = _keys(cfg.mode.seed, runs)
-    bounds = tuple(jnp.asarray(b) for b in problem.bounds)
+    space = search_space(cfg, problem)
+    bounds = tuple(jnp.asarray(b) for b in space.bounds())
     init = jax.jit(jax.vmap(lambda k: _mode.init(k, mcfg, bounds)))
     state = DesignState(
         mode=init(k_init),
@@ -199,7 +294,7 @@ def design(
     hv_ref = hv_reference(problem)
 
     mesh = None if devices is None else population_mesh(devices)
-    step = _step_fn(problem, runs, cfg.mode.pop_size, mesh)
+    step = _step_fn(problem, runs, cfg.mode.pop_size, mesh, space)
     compile_s = 0.0
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()
@@ -227,6 +322,9 @@ def design(
                     "feasible": float(np.mean(feas)),
                     "archive": int(valid.sum()),
                     "seconds": time.perf_counter() - tg,
+                    # feasible archived points of every run (a superset of this generation's
+                    # merged front), e.g. to see when it first dominates a given design
+                    "archive_F": F_arch[valid],
                 }
             )
     timings["first_generation_s"] = compile_s
@@ -236,7 +334,12 @@ def design(
     A = state.mode.archive
     X = np.asarray(A.x).reshape(-1, problem.n_params)
     valid = np.asarray(A.valid).reshape(-1)
-    Xv = X[valid]
+    if cfg.mode.engine != "spmode":
+        # the default engine's population holds the front too (its survival keeps the best
+        # non-dominated points); spMODE's front is its archive alone, as in the paper
+        X = np.concatenate([X, np.asarray(state.mode.x).reshape(-1, problem.n_params)])
+        valid = np.concatenate([valid, np.asarray(state.mode.v).reshape(-1) == 0.0])
+    Xv = space.to_user(X[valid])
     if Xv.shape[0] == 0:
         raise RuntimeError(
             "no feasible candidate was found in any run: widen the bounds, relax "
@@ -250,9 +353,13 @@ def design(
     idx = idx[np.sort(first)]
     front_x = Xv[idx]
     front = jax.tree_util.tree_map(lambda a: a[idx], ev_all)
-    k = min(cfg.mode.reduce_to, len(idx))
-    reduced_index, _ = reduce_front(front.F, k=k)
-    reduced_index = np.asarray(reduced_index)[:k]
+    limited, within = apply_limits(front.F, cfg.selection.limits)
+    if not within.any():  # nothing passes: keep the whole front (the report says so)
+        within = np.ones(len(front.F), bool)
+    rows = np.flatnonzero(within)
+    k = min(cfg.mode.reduce_to, len(rows))
+    reduced_index, _ = reduce_front(front.F[rows], k=k)
+    reduced_index = rows[np.asarray(reduced_index)[:k]]
     pick = select(front.F[reduced_index], cfg.selection.rule, cfg.selection.priorities)
     timings["total_s"] = time.perf_counter() - t0
     return DesignResult(
@@ -265,4 +372,5 @@ def design(
         selected=int(reduced_index[pick]),
         timings=timings,
         hv_ref=hv_ref,
+        limited=limited,
     )
