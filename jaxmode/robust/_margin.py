@@ -25,19 +25,16 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+import slycot
 
 from ..lti import _pairs
-from ..lti._peak import sup_over_frequency
 from ..lti._ss import SS, as_ss
 from ._nugap import (
     _UNROLL_MAX,
-    SchurSS,
     _ctranspose,
     _graph_factor,
     _lam_max_herm,
     _parabolic_peak,
-    evalfr_schur,
-    schur_ss,
 )
 
 Array = jax.Array
@@ -74,15 +71,20 @@ def _check_sign(sign) -> float:
     return float(sign)
 
 
-@jax.jit
-def _margin_inf(P: SchurSS, Kp: SchurSS, omega: Array) -> tuple[Array, Array]:
-    """``(inf_ω b(ω), ω)`` by golden-section refinement of the grid minimum."""
+def _hinf_norm(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> tuple[float, float]:
+    """``(‖G‖∞, ω_peak)`` of a STABLE realization by slycot's AB13DD.
 
-    def neg_b(w):
-        return -_margin_pointwise(evalfr_schur(P, 1j * w), evalfr_schur(Kp, 1j * w))
-
-    v, w = sup_over_frequency(neg_b, omega)
-    return -v, w
+    AB13DD (SLICOT; Bruinsma & Steinbuch, Syst. Control Lett. 14, 1990) iterates on the
+    imaginary-axis eigenvalues of a Hamiltonian of ``G``: the norm comes out exact to its
+    tolerance, with no frequency grid, so a pole of P or K at s = 0 (moved into the open left
+    half plane by the stable loop) is no hazard. A zero-state system is its feedthrough ``σ̄(D)``.
+    """
+    if A.shape[0] == 0:
+        return float(np.linalg.norm(D, 2)), math.inf
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    jobd = "D" if np.any(D) else "Z"
+    gpeak, fpeak = slycot.ab13dd("C", "I", "S", jobd, n, m, p, A, np.eye(n), B, C, D, 1e-10)
+    return float(gpeak), float(fpeak)
 
 
 def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
@@ -141,23 +143,12 @@ def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
     lam = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
     if np.any(lam.real >= -1e-12 * (1.0 + np.abs(lam))):
         return 0.0, math.nan
-    # b(∞) from the feedthroughs, then the infimum over a grid around the closed-loop poles
-    Kp = S_K._replace(B=sign * S_K.B, D=sign * S_K.D)  # K' = sign K
-    b_inf = float(_margin_pointwise(S_P.D.astype(complex), Kp.D.astype(complex)))
-    if not A.shape[0]:
-        return b_inf, math.inf
-    mags = np.abs(lam)
-    lo, hi = max(mags.min() / 100.0, 1e-8 * mags.max()), mags.max() * 100.0
-    extra = np.abs(lam.imag)
-    extra = extra[extra > lo]
-    n_grid = 1000 + lam.size - extra.size
-    grid = np.sort(np.concatenate([np.logspace(np.log10(lo), np.log10(hi), n_grid), extra]))
-    grid = np.concatenate([[0.0], grid])
-    b, w = _margin_inf(schur_ss(S_P), schur_ss(Kp), jnp.asarray(grid))
-    b, w = float(b), float(w)
-    if b_inf < b:
-        return b_inf, math.inf
-    return b, w
+    # b = 1/‖four block‖∞ with the norm exact (AB13DD), never from P(jω), K(jω) sampled
+    # apart: an integrator in P or K makes those infinite at ω = 0 although the loop is fine
+    g, w = _hinf_norm(*blk)
+    if not (math.isfinite(g) and g > 0):  # pragma: no cover - a stable four block has g ≥ 1
+        return 0.0, math.nan
+    return min(1.0 / g, 1.0), w
 
 
 def _margin_pointwise(P_jw: Array, Kp: Array) -> Array:

@@ -38,6 +38,75 @@ def _reference_margin(P, K):
     return 1.0 / control.linfnorm(H)[0]
 
 
+def _four_block_lft(P, K, sign=-1):
+    """``[I; K'](I − P K')⁻¹[I, P]`` (``K' = sign K``) as python-control's ``lft`` of the open
+    loop ``(d1, d2, u) → (y, u, y)``: one copy of the states of P and of K, so the closed loop
+    is stable even when P or K has a pole at s = 0 (the product form above duplicates them)."""
+    P, K = control.ss(P), control.ss(K)
+    p, m, n = P.noutputs, P.ninputs, P.nstates
+    A, B, C, D = P.A, P.B, P.C, P.D
+    z = np.zeros
+    G = control.ss(
+        A,
+        np.hstack([z((n, p)), B, B]),
+        np.vstack([C, z((m, n)), C]),
+        np.block([[np.eye(p), D, D], [z((m, p)), z((m, m)), np.eye(m)], [np.eye(p), D, D]]),
+    )
+    return G.lft(sign * K, nu=m, ny=p)  # lft closes u = (sign K) y
+
+
+def _b_slycot(P, K, sign=-1):
+    """1/‖four block‖∞ by python-control's linfnorm (slycot AB13DD)."""
+    return 1.0 / control.linfnorm(_four_block_lft(P, K, sign))[0]
+
+
+def test_integrator_in_controller():
+    # issue 17: the grid started at ω = 0 where K(j0) = ∞, and b came out as 0. Closed form
+    # (SISO b(ω)² = |1 + PK|² / ((1 + |P|²)(1 + |K|²)), Vinnicombe 2001 §2.3) for P = 1/(s+1),
+    # K = 1/s: b(ω)² = (1 − x + x²)/(x² + 3x + 2), x = ω², least at 4x² + 2x − 5 = 0
+    x = (-2.0 + np.sqrt(84.0)) / 8.0
+    b_exact = np.sqrt((1 - x + x * x) / (x * x + 3 * x + 2))
+    P, K = control.tf([1.0], [1.0, 1.0]), control.tf([1.0], [1.0, 0.0])
+    b, w = ncfmargin(P, K)
+    assert b > 0.4
+    np.testing.assert_allclose(b, b_exact, rtol=1e-9)
+    np.testing.assert_allclose(b, _b_slycot(P, K), rtol=1e-6)
+    np.testing.assert_allclose(w, np.sqrt(x), rtol=1e-4)
+
+
+def test_imaginary_axis_poles_in_plant_and_controller():
+    # double integrator plant, PD-like controller with an integrator; a pole pair at ±2j in P
+    cases = [
+        (control.tf([1.0], [1.0, 0.0, 0.0]), control.tf([3.0, 2.0, 0.5], [0.1, 1.0, 0.0])),
+        (control.tf([1.0, 1.0], [1.0, 0.0, 4.0]), control.tf([2.0], [1.0, 3.0])),
+        (control.tf([1.0], [1.0, 0.0]), 2.0),
+    ]
+    for P, K in cases:
+        ref = _b_slycot(P, K)
+        assert np.max(control.feedback(P, K).poles().real) < 0  # the loops are stable
+        b, _ = ncfmargin(P, K)
+        assert b > 0.01
+        np.testing.assert_allclose(b, ref, rtol=1e-6)
+
+
+def test_uuv_k2_margin_with_w1_integrator():
+    # issue 17: with W1's integrator the public function gave 1e-29 for (Gs, K∞) and 1e-23 for
+    # (P, K); the synthesis' own margin (paper K2 weights, Table III) is 0.316
+    import jaxmode as jm
+    from jaxmode.plants import uuv
+
+    P = uuv.nominal_plant()
+    W1, W2 = jm.PaperWeights()(uuv.paper_candidates()[1])
+    K, _, info = jm.ncfsyn(P, W1.to_control(), W2.to_control())
+    b, _ = ncfmargin(info.Gs, info.Kinf, sign=+1)
+    assert abs(b - 0.316) < 5e-4
+    np.testing.assert_allclose(b, info.margin, rtol=1e-6)
+    np.testing.assert_allclose(b, _b_slycot(info.Gs, info.Kinf, sign=+1), rtol=1e-6)
+    b_pk, _ = ncfmargin(P, K)  # unshaped: P ~ 1e-6, K ~ 1e5, so b(P, K) is small but positive
+    assert b_pk > 1e-6
+    np.testing.assert_allclose(b_pk, _b_slycot(P, K), rtol=1e-6)
+
+
 def test_ncfmargin_matches_python_control_closed_loop():
     rng = np.random.default_rng(3)
     for p, m in ((1, 1), (2, 2), (3, 2)):
