@@ -79,7 +79,7 @@ def test_imaginary_axis_poles_in_plant_and_controller():
     cases = [
         (control.tf([1.0], [1.0, 0.0, 0.0]), control.tf([3.0, 2.0, 0.5], [0.1, 1.0, 0.0])),
         (control.tf([1.0, 1.0], [1.0, 0.0, 4.0]), control.tf([2.0], [1.0, 3.0])),
-        (control.tf([1.0], [1.0, 0.0]), 2.0),
+        (control.tf([1.0], [1.0, 0.0]), control.tf([2.0], [1.0])),
     ]
     for P, K in cases:
         ref = _b_slycot(P, K)
