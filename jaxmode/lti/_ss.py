@@ -5,7 +5,8 @@ Every function here is written for ONE system (``A`` is ``[n, n]``); batch over 
 ``[..., n, n]``) so a vmapped result can be stored and indexed as one object.
 
 Conventions follow python-control: ``series(G1, G2)`` is the signal flowing through ``G1`` then
-``G2`` (``G2 * G1``), ``feedback(G, K, sign=-1)`` closes ``u = r + sign * K y`` around ``G``.
+``G2`` (``G2 * G1``), ``feedback(sys1, sys2=1, sign=-1)`` closes ``u = r + sign * sys2 y``
+around ``sys1``.
 """
 
 from __future__ import annotations
@@ -216,33 +217,96 @@ def append(*systems: SS) -> SS:
     )
 
 
-def feedback(G: SS, K: SS | None = None, sign: float = -1.0) -> SS:
-    """Close the loop ``u = r + sign * K y`` around ``G`` (python-control's ``feedback``).
+def _is_uncertain(x) -> bool:
+    """An uncertain system (:class:`jaxmode.USS`), recognized by a marker attribute: the lti
+    layer must not import the robust layer (tests/test_layers.py)."""
+    return bool(getattr(type(x), "_JAXMODE_UNCERTAIN", False))
+
+
+def _feedback_operand(name: str, x, shape: tuple[int, int] | None) -> SS:
+    """Coerce one operand of :func:`feedback`; a scalar is ``x I`` of ``shape`` when square.
+
+    An :class:`SS` or a JAX array passes unvalidated (it may be traced inside ``jit``); every
+    host-side value is checked by :func:`as_ss`.
+    """
+    if isinstance(x, SS):
+        return x
+    scalar = np.ndim(x) == 0 and isinstance(x, int | float | np.number | np.ndarray | jax.Array)
+    if scalar and not isinstance(x, bool) and shape is not None and shape != (1, 1):
+        if shape[0] != shape[1]:
+            raise ValueError(
+                f"feedback: {name} is a scalar but the loop is not square ({shape[1]} outputs "
+                f"feed {shape[0]} inputs); pass a {shape[0]}x{shape[1]} gain matrix"
+            )
+        x = x * (jnp.eye(shape[0]) if isinstance(x, jax.Array) else np.eye(shape[0]))
+    if isinstance(x, bool):
+        raise TypeError(f"feedback: {name} must be an LTI system or a gain, got a bool")
+    if isinstance(x, jax.Array):
+        return static_gain(jnp.atleast_2d(x).astype(jnp.float64))
+    try:
+        return as_ss(x)
+    except (TypeError, ValueError) as err:
+        raise type(err)(f"feedback: {name}: {err}") from None
+
+
+def feedback(sys1, sys2=1, sign: float = -1):
+    """Close the loop ``u = r + sign · sys2 · y`` around ``sys1`` (python-control's ``feedback``).
 
     Parameters
     ----------
-    G : SS  # forward path, p outputs, m inputs
-    K : SS, optional  # feedback path, m outputs, p inputs; identity if omitted
-    sign : float
+    sys1 : SS, control.StateSpace, control.TransferFunction, array_like or USS
+        Forward path, p outputs, m inputs. A scalar is a 1×1 gain.
+    sys2 : same types, optional  # feedback path, m outputs, p inputs
+        Default 1 (unity feedback, MATLAB's ``feedback(L, 1)``). A scalar ``k`` means ``k I``
+        when the loop is square (python-control accepts only 1×1 there; this is a superset).
+    sign : {-1, +1}
         -1 for negative feedback (the default), +1 for positive feedback.
 
     Returns
     -------
-    SS
-        From ``r`` to ``y``, states ``[x_G; x_K]``. An algebraic loop is resolved with a
-        linear solve of ``I - sign * D_G D_K`` (well posed when that matrix is nonsingular).
+    SS or USS
+        From ``r`` to ``y``, states ``[x_1; x_2]``; a :class:`jaxmode.USS` when either operand
+        is uncertain, an :class:`SS` otherwise. An algebraic loop is resolved with a linear
+        solve of ``I − sign · D_2 D_1`` (well posed when that matrix is nonsingular).
+
+    Raises
+    ------
+    TypeError
+        If an operand is not an LTI system or a gain.
+    ValueError
+        If the sizes do not connect, an entry is not finite, or ``sign`` is not ±1.
+
+    Examples
+    --------
+    >>> import control, jaxmode as jm
+    >>> T = jm.feedback(control.tf([1.0], [1.0, 0.0]), 1)  # 1/s with unity negative feedback
+    >>> [round(float(p.real), 6) for p in jm.poles(T)]
+    [-1.0]
     """
-    if K is None:
-        K = static_gain(jnp.eye(G.noutputs, dtype=G.A.dtype))
+    if isinstance(sign, bool) or sign not in (-1, 1):
+        raise ValueError(f"feedback: sign must be -1 (negative) or +1 (positive), got {sign!r}")
+    if sys2 is None:
+        sys2 = 1
+    if _is_uncertain(sys1):
+        return sys1.feedback(sys2, sign=sign)
+    if _is_uncertain(sys2):
+        return type(sys2).lift(sys1).feedback(sys2, sign=sign)
+    G = _feedback_operand("sys1", sys1, None)
+    K = _feedback_operand("sys2", sys2, (G.ninputs, G.noutputs))
     if K.ninputs != G.noutputs or K.noutputs != G.ninputs:
         raise ValueError(
-            f"feedback: K must map {G.noutputs} outputs to {G.ninputs} inputs, got {K.shape[1:]}"
+            f"feedback: sys2 must map the {G.noutputs} outputs of sys1 to its {G.ninputs} "
+            f"inputs, got {K.noutputs} outputs x {K.ninputs} inputs"
         )
+    dt = jnp.result_type(G.A.dtype, K.A.dtype)
+    G = SS(*(jnp.asarray(M, dt) for M in G))
+    K = SS(*(jnp.asarray(M, dt) for M in K))
+    sign = float(sign)
     m = G.ninputs
     # u = r + s K (Ck xk + Dk y), y = Cg xg + Dg u  =>  (I - s Dk Dg) u = r + s(Dk Cg xg + Ck xk)
-    E = jnp.eye(m, dtype=G.A.dtype) - sign * K.D @ G.D
+    E = jnp.eye(m, dtype=dt) - sign * K.D @ G.D
     Cu = jnp.concatenate([sign * K.D @ G.C, sign * K.C], axis=1)  # u = E^-1 (r + Cu x)
-    sol = _smallla.solve(E, jnp.concatenate([jnp.eye(m, dtype=G.A.dtype), Cu], axis=1))
+    sol = _smallla.solve(E, jnp.concatenate([jnp.eye(m, dtype=dt), Cu], axis=1))
     Er, Ex = sol[:, :m], sol[:, m:]  # u = Er r + Ex x
     n_g = G.nstates
     # open-loop state matrix of the stacked states with u as the only coupling
@@ -251,7 +315,7 @@ def feedback(G: SS, K: SS | None = None, sign: float = -1.0) -> SS:
     Bu = jnp.concatenate([G.B, K.B @ G.D], axis=0)
     A = A0 + Bu @ Ex
     B = Bu @ Er
-    Cy = jnp.concatenate([G.C, jnp.zeros((G.noutputs, K.nstates), G.A.dtype)], axis=1)
+    Cy = jnp.concatenate([G.C, jnp.zeros((G.noutputs, K.nstates), dt)], axis=1)
     C = Cy + G.D @ Ex
     D = G.D @ Er
     return SS(A, B, C, D)

@@ -24,7 +24,10 @@ import numbers
 from dataclasses import dataclass
 
 import control
+import jax
 import numpy as np
+
+from ..lti._ss import SS
 
 __all__ = ["UMat", "USS", "UReal", "ureal", "uss"]
 
@@ -553,12 +556,22 @@ def _from_entries(X, name: str) -> UMat:
 
 
 def _as_control(sys) -> control.StateSpace:
+    if isinstance(sys, SS):
+        if sys.batch_shape:
+            raise ValueError(f"cannot interconnect a batch of systems {sys.batch_shape}")
+        sys = sys.to_control()
+    if isinstance(sys, bool):
+        raise TypeError("cannot interconnect an uncertain system with a bool")
     if isinstance(sys, control.StateSpace):
         G = sys
     elif isinstance(sys, control.TransferFunction):
         G = control.tf2ss(sys)
-    elif _is_number(sys) or isinstance(sys, np.ndarray | list | tuple):
+    elif _is_number(sys) or isinstance(sys, np.ndarray | list | tuple | jax.Array):
         K = np.atleast_2d(np.asarray(sys, dtype=float))
+        if K.ndim != 2:
+            raise ValueError(f"a gain must be a scalar or a 2-D array, got shape {K.shape}")
+        if not np.all(np.isfinite(K)):
+            raise ValueError("a gain contains non-finite entries (NaN or inf)")
         G = control.ss([], [], [], K)
     else:
         raise TypeError(f"cannot interconnect an uncertain system with {type(sys).__name__}")
@@ -586,6 +599,9 @@ class USS:
     >>> [round(float(p.real), 3) for p in T.nominal.poles()]
     [-3.0]
     """
+
+    # recognized by jaxmode.feedback (the lti layer cannot import this class)
+    _JAXMODE_UNCERTAIN = True
 
     def __init__(self, S: UMat, nstates: int):
         self.S = S
@@ -744,15 +760,26 @@ class USS:
     def __sub__(self, other) -> USS:
         return self + (-USS.lift(other))
 
-    def feedback(self, K=None, sign: float = -1.0) -> USS:
+    def feedback(self, K=1, sign: float = -1) -> USS:
         """Close ``u = r + sign · K y`` around this system (python-control's ``feedback``).
 
-        ``K`` defaults to the identity. The closed loop maps ``r → y``, states ``[x; x_K]``.
+        ``K`` (default 1, unity feedback) may be a ``USS``, an :class:`jaxmode.SS`, a
+        ``control.StateSpace``/``TransferFunction`` or a gain; a scalar ``k`` means ``k I``
+        for a square loop. The closed loop maps ``r → y``, states ``[x; x_K]``.
         """
-        if sign not in (-1, 1, -1.0, 1.0):
-            raise ValueError(f"sign must be -1 or +1, got {sign!r}")
+        if isinstance(sign, bool) or sign not in (-1, 1):
+            raise ValueError(f"feedback: sign must be -1 or +1, got {sign!r}")
         G = self
-        K = USS.lift(np.eye(G.noutputs) if K is None else K)
+        if K is None:
+            K = 1
+        if _is_number(K) or (isinstance(K, np.ndarray | jax.Array) and np.ndim(K) == 0):
+            if (G.noutputs, G.ninputs) != (1, 1) and G.noutputs != G.ninputs:
+                raise ValueError(
+                    f"feedback: K is a scalar but the loop is not square ({G.noutputs} outputs "
+                    f"feed {G.ninputs} inputs); pass a {G.ninputs}x{G.noutputs} gain matrix"
+                )
+            K = float(K) * np.eye(G.noutputs)
+        K = USS.lift(K)
         if (K.ninputs, K.noutputs) != (G.noutputs, G.ninputs):
             raise ValueError(
                 f"feedback: K must map {G.noutputs} outputs to {G.ninputs} inputs, "

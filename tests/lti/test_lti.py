@@ -193,3 +193,52 @@ def test_bad_input_messages():
         jm.as_ss("plant")
     with pytest.raises(ValueError, match="series: G1 has 2 outputs"):
         jm.series(jm.as_ss(np.ones((2, 1))), jm.as_ss(np.ones((1, 1))))
+
+
+def _fr(sys, s=(0.3j, 1.0 + 2.0j, 7.0j)):
+    """Frequency response at a few points, of an SS or a python-control system."""
+    if isinstance(sys, jm.SS):
+        sys = sys.to_control()
+    return np.stack([np.atleast_2d(control.ss(sys)(z)) for z in s])
+
+
+@pytest.mark.parametrize(
+    "sys1, sys2",
+    [
+        (control.tf([1.0], [1.0, 0.0]), 1),  # issue 17: feedback(G, 1) raised AttributeError
+        (control.tf([2.0, 1.0], [1.0, 3.0, 2.0]), 2.5),
+        (3.0, control.tf([1.0], [1.0, 1.0])),  # scalar on the left
+        (np.array([[2.0]]), control.tf([1.0, 0.0], [1.0, 4.0])),
+        (control.tf([1.0], [1.0, 1.0]), control.ss([[-2.0]], [[1.0]], [[1.0]], [[0.5]])),
+    ],
+)
+def test_feedback_follows_python_control(sys1, sys2):
+    # reference: python-control's own feedback (bdalg.feedback), sign -1 and +1
+    for sign in (-1, 1):
+        ref = control.feedback(sys1, sys2, sign=sign)
+        np.testing.assert_allclose(_fr(jm.feedback(sys1, sys2, sign)), _fr(ref), rtol=1e-10)
+    # the same with jaxmode's own SS on either side
+    S1 = jm.as_ss(sys1)
+    np.testing.assert_allclose(
+        _fr(jm.feedback(S1, sys2)), _fr(control.feedback(sys1, sys2)), rtol=1e-10
+    )
+
+
+def test_feedback_mimo_scalar_means_identity():
+    G = control.ss(
+        [[-1.0, 0.5], [0.0, -2.0]], np.eye(2), [[1.0, 0.0], [1.0, 1.0]], np.zeros((2, 2))
+    )
+    ref = control.feedback(G, np.eye(2))
+    np.testing.assert_allclose(_fr(jm.feedback(G, 1)), _fr(ref), rtol=1e-10)
+    np.testing.assert_allclose(_fr(jm.feedback(G)), _fr(ref), rtol=1e-10)
+    G32 = control.ss(-np.eye(2), np.eye(2), np.ones((3, 2)), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="sys2 is a scalar but the loop is not square"):
+        jm.feedback(G32, 1)
+    with pytest.raises(ValueError, match="sys2 must map the 3 outputs of sys1 to its 2 inputs"):
+        jm.feedback(G32, np.ones((3, 3)))
+    with pytest.raises(ValueError, match="sign must be -1"):
+        jm.feedback(G, 1, sign=0.5)
+    with pytest.raises(TypeError, match="sys2"):
+        jm.feedback(G, "K")
+    with pytest.raises(ValueError, match="sys2.*non-finite"):
+        jm.feedback(G, np.nan)

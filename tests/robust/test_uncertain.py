@@ -134,3 +134,29 @@ def test_uuv_uncertain_plant_models():
     assert isinstance(sys_list[0], control.StateSpace)
     with pytest.raises(ValueError, match="b_model"):
         uuv.uncertain_plant(b_model="nope")
+
+
+def test_feedback_with_uncertain_systems_follows_python_control():
+    # issue 17: jm.feedback(G, 1) raised AttributeError for a USS. Reference: python-control's
+    # feedback of the substituted model, operands of every kind on either side
+    G = _msd()
+    vals = {"k": 2.3, "m": 0.95}
+    Gp = _msd_control(2.3, 0.95)
+    K = control.tf([2.0, 1.0], [0.1, 1.0])
+    for sign in (-1, 1):
+        _same(jm.feedback(G, 1, sign).subs(vals), control.feedback(Gp, 1, sign=sign))
+        _same(jm.feedback(G, K, sign).subs(vals), control.feedback(Gp, K, sign=sign))
+        _same(jm.feedback(G, jm.as_ss(K), sign).subs(vals), control.feedback(Gp, K, sign=sign))
+        _same(jm.feedback(K, G, sign).subs(vals), control.feedback(K, Gp, sign=sign))
+        _same(jm.feedback(2.0, G, sign).subs(vals), control.feedback(2.0, Gp, sign=sign))
+        _same(jm.feedback(G, G, sign).subs(vals), control.feedback(Gp, Gp, sign=sign))
+    _same(G.feedback().subs(vals), control.feedback(Gp, 1))
+    _same(G.feedback(np.array(0.5)).subs(vals), control.feedback(Gp, 0.5))
+    with pytest.raises(ValueError, match="sign"):
+        jm.feedback(G, 1, sign=0)
+    with pytest.raises(ValueError, match="K must map 1 outputs to 1 inputs"):
+        G.feedback(np.ones((2, 2)))
+    with pytest.raises(TypeError, match="cannot interconnect"):
+        G.feedback("K")
+    with pytest.raises(ValueError, match="non-finite"):
+        G.feedback(np.nan)
