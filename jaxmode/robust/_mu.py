@@ -431,12 +431,15 @@ def mussv(M, blk, *, n_iter_ub: int = 200, n_iter_lb: int = 60) -> MuBounds:
     -------
     MuBounds
         ``upper``, ``lower`` and the destabilizing ``delta`` (``det(I − M Δ) = 0``,
-        ``σ̄(Δ) = 1/lower``). A non-finite ``M`` gives ``upper = lower = inf``.
+        ``σ̄(Δ) = 1/lower``). Under ``jit`` a non-finite ``M`` gives ``upper = lower = inf``.
 
     Raises
     ------
     ValueError
-        If ``blk`` is malformed or ``M``'s trailing shape does not match it.
+        If ``blk`` is malformed, ``M``'s trailing shape does not match it, or ``M`` holds NaN
+        or inf (checked when ``M`` is a concrete array, not under ``jit``).
+    TypeError
+        If ``M`` is not numeric.
 
     Notes
     -----
@@ -453,6 +456,22 @@ def mussv(M, blk, *, n_iter_ub: int = 200, n_iter_lb: int = 60) -> MuBounds:
     (3.0, 3.0)
     """
     st = _parse_blk(blk)
+    if not isinstance(M, jax.core.Tracer):
+        # host-side input: check it here, so that a NaN is an error naming M, not an
+        # infinite bound returned in silence (inside jit the kernels give inf, never raise)
+        try:
+            Mh = np.asarray(M, dtype=np.complex128)
+        except (TypeError, ValueError):
+            raise TypeError(f"M must be a numeric array, got {type(M).__name__}") from None
+        if Mh.size == 0:
+            raise ValueError(f"M is empty (shape {Mh.shape})")
+        bad = ~np.isfinite(Mh)
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"M contains {int(bad.sum())} non-finite entries (NaN or inf), the first at "
+                f"index {idx}"
+            )
     M = jnp.asarray(M)
     if M.ndim < 2 or M.shape[-2:] != (st.nc, st.nr):
         raise ValueError(

@@ -114,9 +114,25 @@ def ureal(name: str, nominal, *, percent=None, plusminus=None, range=None) -> UM
         raise ValueError("give exactly one of percent=, plusminus=, range=")
 
     def pair(v, what):
-        a = np.atleast_1d(np.asarray(v, dtype=float))
+        if isinstance(v, bool | str):
+            raise TypeError(f"ureal {name!r}: {what} must be a number or a pair, got {v!r}")
+        try:
+            a = np.atleast_1d(np.asarray(v, dtype=float))
+        except (TypeError, ValueError):
+            raise TypeError(
+                f"ureal {name!r}: {what} must be a number or a pair, got {v!r}"
+            ) from None
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"ureal {name!r}: {what} must be finite, got {v!r}")
         if a.size == 1:
-            return -abs(a[0]), abs(a[0])
+            # a single number is a symmetric ± width: a negative or zero one is a mistake, not
+            # something to take the absolute value of silently
+            if not a[0] > 0:
+                raise ValueError(
+                    f"ureal {name!r}: {what} must be positive (a ± width), got {a[0]!r}; "
+                    f"give ({what}_minus, {what}_plus) as a pair for an asymmetric range"
+                )
+            return -a[0], a[0]
         if a.size == 2:
             return a[0], a[1]
         raise ValueError(f"{what} must be a number or a (minus, plus) pair, got {v!r}")

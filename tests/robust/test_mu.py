@@ -1,5 +1,6 @@
 """mussv against slycot's AB13MD (Fan-Tits-Doyle upper bound) and S&P Example 8.5."""
 
+import jax
 import numpy as np
 import pytest
 import slycot
@@ -74,13 +75,25 @@ def test_real_scalar_is_exact_on_real_matrices():
     assert float(r.upper[0]) == pytest.approx(np.sum(np.abs(a * b)), rel=1e-3)
 
 
-def test_nonfinite_matrix_is_infinite_not_nan():
+def test_nonfinite_matrix_is_an_error_on_the_host_and_inf_under_jit():
     M = np.tile(np.eye(2), (13, 1, 1)).astype(complex)
-    M[0, 0, 0] = np.inf
-    r = jm.mussv(M, STRUCTURES[0][0])
-    assert np.isinf(float(r.upper[0])) and np.isinf(float(r.lower[0]))
-    assert np.all(np.asarray(r.delta[0]) == 0)
-    assert float(r.upper[1]) == pytest.approx(1.0)  # the finite neighbours are unaffected
+    M[3, 1, 0] = np.nan
+    # issue 17: a NaN gave infinite bounds in silence; a concrete M is checked at the boundary
+    with pytest.raises(ValueError, match=r"M contains 1 non-finite entries .* index \(3, 1, 0\)"):
+        jm.mussv(M, STRUCTURES[0][0])
+    # traced (batched use): failures are data, +inf bounds, the neighbours unaffected
+    M[3, 1, 0] = np.inf
+    r = jax.jit(lambda X: jm.mussv(X, STRUCTURES[0][0]))(M)
+    assert np.isinf(float(r.upper[3])) and np.isinf(float(r.lower[3]))
+    assert np.all(np.asarray(r.delta[3]) == 0)
+    assert float(r.upper[1]) == pytest.approx(1.0)
+
+
+def test_mussv_rejects_non_numeric_and_empty_m():
+    with pytest.raises(TypeError, match="M must be a numeric array"):
+        jm.mussv([["a", "b"]], [[1, 1]])
+    with pytest.raises(ValueError, match="M is empty"):
+        jm.mussv(np.zeros((0, 2, 2)), [[2, 2]])
 
 
 @pytest.mark.parametrize(

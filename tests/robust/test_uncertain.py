@@ -160,3 +160,22 @@ def test_feedback_with_uncertain_systems_follows_python_control():
         G.feedback("K")
     with pytest.raises(ValueError, match="non-finite"):
         G.feedback(np.nan)
+
+
+@pytest.mark.parametrize(
+    "kwargs, exc, msg",
+    [
+        ({"percent": -5}, ValueError, "percent must be positive"),  # issue 17: was accepted
+        ({"percent": 0}, ValueError, "percent must be positive"),
+        ({"plusminus": -0.1}, ValueError, "plusminus must be positive"),
+        ({"percent": np.nan}, ValueError, "percent must be finite"),
+        ({"percent": "5"}, TypeError, "percent must be a number"),
+        ({"percent": (1, 2, 3)}, ValueError, "percent must be a number or a"),
+        ({"percent": (10, 20)}, ValueError, "lo < nominal < hi"),
+        ({"range": (2.0, 0.5)}, ValueError, "lo < nominal < hi"),
+        ({"range": (0.5, np.inf)}, ValueError, "must be finite"),
+    ],
+)
+def test_ureal_rejects_bad_ranges(kwargs, exc, msg):
+    with pytest.raises(exc, match=msg):
+        jm.ureal("x", 1.0, **kwargs)
