@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -95,7 +96,14 @@ def design(
     from .pipeline._report import validate_and_report
 
     out_dir = out or Path("results") / cfg.name
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        _fail(f"--out {out_dir} is a file, not a folder (pass a folder for the results)")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail(f"--out {out_dir}: cannot create the results folder ({exc.strerror or exc})")
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        _fail(f"--out {out_dir}: the results folder is not writable")
     ckpt = out_dir / "checkpoint.npz"
     if ckpt.exists() and not resume:
         ckpt.unlink()

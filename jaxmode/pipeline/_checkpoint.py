@@ -14,6 +14,7 @@ import hashlib
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,70 @@ def fingerprint(settings: dict[str, Any]) -> str:
     """A short stable hash of JSON-serializable settings (detects resuming a different run)."""
     blob = json.dumps(settings, sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def settings_diff(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+    """Dotted keys (``mode.seed``, ``plant.A``) whose values differ between two settings dicts.
+
+    Nested dicts are compared key by key; any other value (lists included) as a whole.
+
+    Examples
+    --------
+    >>> settings_diff({"mode": {"seed": 0, "runs": 6}, "name": "uuv"},
+    ...               {"mode": {"seed": 1, "runs": 6}, "name": "uuv"})
+    ['mode.seed']
+    """
+    out: list[str] = []
+
+    def walk(a: Any, b: Any, prefix: str) -> None:
+        if isinstance(a, dict) and isinstance(b, dict):
+            for k in sorted(set(a) | set(b), key=str):
+                walk(a.get(k, _MISSING), b.get(k, _MISSING), f"{prefix}{k}.")
+        elif json.dumps(a, sort_keys=True, default=str) != json.dumps(
+            b, sort_keys=True, default=str
+        ):
+            out.append(prefix[:-1])
+
+    walk(old, new, "")
+    return out
+
+
+_MISSING = "<missing>"
+
+#: What a damaged or foreign file raises inside ``np.load`` and the header decoding.
+_DAMAGE = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, UnicodeDecodeError)
+
+
+def _damaged(path: Path, exc: BaseException) -> ValueError:
+    what = str(exc).split("\n")[0][:120] or type(exc).__name__
+    return ValueError(
+        f"checkpoint {path} is damaged or not a jaxmode checkpoint ({type(exc).__name__}: "
+        f"{what}); delete it, or run without --resume to start afresh"
+    )
+
+
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """The JSON header of a checkpoint (generation, settings fingerprint, settings).
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no checkpoint at ``path``.
+    ValueError
+        If the file is damaged or not a checkpoint of :func:`save_checkpoint`.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        # our own file handle: np.load leaks its own when the zip is torn
+        with open(path, "rb") as fh, np.load(fh) as data:
+            meta = json.loads(bytes(data["__meta__"]).decode())
+    except _DAMAGE as exc:  # np.load of a torn file says "pickled (object) data": say what it is
+        raise _damaged(path, exc) from None
+    if not isinstance(meta, dict):
+        raise _damaged(path, ValueError("its header is not a JSON object"))
+    return meta
 
 
 def save_checkpoint(path: str | Path, state: Any, meta: dict[str, Any]) -> None:
@@ -55,27 +120,33 @@ def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any
     FileNotFoundError
         If there is no checkpoint at ``path``.
     ValueError
-        If the checkpoint does not match the template's structure, shapes or dtypes.
+        If the checkpoint is damaged, or does not match the template's structure, shapes or
+        dtypes.
     """
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
     leaves, treedef = jax.tree_util.tree_flatten(template)
-    with np.load(path) as data:
-        meta = json.loads(bytes(data["__meta__"]).decode())
-        n_saved = sum(1 for k in data.files if k.startswith("leaf_"))
-        if n_saved != len(leaves):
+    meta = read_meta(path)
+    try:
+        with open(path, "rb") as fh, np.load(fh) as data:
+            arrays = {k: data[k] for k in data.files if k.startswith("leaf_")}
+    except _DAMAGE as exc:
+        raise _damaged(path, exc) from None
+    if len(arrays) != len(leaves):
+        raise ValueError(
+            f"checkpoint {path} holds {len(arrays)} arrays, the current settings need {len(leaves)}"
+        )
+    restored = []
+    for i, ref in enumerate(leaves):
+        arr = arrays.get(f"leaf_{i:04d}")
+        if arr is None:
+            raise _damaged(path, KeyError(f"leaf_{i:04d}"))
+        ref = np.asarray(ref)
+        if arr.shape != ref.shape or arr.dtype != ref.dtype:
             raise ValueError(
-                f"checkpoint {path} holds {n_saved} arrays, the current settings need {len(leaves)}"
+                f"checkpoint {path}: array {i} has shape {arr.shape} {arr.dtype}, "
+                f"expected {ref.shape} {ref.dtype} (were the settings changed?)"
             )
-        restored = []
-        for i, ref in enumerate(leaves):
-            arr = data[f"leaf_{i:04d}"]
-            ref = np.asarray(ref)
-            if arr.shape != ref.shape or arr.dtype != ref.dtype:
-                raise ValueError(
-                    f"checkpoint {path}: array {i} has shape {arr.shape} {arr.dtype}, "
-                    f"expected {ref.shape} {ref.dtype} (were the settings changed?)"
-                )
-            restored.append(jax.numpy.asarray(arr))
+        restored.append(jax.numpy.asarray(arr))
     return jax.tree_util.tree_unflatten(treedef, restored), meta

@@ -14,6 +14,7 @@ schedule of :func:`jaxmode.mode_run`, so one run here equals ``mode_run`` with `
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ from ..moo._archive import nondominated_mask, reduce_front
 from ..moo._hypervolume import hypervolume
 from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
-from ._checkpoint import fingerprint, load_checkpoint, save_checkpoint
+from ._checkpoint import fingerprint, load_checkpoint, read_meta, save_checkpoint, settings_diff
 from ._config import DesignConfig, default_config
 from ._problem import Evaluation, Problem
 from ._sharding import evaluate_on_mesh, population_mesh
@@ -135,6 +136,33 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None):
     return step
 
 
+def _changed_settings(path, saved: dict, settings: dict) -> str:
+    """The message for a resume with other settings, naming the keys that differ."""
+    old = saved.get("settings")
+    if not isinstance(old, dict):  # written before checkpoints recorded their settings
+        return (
+            f"checkpoint {path} was written with other settings (fingerprint "
+            f"{saved.get('fingerprint')} ≠ {fingerprint(settings)}); remove it or run without "
+            "--resume"
+        )
+
+    def short(v) -> str:
+        t = json.dumps(v, default=str)
+        return t if len(t) <= 40 else t[:37] + "..."
+
+    def get(d: dict, key: str):
+        for part in key.split("."):
+            d = d.get(part, "<missing>") if isinstance(d, dict) else "<missing>"
+        return d
+
+    keys = settings_diff(old, settings)
+    parts = [f"{k} (checkpoint {short(get(old, k))}, now {short(get(settings, k))})" for k in keys]
+    return (
+        f"checkpoint {path} was written with other settings: {'; '.join(parts)}. Resume with "
+        "the same settings, or run without --resume to start afresh"
+    )
+
+
 def design(
     cfg: DesignConfig | None = None,
     checkpoint: str | Path | None = None,
@@ -185,16 +213,24 @@ def design(
         hv=jnp.full((runs, n_gen + 1), jnp.nan),
         feasible=jnp.full((runs, n_gen + 1), jnp.nan),
     )
-    meta = {"fingerprint": fingerprint(cfg.to_dict()), "generation": 0}
+    settings = cfg.to_dict()
+    meta = {"fingerprint": fingerprint(settings), "generation": 0, "settings": settings}
     start = 0
     if resume and checkpoint is not None and Path(checkpoint).exists():
-        state, saved = load_checkpoint(checkpoint, state)
+        # the fingerprint first: changed settings would otherwise surface as a shape mismatch
+        saved = read_meta(checkpoint)
         if saved.get("fingerprint") != meta["fingerprint"]:
+            raise ValueError(_changed_settings(checkpoint, saved, settings))
+        state, saved = load_checkpoint(checkpoint, state)
+        try:
+            start = int(saved["generation"])
+        except (KeyError, TypeError, ValueError):
             raise ValueError(
-                f"checkpoint {checkpoint} was written with other settings; remove it or run "
-                "without --resume"
-            )
-        start = int(saved["generation"])
+                f"checkpoint {checkpoint} is damaged (no generation in its header); delete it "
+                "or run without --resume"
+            ) from None
+        if not 0 <= start <= n_gen + 1:
+            raise ValueError(f"checkpoint {checkpoint}: generation {start} is out of range")
     timings["setup_s"] = time.perf_counter() - t0
     hv_ref = hv_reference(problem)
 

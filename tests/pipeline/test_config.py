@@ -3,8 +3,14 @@
 import numpy as np
 import pytest
 
-from jaxmode.pipeline._checkpoint import load_checkpoint, save_checkpoint
-from jaxmode.pipeline._config import ConfigError, config_from_dict, default_config, load_config
+from jaxmode.pipeline._checkpoint import load_checkpoint, read_meta, save_checkpoint, settings_diff
+from jaxmode.pipeline._config import (
+    ConfigError,
+    config_from_dict,
+    default_config,
+    load_config,
+    with_overrides,
+)
 from jaxmode.plants import uuv
 from jaxmode.robust._perturb import ParametricSet
 
@@ -92,6 +98,33 @@ def test_checkpoint_roundtrip_and_mismatch(tmp_path):
         load_checkpoint(tmp_path / "ck.npz", {**state, "x": jnp.zeros((3, 3))})
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "none.npz", state)
+
+
+@pytest.mark.parametrize(
+    "content",
+    [b"", b"not a zip file at all", b"PK\x03\x04 torn zip", "npz-without-meta"],
+)
+def test_damaged_checkpoint_is_named(tmp_path, content):
+    # issue 17: a damaged file said "This file contains pickled (object) data..."
+    import jax.numpy as jnp
+
+    path = tmp_path / "ck.npz"
+    if content == "npz-without-meta":
+        np.savez(path, leaf_0000=np.zeros(2))
+    else:
+        path.write_bytes(content)
+    with pytest.raises(ValueError, match="ck.npz is damaged or not a jaxmode checkpoint"):
+        read_meta(path)
+    with pytest.raises(ValueError, match="damaged or not a jaxmode checkpoint"):
+        load_checkpoint(path, {"x": jnp.zeros(2)})
+
+
+def test_settings_diff_names_dotted_keys():
+    a = default_config().to_dict()
+    b = with_overrides(default_config(), mode={"seed": 3, "pop_size": 40}).to_dict()
+    assert settings_diff(a, b) == ["mode.pop_size", "mode.seed"]
+    assert settings_diff(a, a) == []
+    assert settings_diff({"x": {"y": 1}}, {"x": {}}) == ["x.y"]
 
 
 def test_parametric_set_uuv():

@@ -187,8 +187,14 @@ def test_resume_gives_the_same_archive(problem, tmp_path):
     np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
     np.testing.assert_array_equal(np.asarray(a.x), np.asarray(b.x))
     np.testing.assert_array_equal(np.asarray(a.F), np.asarray(b.F))
-    with pytest.raises(ValueError, match="other settings"):
+    # issue 17: the keys that differ are named (it used to report an array shape)
+    with pytest.raises(ValueError, match=r"other settings: mode.seed \(checkpoint 5, now 6\)"):
         design(_tiny(seed=6, generations=3), checkpoint=ck, resume=True, problem=problem)
+    msg = r"mode.generations \(checkpoint 3, now 4\); mode.pop_size \(checkpoint 8, now 6\)"
+    cfg = _tiny(seed=5, generations=4)
+    cfg = replace(cfg, mode=replace(cfg.mode, pop_size=6))
+    with pytest.raises(ValueError, match=msg):
+        design(cfg, checkpoint=ck, resume=True)
 
 
 def test_weak_domination():
@@ -196,6 +202,28 @@ def test_weak_domination():
     assert weakly_dominated(front, np.array([1.0, 2.0]))
     assert weakly_dominated(front, np.array([3.0, 3.0]))
     assert not weakly_dominated(front, np.array([0.5, 3.0]))
+
+
+def test_cli_out_that_is_a_file_or_cannot_be_created(tmp_path):
+    # issue 17: both ended in a Python traceback
+    runner = CliRunner()
+    f = tmp_path / "a_file"
+    f.write_text("x")
+    r = runner.invoke(app, ["design", "--out", str(f), "--generations", "1"])
+    assert r.exit_code == 2 and "is a file, not a folder" in r.output
+    assert "Traceback" not in r.output
+    r = runner.invoke(app, ["design", "--out", str(f / "sub"), "--generations", "1"])
+    assert r.exit_code == 2 and "cannot create the results folder" in r.output
+
+
+def test_cli_resume_from_a_damaged_checkpoint(tmp_path):
+    runner = CliRunner()
+    (tmp_path / "checkpoint.npz").write_bytes(b"\x93NUMPY torn")
+    args = ["design", "--out", str(tmp_path), "--resume", "--runs", "1", "--pop", "8"]
+    r = runner.invoke(app, args + ["--generations", "1", "--quiet", "--no-mu"])
+    assert r.exit_code == 2, r.output
+    assert "checkpoint.npz is damaged or not a jaxmode checkpoint" in r.output
+    assert "pickled" not in r.output
 
 
 def test_cli_help_and_bad_config(tmp_path):
