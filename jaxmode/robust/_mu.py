@@ -482,3 +482,117 @@ def mussv(M, blk, *, n_iter_ub: int = 200, n_iter_lb: int = 60) -> MuBounds:
     if not isinstance(n_iter_lb, int) or n_iter_lb < 1:
         raise ValueError(f"n_iter_lb must be an int ≥ 1, got {n_iter_lb!r}")
     return _mussv_batch(M, st, n_iter_ub, n_iter_lb)
+
+
+# ---------------------------------------------------------------------------------------------
+# lower bound of the complexified real structure (robstab's μ curve)
+
+
+def _stadium_gauge(z: Array, eps: float) -> Array:
+    """Smallest ``k ≥ 0`` with ``z ∈ k S``, ``S = [−1, 1] + ε·{|y| ≤ 1}`` (a "stadium").
+
+    ``S`` is the set a complexified real parameter ``x + ε y`` (x real, y complex, both of
+    modulus ≤ 1) can reach, so ``k`` is the size of the complexified Δ that realizes ``z``.
+    With ``a = |Re z|``, ``b = |Im z|``: ``k = b/ε`` when ``b/ε ≥ a`` (z above the segment),
+    else the root in ``(0, a)`` of ``(a − k)² + b² = ε² k²`` (z beside the segment's end).
+    """
+    a, b = jnp.abs(jnp.real(z)), jnp.abs(jnp.imag(z))
+    k_in = b / eps
+    disc = jnp.maximum(eps**2 * a**2 - (1.0 - eps**2) * b**2, 1e-300)  # ≥ 0 there; safe grad
+    k_out = (a - jnp.sqrt(disc)) / (1.0 - eps**2)
+    return jnp.where(k_in >= a, k_in, k_out)
+
+
+def _certify_complexified(M: Array, w: Array, rep: np.ndarray, eps: float) -> Array:
+    """Exact lower bound certified by per-parameter complex values ``w [K]``.
+
+    For each eigenvalue ``λ`` of ``M W`` (``W = diag(w_i I_{r_i})``), ``Z = W/λ`` gives
+    ``det(I − M Z) = 0``; each ``z_i = w_i/λ`` is ``k_i (x_i + ε y_i)`` with ``k_i`` its stadium
+    gauge, so the complexified Δ of size ``max_i k_i`` is singular and ``μ ≥ 1/max_i k_i``.
+    """
+    wv = w[rep]
+    lam = jnp.linalg.eigvals(M * wv[None, :])
+    mag = jnp.abs(lam)
+    z = w[None, :] / jnp.where(mag > 0, lam, 1.0)[:, None]
+    k = jnp.max(_stadium_gauge(z, eps), axis=1)
+    ok = (mag > 0) & jnp.isfinite(k) & (k > 0)
+    return jnp.max(jnp.where(ok, 1.0 / jnp.where(ok, k, 1.0), 0.0))
+
+
+def _lower_complexified_kernel(
+    M: Array, st_real: _Struct, eps: float, n_iter: int, n_restarts: int, n_refine: int
+) -> Array:
+    """μ lower bound of ``M`` for the real structure complexified by ``ε`` (robstab's upper).
+
+    The quantity is ``μ`` of ``[[M, M], [εM, εM]]`` for ``diag(Δ_real, Δ_complex)`` — what the
+    complexified D,G upper bound bounds — so both curves of the μ plot bound the same number.
+    Young & Doyle's mixed power iteration (IEEE TAC 42(1), 1997; :func:`_align`) runs on the
+    augmented matrix from ``n_restarts`` seeded starts; each iterate's per-parameter values
+    ``q_real + ε q_complex`` are certified exactly (:func:`_certify_complexified`), then the
+    best start of each restart is polished by Adam on a smoothed ``min_λ max_i`` gauge, every
+    iterate again certified exactly, so the number returned is honest whatever the optimizer
+    does. Non-finite ``M`` gives inf (as the upper bound does).
+    """
+    K = len(st_real.kinds)
+    rep = np.repeat(np.arange(K), st_real.rows)
+    st = _Struct(tuple([_REAL] * K + [_CREP] * K), tuple(st_real.rows) * 2, tuple(st_real.rows) * 2)
+    n = st_real.nr
+    M = M.astype(jnp.complex128)
+    ok = jnp.all(jnp.isfinite(M))
+    M = jnp.where(ok, M, 0.0)
+    s = jnp.linalg.norm(M, 2)
+    sc = jnp.where(s > 0, s, 1.0)
+    M = M / sc
+    top = jnp.concatenate([M, M], axis=1)
+    Ma = jnp.concatenate([top, eps * top], axis=0)
+    first = np.asarray(_offsets(st_real.rows)[:-1])  # one diagonal index per parameter
+
+    def power(key):
+        k1, k2 = jax.random.split(key)
+        b = jax.random.normal(k1, (2 * n, 2)) @ jnp.array([1.0, 1j])
+        w = jax.random.normal(k2, (2 * n, 2)) @ jnp.array([1.0, 1j])
+
+        def body(_, c):
+            b, w, best, best_w = c
+            a = Ma @ b
+            a = a / jnp.maximum(jnp.linalg.norm(a), 1e-300)
+            _, _, z = _align(a, w, st)
+            w = Ma.conj().T @ z
+            w = w / jnp.maximum(jnp.linalg.norm(w), 1e-300)
+            Q, b, _ = _align(a, w, st)
+            q = jnp.diag(Q)
+            wk = q[:n][first] + eps * q[n:][first]
+            lb = _certify_complexified(M, wk, rep, eps)
+            better = lb > best
+            return b, w, jnp.where(better, lb, best), jnp.where(better, wk, best_w)
+
+        init = (b, w, jnp.asarray(0.0), jnp.ones(K, jnp.complex128))
+        _, _, lb, wk = jax.lax.fori_loop(0, n_iter, body, init)
+        return lb, wk
+
+    def smoothed(p):
+        # soft-min over eigenvalues of the soft-max over parameters of log gauge (sharpness 30)
+        w = p[:K] + 1j * p[K:]
+        lam = jnp.linalg.eigvals(M * w[rep][None, :])
+        lg = jnp.log(jnp.maximum(_stadium_gauge(w[None, :] / lam[:, None], eps), 1e-300))
+        return -jax.nn.logsumexp(-jax.nn.logsumexp(30.0 * lg, axis=1)) / 30.0
+
+    opt = optax.adam(0.02)
+
+    def polish(wk, lb):
+        def step(c, _):
+            p, state, best = c
+            g = jax.grad(smoothed)(p)
+            upd, state = opt.update(jnp.where(jnp.isfinite(g), g, 0.0), state, p)
+            p = p + upd
+            best = jnp.maximum(best, _certify_complexified(M, p[:K] + 1j * p[K:], rep, eps))
+            return (p, state, best), None
+
+        p0 = jnp.concatenate([jnp.real(wk), jnp.imag(wk)])
+        (_, _, best), _ = jax.lax.scan(step, (p0, opt.init(p0), lb), None, length=n_refine)
+        return best
+
+    lbs, wks = jax.vmap(power)(jax.random.split(jax.random.PRNGKey(0), n_restarts))
+    if n_refine:
+        lbs = jax.vmap(polish)(wks, lbs)
+    return jnp.where(ok, jnp.max(lbs) * sc, jnp.inf)

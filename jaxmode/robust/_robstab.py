@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._mu import _CREP, _REAL, _lower_kernel, _Struct, _upper_kernel
+from ._mu import _CREP, _REAL, _lower_complexified_kernel, _lower_kernel, _Struct, _upper_kernel
 
 Array = jax.Array
 
@@ -161,9 +161,17 @@ def _mu_upper_chunk(L, omega: Array, st: _Struct, eps: float, n_iter: int) -> Ar
     return jax.vmap(one)(omega)
 
 
-@partial(jax.jit, static_argnames=("st",))
-def _mu_lower_chunk(L, omega: Array, st: _Struct) -> Array:
-    return jax.vmap(lambda w: _lower_kernel(_m_of_w(L, w), st, 40)[0])(omega)
+@partial(jax.jit, static_argnames=("st", "eps"))
+def _mu_lower_chunk(L, omega: Array, st: _Struct, eps: float = 0.0) -> Array:
+    """μ lower bound [_CHUNK] of the real structure ``st``, complexified by ``eps`` like the
+    upper bound (so both curves bound the same μ); ``eps = 0``: the real-μ power iteration."""
+    if eps > 0:
+        # 8 restarts × 60 power steps, then 100 Adam steps each (UUV K2 loop: a bound at every
+        # frequency where μ̄ > 0.05, see tests/robust/test_robstab.py)
+        lower = lambda M: _lower_complexified_kernel(M, st, eps, 60, 8, 100)  # noqa: E731
+    else:
+        lower = lambda M: _lower_kernel(M, st, 40)[0]  # noqa: E731
+    return jax.vmap(lambda w: lower(_m_of_w(L, w)))(omega)
 
 
 def _chunked(fn, omega: np.ndarray) -> np.ndarray:
@@ -387,7 +395,7 @@ def robstab(
     k_lower = min(k_lower, float(k_best))  # rounding only: μ̄(ω_crit) ≥ 1/k_best
     st_real = _Struct(st.kinds[:K], st.rows[:K], st.cols[:K])
     mu_low = (
-        _chunked(lambda w: _mu_lower_chunk(L, w, st_real), grid)
+        _chunked(lambda w: _mu_lower_chunk(L, w, st_real, eps), grid)
         if lower_curve
         else np.zeros_like(grid)
     )

@@ -108,3 +108,33 @@ def test_mussv_rejects_non_numeric_and_empty_m():
 def test_bad_input_raises(blk, M):
     with pytest.raises(ValueError, match="blk|M must"):
         jm.mussv(M, blk)
+
+
+def test_complexified_lower_bound_against_ab13md():
+    # issue 17: robstab's μ curve had a lower bound at ~10 % of the frequencies. The
+    # complexified real structure (the one the plotted upper bound bounds) is
+    # μ([[M, M], [εM, εM]]) for diag(real δ_i, complex δ_ci); AB13MD (slycot, Fan-Tits-Doyle)
+    # gives an upper bound of it: the certified lower bound must lie below it, and near it
+    from jaxmode.robust._mu import _REAL, _lower_complexified_kernel, _Struct
+
+    rng = np.random.default_rng(11)
+    eps = 0.05
+    st = _Struct((_REAL,) * 3, (1, 1, 1), (1, 1, 1))
+    Ms = rng.normal(size=(16, 3, 3)) + 1j * rng.normal(size=(16, 3, 3))
+    lo = np.asarray(
+        jax.jit(jax.vmap(lambda M: _lower_complexified_kernel(M, st, eps, 60, 8, 100)))(Ms)
+    )
+    ref = np.array(
+        [
+            slycot.ab13md(
+                np.block([[M, M], [eps * M, eps * M]]), np.ones(6, int), np.array([1] * 3 + [2] * 3)
+            )[0]
+            for M in Ms
+        ]
+    )
+    assert np.all(lo > 0)
+    assert np.all(lo <= ref * (1 + 1e-6))
+    # AB13MD is itself only an upper bound, loose for real blocks of complex matrices; measured
+    # ratios 0.45-1.0, median 0.86. The real-μ iteration, and mussv on the augmented matrix,
+    # give 0 on all 16
+    assert np.median(lo / ref) >= 0.8, np.round(lo / ref, 3)
