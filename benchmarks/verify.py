@@ -112,8 +112,11 @@ def random_controller(rng, P: control.StateSpace) -> control.StateSpace:
     if u < 0.45:
         m = P.ninputs
         integ = control.ss(np.zeros((m, m)), np.eye(m), np.eye(m), np.zeros((m, m)))
-        K0 = lqg_positive(P * integ)  # design for P·(I/s): the loop of P with (I/s)·K0
-        return integ * K0
+        try:
+            K0 = lqg_positive(P * integ)  # design for P·(I/s): the loop of P with (I/s)·K0
+            return integ * K0
+        except np.linalg.LinAlgError:  # P·(I/s) not stabilizable (a zero of P at s = 0)
+            pass
     return lqg_positive(P)
 
 
@@ -226,10 +229,19 @@ class Tally:
 
 
 def _plants(rng, n):
-    return [
-        (FAMILIES[k % len(FAMILIES)], random_plant(rng, FAMILIES[k % len(FAMILIES)]))
-        for k in range(n)
-    ]
+    """``n`` (family, plant) pairs, families in turn; a draw whose LQG design or coprime
+    factors do not exist (scipy's CARE fails: not stabilizable/detectable) is drawn again."""
+    out = []
+    while len(out) < n:
+        fam = FAMILIES[len(out) % len(FAMILIES)]
+        P = random_plant(rng, fam)
+        try:
+            lqg_positive(P)
+            _graphs(P)
+        except np.linalg.LinAlgError:
+            continue
+        out.append((fam, P))
+    return out
 
 
 def check_margin(rng, n) -> Tally:
@@ -256,7 +268,11 @@ def check_nugap(rng, n) -> Tally:
             C + eps * rng.standard_normal(C.shape),
             D + eps * rng.standard_normal(D.shape) * (rng.random() < 0.5),
         )
-        ref, dmin = nugap_reference(P1, P2)
+        try:
+            ref, dmin = nugap_reference(P1, P2)
+        except np.linalg.LinAlgError:  # the perturbed plant lost stabilizability: skipped
+            t.add(fam, np.inf, 1e-6, "no coprime factors for P2 (scipy CARE)", info="skipped")
+            continue
         v, _ = jm.nugap(P1, P2)
         # the grid reference is a lower bound of the supremum: jaxmode may be up to 1e-3 above
         err = max(ref - v, (v - ref) - 1e-3 + 1e-6, 0.0)

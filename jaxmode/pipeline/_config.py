@@ -56,6 +56,7 @@ The file format (every table and key optional; omitted ones take the UUV default
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -504,6 +505,8 @@ def load_config(path: str | Path) -> DesignConfig:
     ConfigError
         For a syntax error or any invalid key (the message names it).
     """
+    if not isinstance(path, str | os.PathLike):
+        raise TypeError(f"load_config: path must be a str or Path, got {type(path).__name__}")
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")

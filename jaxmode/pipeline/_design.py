@@ -200,6 +200,11 @@ def design(
         When resuming from a checkpoint written with other settings.
     """
     cfg = cfg or default_config()
+    if not isinstance(cfg, DesignConfig):
+        raise TypeError(
+            f"design: cfg must be a DesignConfig (load_config / default_config), got "
+            f"{type(cfg).__name__}"
+        )
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     problem = problem or Problem.from_config(cfg)

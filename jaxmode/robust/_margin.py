@@ -129,6 +129,10 @@ def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
         S_K = as_ss(K)
     except (TypeError, ValueError) as err:
         raise type(err)(f"K: {err}") from err
+    if S_P.ninputs == 0 or S_P.noutputs == 0:
+        raise ValueError(
+            f"P must have at least one input and output, got {S_P.noutputs}x{S_P.ninputs}"
+        )
     if S_P.batch_shape or S_K.batch_shape:
         raise ValueError("ncfmargin takes one plant and one controller, not batches")
     if (S_K.ninputs, S_K.noutputs) != (S_P.noutputs, S_P.ninputs):

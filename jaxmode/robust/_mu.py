@@ -475,7 +475,8 @@ def mussv(M, blk, *, n_iter_ub: int = 200, n_iter_lb: int = 60) -> MuBounds:
     M = jnp.asarray(M)
     if M.ndim < 2 or M.shape[-2:] != (st.nc, st.nr):
         raise ValueError(
-            f"M must have trailing shape {(st.nc, st.nr)} for this blk (Σc × Σr), got {M.shape}"
+            f"M must have trailing shape {(int(st.nc), int(st.nr))} for this blk (Σc × Σr), "
+            f"got {M.shape}"
         )
     if not isinstance(n_iter_ub, int) or n_iter_ub < 2:
         raise ValueError(f"n_iter_ub must be an int ≥ 2, got {n_iter_ub!r}")

@@ -493,9 +493,14 @@ def nugap_population(
 
 def _as_checked_ss(G, name: str) -> SS:
     try:
-        return as_ss(G)
+        S = as_ss(G)
     except (TypeError, ValueError) as err:
         raise type(err)(f"{name}: {err}") from err
+    if S.ninputs == 0 or S.noutputs == 0:
+        raise ValueError(
+            f"{name} must have at least one input and output, got {S.noutputs}x{S.ninputs}"
+        )
+    return S
 
 
 def _numpy_ss(S: SS) -> tuple[np.ndarray, ...]:

@@ -545,15 +545,20 @@ def _from_entries(X, name: str) -> UMat:
         raise ValueError(f"{name} must be a 2-D matrix, got {arr.ndim} dimensions")
     if not any(isinstance(x, UMat) for x in arr.flat):
         try:
-            return UMat.const(arr.astype(float))
+            vals = arr.astype(float)
         except (TypeError, ValueError):
             raise TypeError(f"{name} has entries that are neither numbers nor ureal") from None
+        if not np.all(np.isfinite(vals)):
+            raise ValueError(f"{name} contains non-finite entries (NaN or inf)")
+        return UMat.const(vals)
     for x in arr.flat:
         if isinstance(x, UMat):
             if x.shape != (1, 1):
                 raise ValueError(f"{name}: every entry must be a scalar expression")
         elif not _is_number(x):
             raise TypeError(f"{name}: entry {x!r} is neither a number nor an uncertain scalar")
+        elif not np.isfinite(float(x)):
+            raise ValueError(f"{name} contains non-finite entries (NaN or inf)")
     p, m = arr.shape
     # each row: Σ_j x_ij e_j'  (sparse in the parameters, reduced as it grows)
     rows = []
@@ -863,6 +868,8 @@ def uss(A, B, C, D=None) -> USS:
         raise ValueError(f"B must have {n} rows, got {B.shape}")
     if C.shape[1] != n:
         raise ValueError(f"C must have {n} columns, got {C.shape}")
+    if B.shape[1] == 0 or C.shape[0] == 0:
+        raise ValueError(f"uss needs at least one input and output, got B {B.shape}, C {C.shape}")
     if D is None:
         D = np.zeros((C.shape[0], B.shape[1]))
     D = _from_entries(D, "D")

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from ..lti import _smallla
@@ -298,6 +299,19 @@ def simulate(
     """
     if method not in ("scan", "associative"):
         raise ValueError(f"method must be 'scan' or 'associative', got {method!r}")
+    for name, sys_ in (("plant", plant), ("K2dof", K2dof)):
+        if not isinstance(sys_, SS):
+            raise TypeError(
+                f"{name} must be a jaxmode.SS (convert with jaxmode.as_ss), got "
+                f"{type(sys_).__name__}"
+            )
+    # concrete (host) inputs are checked here; under jit a NaN is data (STATUS_NONFINITE)
+    for name, v in (("r", r), ("d", d), ("dt", dt), ("x0", x0)):
+        if v is not None and not isinstance(v, jax.core.Tracer):
+            if not np.all(np.isfinite(np.asarray(v, dtype=float))):
+                raise ValueError(f"{name} contains non-finite values (NaN or inf)")
+    if not isinstance(dt, jax.core.Tracer) and not float(dt) > 0:
+        raise ValueError(f"dt must be a positive step in seconds, got {dt!r}")
     r = jnp.asarray(r, plant.A.dtype)
     if r.ndim != 2 or r.shape[0] < 2:
         raise ValueError(f"r must be [N >= 2, n_r], got shape {r.shape}")
