@@ -25,7 +25,8 @@ half of them have a feedthrough. The checks:
     ``scipy.linalg.solve_continuous_are`` (the D ≠ 0 normalized-LQG Riccati equations,
     Skogestad & Postlethwaite eqs. 9.66-9.67).
 ``batched``
-    the pipeline's kernels: :func:`jaxmode.margin_b` (vmapped, grid + golden section) against
+    the pipeline's kernels: :func:`jaxmode.margin_b` (vmapped, grid + golden section; the
+    controllers as in ``margin``, integrators included) against
     :func:`jaxmode.ncfmargin`, and :func:`jaxmode.nugap_frd` (the ν-gap of frequency responses
     on a grid) against :func:`jaxmode.nugap`, on the same families (the batched ν-gap kernel
     indents the contour at s = 0 only: lightly damped pairs count, undamped ones are excluded,
@@ -316,7 +317,7 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
     w = jnp.logspace(-4, 5, 400)
     groups: dict = {}
     for fam, P in _plants(rng, n):
-        K = lqg_positive(P)
+        K = random_controller(rng, P)  # a third with an integrator: the low-frequency hazard
         groups.setdefault((P.nstates, P.noutputs, P.ninputs, K.nstates), []).append((fam, P, K))
     for items in groups.values():
         Ps = [jm.as_ss(P) for _, P, _ in items]
