@@ -59,7 +59,9 @@ class RobStabResult:
     destabilizing_normalized : dict
         The same in normalized units (``max |δ| = upper``).
     omega, mu_upper, mu_lower : np.ndarray  # [n_ω]
-        The μ curves (``mu_lower`` from the power iteration, 0 where none was found).
+        The μ curves: ``mu_upper`` the D,G bound and ``mu_lower`` a certified lower bound, both
+        of the complexified μ when ``complexify > 0`` (the real-μ iteration otherwise; 0 where
+        none was found).
     nominally_stable : bool
     complexify : float
     report : str
@@ -261,7 +263,8 @@ def robstab(
         Optimizer steps of each D,G upper bound.
     seed : int
     lower_curve : bool
-        Also compute the power-iteration μ lower bound on the grid (for the plot only).
+        Also compute the μ lower bound on the grid (for the plot only), complexified like the
+        upper bound (:func:`jaxmode.robust._mu._lower_complexified_kernel`).
 
     Returns
     -------
