@@ -284,10 +284,11 @@ def check_nugap(rng, n) -> Tally:
         # the grid reference is a lower bound of the supremum: jaxmode may be up to 1e-3 above
         err = max(ref - v, (v - ref) - 1e-3 + 1e-6, 0.0)
         excuse = "winding decided by rounding" if dmin < 1e-7 else None
-        # a double pole at 0 in a non-modal basis has eigenvalues ±~1e-8 (a Jordan block
-        # splits by √ε); nugap samples G(jω) among them and finds a spurious peak there
+        # a double pole at 0 in a non-modal basis has eigenvalues ~1e-8 from 0 (a Jordan block
+        # splits by √ε, along the real or the imaginary axis); nugap samples G(jω) among them,
+        # or counts one as unstable, and reports a spurious peak or winding failure at ω < 1e-6
         lam = np.linalg.eigvals(A)
-        split = np.any((np.abs(lam) < 1e-6) & (np.abs(lam.real) > 1e-9))
+        split = np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0))
         defect = "nugap: split Jordan block at s = 0" if split and w_peak < 1e-6 else None
         info = f"nugap={v:.6g} at ω={w_peak:.2g}, ref={ref:.6g} min|det|={dmin:.1e}"
         t.add(fam, err, 1e-6, excuse, info=info, defect=defect)
