@@ -338,11 +338,14 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
         G2 = jm.freqresp(jm.as_ss(P2), w)
         r = jm.nugap_frd(G1, G2, w, jm.pole_counts(P1), jm.pole_counts(P2))
         # a grid of 400 points and parabolic refinement: agreement to 1e-3 (benchmarks/nugap.py)
+        lam = np.linalg.eigvals(A)
+        split = np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0)) and w_exact < 1e-6
         tn.add(
             fam,
             abs(float(r.value) - exact),
             1e-3,
             info=f"frd={float(r.value):.6g} exact={exact:.6g}",
+            defect="nugap (the reference here): split Jordan block at s = 0" if split else None,
         )
     return tb, tn
 
