@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._mu import _CREP, _REAL, _lower_kernel, _Struct, _upper_kernel
+from ._mu import _CREP, _REAL, _lower_complexified_kernel, _lower_kernel, _Struct, _upper_kernel
 
 Array = jax.Array
 
@@ -59,7 +59,9 @@ class RobStabResult:
     destabilizing_normalized : dict
         The same in normalized units (``max |δ| = upper``).
     omega, mu_upper, mu_lower : np.ndarray  # [n_ω]
-        The μ curves (``mu_lower`` from the power iteration, 0 where none was found).
+        The μ curves: ``mu_upper`` the D,G bound and ``mu_lower`` a certified lower bound, both
+        of the complexified μ when ``complexify > 0`` (the real-μ iteration otherwise; 0 where
+        none was found).
     nominally_stable : bool
     complexify : float
     report : str
@@ -161,9 +163,17 @@ def _mu_upper_chunk(L, omega: Array, st: _Struct, eps: float, n_iter: int) -> Ar
     return jax.vmap(one)(omega)
 
 
-@partial(jax.jit, static_argnames=("st",))
-def _mu_lower_chunk(L, omega: Array, st: _Struct) -> Array:
-    return jax.vmap(lambda w: _lower_kernel(_m_of_w(L, w), st, 40)[0])(omega)
+@partial(jax.jit, static_argnames=("st", "eps"))
+def _mu_lower_chunk(L, omega: Array, st: _Struct, eps: float = 0.0) -> Array:
+    """μ lower bound [_CHUNK] of the real structure ``st``, complexified by ``eps`` like the
+    upper bound (so both curves bound the same μ); ``eps = 0``: the real-μ power iteration."""
+    if eps > 0:
+        # 8 restarts × 60 power steps, then 100 Adam steps each (UUV K2 loop: a bound at every
+        # frequency where μ̄ > 0.05, see tests/robust/test_robstab.py)
+        lower = lambda M: _lower_complexified_kernel(M, st, eps, 60, 8, 100)  # noqa: E731
+    else:
+        lower = lambda M: _lower_kernel(M, st, 40)[0]  # noqa: E731
+    return jax.vmap(lambda w: lower(_m_of_w(L, w)))(omega)
 
 
 def _chunked(fn, omega: np.ndarray) -> np.ndarray:
@@ -253,7 +263,8 @@ def robstab(
         Optimizer steps of each D,G upper bound.
     seed : int
     lower_curve : bool
-        Also compute the power-iteration μ lower bound on the grid (for the plot only).
+        Also compute the μ lower bound on the grid (for the plot only), complexified like the
+        upper bound (:func:`jaxmode.robust._mu._lower_complexified_kernel`).
 
     Returns
     -------
@@ -387,7 +398,7 @@ def robstab(
     k_lower = min(k_lower, float(k_best))  # rounding only: μ̄(ω_crit) ≥ 1/k_best
     st_real = _Struct(st.kinds[:K], st.rows[:K], st.cols[:K])
     mu_low = (
-        _chunked(lambda w: _mu_lower_chunk(L, w, st_real), grid)
+        _chunked(lambda w: _mu_lower_chunk(L, w, st_real, eps), grid)
         if lower_curve
         else np.zeros_like(grid)
     )

@@ -24,7 +24,10 @@ import numbers
 from dataclasses import dataclass
 
 import control
+import jax
 import numpy as np
+
+from ..lti._ss import SS
 
 __all__ = ["UMat", "USS", "UReal", "ureal", "uss"]
 
@@ -111,9 +114,25 @@ def ureal(name: str, nominal, *, percent=None, plusminus=None, range=None) -> UM
         raise ValueError("give exactly one of percent=, plusminus=, range=")
 
     def pair(v, what):
-        a = np.atleast_1d(np.asarray(v, dtype=float))
+        if isinstance(v, bool | str):
+            raise TypeError(f"ureal {name!r}: {what} must be a number or a pair, got {v!r}")
+        try:
+            a = np.atleast_1d(np.asarray(v, dtype=float))
+        except (TypeError, ValueError):
+            raise TypeError(
+                f"ureal {name!r}: {what} must be a number or a pair, got {v!r}"
+            ) from None
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"ureal {name!r}: {what} must be finite, got {v!r}")
         if a.size == 1:
-            return -abs(a[0]), abs(a[0])
+            # a single number is a symmetric ± width: a negative or zero one is a mistake, not
+            # something to take the absolute value of silently
+            if not a[0] > 0:
+                raise ValueError(
+                    f"ureal {name!r}: {what} must be positive (a ± width), got {a[0]!r}; "
+                    f"give ({what}_minus, {what}_plus) as a pair for an asymmetric range"
+                )
+            return -a[0], a[0]
         if a.size == 2:
             return a[0], a[1]
         raise ValueError(f"{what} must be a number or a (minus, plus) pair, got {v!r}")
@@ -526,15 +545,20 @@ def _from_entries(X, name: str) -> UMat:
         raise ValueError(f"{name} must be a 2-D matrix, got {arr.ndim} dimensions")
     if not any(isinstance(x, UMat) for x in arr.flat):
         try:
-            return UMat.const(arr.astype(float))
+            vals = arr.astype(float)
         except (TypeError, ValueError):
             raise TypeError(f"{name} has entries that are neither numbers nor ureal") from None
+        if not np.all(np.isfinite(vals)):
+            raise ValueError(f"{name} contains non-finite entries (NaN or inf)")
+        return UMat.const(vals)
     for x in arr.flat:
         if isinstance(x, UMat):
             if x.shape != (1, 1):
                 raise ValueError(f"{name}: every entry must be a scalar expression")
         elif not _is_number(x):
             raise TypeError(f"{name}: entry {x!r} is neither a number nor an uncertain scalar")
+        elif not np.isfinite(float(x)):
+            raise ValueError(f"{name} contains non-finite entries (NaN or inf)")
     p, m = arr.shape
     # each row: Σ_j x_ij e_j'  (sparse in the parameters, reduced as it grows)
     rows = []
@@ -553,12 +577,22 @@ def _from_entries(X, name: str) -> UMat:
 
 
 def _as_control(sys) -> control.StateSpace:
+    if isinstance(sys, SS):
+        if sys.batch_shape:
+            raise ValueError(f"cannot interconnect a batch of systems {sys.batch_shape}")
+        sys = sys.to_control()
+    if isinstance(sys, bool):
+        raise TypeError("cannot interconnect an uncertain system with a bool")
     if isinstance(sys, control.StateSpace):
         G = sys
     elif isinstance(sys, control.TransferFunction):
         G = control.tf2ss(sys)
-    elif _is_number(sys) or isinstance(sys, np.ndarray | list | tuple):
+    elif _is_number(sys) or isinstance(sys, np.ndarray | list | tuple | jax.Array):
         K = np.atleast_2d(np.asarray(sys, dtype=float))
+        if K.ndim != 2:
+            raise ValueError(f"a gain must be a scalar or a 2-D array, got shape {K.shape}")
+        if not np.all(np.isfinite(K)):
+            raise ValueError("a gain contains non-finite entries (NaN or inf)")
         G = control.ss([], [], [], K)
     else:
         raise TypeError(f"cannot interconnect an uncertain system with {type(sys).__name__}")
@@ -586,6 +620,9 @@ class USS:
     >>> [round(float(p.real), 3) for p in T.nominal.poles()]
     [-3.0]
     """
+
+    # recognized by jaxmode.feedback (the lti layer cannot import this class)
+    _JAXMODE_UNCERTAIN = True
 
     def __init__(self, S: UMat, nstates: int):
         self.S = S
@@ -744,15 +781,26 @@ class USS:
     def __sub__(self, other) -> USS:
         return self + (-USS.lift(other))
 
-    def feedback(self, K=None, sign: float = -1.0) -> USS:
+    def feedback(self, K=1, sign: float = -1) -> USS:
         """Close ``u = r + sign · K y`` around this system (python-control's ``feedback``).
 
-        ``K`` defaults to the identity. The closed loop maps ``r → y``, states ``[x; x_K]``.
+        ``K`` (default 1, unity feedback) may be a ``USS``, an :class:`jaxmode.SS`, a
+        ``control.StateSpace``/``TransferFunction`` or a gain; a scalar ``k`` means ``k I``
+        for a square loop. The closed loop maps ``r → y``, states ``[x; x_K]``.
         """
-        if sign not in (-1, 1, -1.0, 1.0):
-            raise ValueError(f"sign must be -1 or +1, got {sign!r}")
+        if isinstance(sign, bool) or sign not in (-1, 1):
+            raise ValueError(f"feedback: sign must be -1 or +1, got {sign!r}")
         G = self
-        K = USS.lift(np.eye(G.noutputs) if K is None else K)
+        if K is None:
+            K = 1
+        if _is_number(K) or (isinstance(K, np.ndarray | jax.Array) and np.ndim(K) == 0):
+            if (G.noutputs, G.ninputs) != (1, 1) and G.noutputs != G.ninputs:
+                raise ValueError(
+                    f"feedback: K is a scalar but the loop is not square ({G.noutputs} outputs "
+                    f"feed {G.ninputs} inputs); pass a {G.ninputs}x{G.noutputs} gain matrix"
+                )
+            K = float(K) * np.eye(G.noutputs)
+        K = USS.lift(K)
         if (K.ninputs, K.noutputs) != (G.noutputs, G.ninputs):
             raise ValueError(
                 f"feedback: K must map {G.noutputs} outputs to {G.ninputs} inputs, "
@@ -820,6 +868,8 @@ def uss(A, B, C, D=None) -> USS:
         raise ValueError(f"B must have {n} rows, got {B.shape}")
     if C.shape[1] != n:
         raise ValueError(f"C must have {n} columns, got {C.shape}")
+    if B.shape[1] == 0 or C.shape[0] == 0:
+        raise ValueError(f"uss needs at least one input and output, got B {B.shape}, C {C.shape}")
     if D is None:
         D = np.zeros((C.shape[0], B.shape[1]))
     D = _from_entries(D, "D")
