@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from benchmarks import verify
 from jaxmode.robust._margin import ncfmargin, ncfmargin_frd, robustness_constraint
 from tests.conftest import random_stable_ss
 from tests.robust.test_nugap import frd
@@ -40,19 +41,10 @@ def _reference_margin(P, K):
 
 def _four_block_lft(P, K, sign=-1):
     """``[I; K'](I − P K')⁻¹[I, P]`` (``K' = sign K``) as python-control's ``lft`` of the open
-    loop ``(d1, d2, u) → (y, u, y)``: one copy of the states of P and of K, so the closed loop
-    is stable even when P or K has a pole at s = 0 (the product form above duplicates them)."""
-    P, K = control.ss(P), control.ss(K)
-    p, m, n = P.noutputs, P.ninputs, P.nstates
-    A, B, C, D = P.A, P.B, P.C, P.D
-    z = np.zeros
-    G = control.ss(
-        A,
-        np.hstack([z((n, p)), B, B]),
-        np.vstack([C, z((m, n)), C]),
-        np.block([[np.eye(p), D, D], [z((m, p)), z((m, m)), np.eye(m)], [np.eye(p), D, D]]),
-    )
-    return G.lft(sign * K, nu=m, ny=p)  # lft closes u = (sign K) y
+    loop: one copy of the states of P and of K, so the closed loop is stable even when P or K
+    has a pole at s = 0 (the product form above duplicates them). The same reference as
+    ``benchmarks/verify.py``."""
+    return verify.four_block(control.ss(P), control.ss(K), sign)
 
 
 def _b_slycot(P, K, sign=-1):
