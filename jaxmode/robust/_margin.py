@@ -28,9 +28,10 @@ import numpy as np
 import slycot
 
 from ..lti import _pairs
-from ..lti._ss import SS, as_ss
+from ..lti._ss import SS
 from ._nugap import (
     _UNROLL_MAX,
+    _as_checked_ss,
     _ctranspose,
     _graph_factor,
     _lam_max_herm,
@@ -121,18 +122,8 @@ def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
     (0.707107, inf)
     """
     sign = _check_sign(sign)
-    try:
-        S_P = as_ss(P)
-    except (TypeError, ValueError) as err:
-        raise type(err)(f"P: {err}") from err
-    try:
-        S_K = as_ss(K)
-    except (TypeError, ValueError) as err:
-        raise type(err)(f"K: {err}") from err
-    if S_P.ninputs == 0 or S_P.noutputs == 0:
-        raise ValueError(
-            f"P must have at least one input and output, got {S_P.noutputs}x{S_P.ninputs}"
-        )
+    S_P = _as_checked_ss(P, "P")
+    S_K = _as_checked_ss(K, "K")
     if S_P.batch_shape or S_K.batch_shape:
         raise ValueError("ncfmargin takes one plant and one controller, not batches")
     if (S_K.ninputs, S_K.noutputs) != (S_P.noutputs, S_P.ninputs):
