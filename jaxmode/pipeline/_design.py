@@ -68,26 +68,17 @@ def mode_config(cfg: DesignConfig, problem: Problem) -> MODEConfig:
     are not used).
     """
     m = cfg.mode
-    if m.engine == "default":
-        return MODEConfig.default(
-            n_var=problem.n_params,
-            n_obj=problem.n_obj,
-            n_con=problem.n_con,
-            pop_size=m.pop_size,
-            archive_size=m.archive_size,
-            alpha=m.alpha,
-            bound_rule="midpoint",
-        )
-    return MODEConfig.paper(
+    sizes = dict(
         n_var=problem.n_params,
         n_obj=problem.n_obj,
         n_con=problem.n_con,
         pop_size=m.pop_size,
         archive_size=m.archive_size,
         alpha=m.alpha,
-        F=m.F,
-        CR=m.CR,
     )
+    if m.engine == "default":
+        return MODEConfig.default(**sizes, bound_rule="midpoint")
+    return MODEConfig.paper(**sizes, F=m.F, CR=m.CR)
 
 
 def apply_limits(

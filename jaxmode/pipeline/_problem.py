@@ -435,12 +435,8 @@ def robust_ess(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
 def robust_ess_closed_loop(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:
     """:func:`robust_ess` by one closed-loop DC solve per perturbed plant (any ``A_i``).
 
-    The 2-DOF reference scaling makes the NOMINAL steady-state error zero by construction
-    (its computed value is rounding noise, ~1e-16, which would make the objective a random
-    tie-breaker). What distinguishes candidates is how much tracking degrades when the plant
-    is off nominal: with W1's single integrator on a thruster channel, perturbed plants track
-    with an offset. So eq. 34's e_ss is taken as ``max_i |r0 − x∞_i|`` over the same perturbed
-    plants as the ν-gap constraint, each final value exact from the closed-loop DC gain
+    The same quantity (see :func:`robust_ess` for why e_ss is the worst case over the
+    perturbed plants), each final value exact from the closed-loop DC gain
     (``0 = A_cl z∞ + B_cl r0``). A perturbed loop that is unstable or singular gives +inf.
     """
     P = data.plant

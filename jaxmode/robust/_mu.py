@@ -319,6 +319,19 @@ def _groups(st: _Struct) -> _Groups:
     return _Groups(cid, rid, mask, a(pr), a(pc), a(pb), kinds == _REAL, kinds == _CREP)
 
 
+def _power_step(M: Array, b: Array, w: Array, st: _Struct) -> tuple[Array, Array, Array]:
+    """One step of the Young–Doyle power iteration for the μ lower bound: ``a = M b`` and
+    ``w = M* z`` (both normalized), each followed by the block alignment of :func:`_align`.
+    Returns ``(Q, b, w)``: the aligned Δ-direction ``Q`` and the next iterates."""
+    a = M @ b
+    a = a / jnp.maximum(jnp.linalg.norm(a), 1e-300)
+    _, _, z = _align(a, w, st)
+    w = M.conj().T @ z
+    w = w / jnp.maximum(jnp.linalg.norm(w), 1e-300)
+    Q, b, _ = _align(a, w, st)
+    return Q, b, w
+
+
 def _align(a: Array, w: Array, st: _Struct) -> tuple[Array, Array, Array]:
     """Block-wise ``Q`` maximizing ``Re w* Q a``; returns ``(Q [Σr, Σc], b = Q a, z = Q* w)``.
 
@@ -369,12 +382,7 @@ def _lower_one(M: Array, st: _Struct, n_iter: int, key: Array) -> tuple[Array, A
 
         def body(_, carry):
             b, w, best_lb, best_d = carry
-            a = M @ b
-            a = a / jnp.maximum(jnp.linalg.norm(a), 1e-300)
-            Q, _, z = _align(a, w, st)
-            w = M.conj().T @ z
-            w = w / jnp.maximum(jnp.linalg.norm(w), 1e-300)
-            Q, b, _ = _align(a, w, st)
+            Q, b, w = _power_step(M, b, w, st)
             lb, d = _honest(M, Q, st)
             better = lb > best_lb
             return b, w, jnp.where(better, lb, best_lb), jnp.where(better, d, best_d)
@@ -555,12 +563,7 @@ def _lower_complexified_kernel(
 
         def body(_, c):
             b, w, best, best_w = c
-            a = Ma @ b
-            a = a / jnp.maximum(jnp.linalg.norm(a), 1e-300)
-            _, _, z = _align(a, w, st)
-            w = Ma.conj().T @ z
-            w = w / jnp.maximum(jnp.linalg.norm(w), 1e-300)
-            Q, b, _ = _align(a, w, st)
+            Q, b, w = _power_step(Ma, b, w, st)
             q = jnp.diag(Q)
             wk = q[:n][first] + eps * q[n:][first]
             lb = _certify_complexified(M, wk, rep, eps)
