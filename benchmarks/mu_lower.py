@@ -3,7 +3,8 @@
     python -m benchmarks.mu_lower [--cache DIR]
 
 Computes the figure's curves the way :func:`jaxmode.robstab` does with the report's settings
-(default grid, complexification ε = 0.01, 80 D,G iterations) and prints at how many of the
+(default grid, complexification ε = 0.01, 80 D,G iterations polished by SLICOT's AB13MD where
+it is tighter) and prints at how many of the
 frequencies with μ̄ > 0.05 a lower bound exists and is at least 0.8 μ̄ (issue 17 asks for every
 one and 90 %). ``--cache`` keeps the upper curve (minutes on 2 cores) for reruns.
 """
@@ -41,7 +42,7 @@ def main() -> None:
     if cache is not None and cache.exists():
         up = np.load(cache)
     else:
-        up = R._chunked(lambda w: R._mu_upper_chunk(L, w, st, 0.01, 80), grid)
+        up = R._chunked(R._polished_upper(L, st, 0.01, 80), grid)
         if cache is not None:
             cache.parent.mkdir(parents=True, exist_ok=True)
             np.save(cache, up)

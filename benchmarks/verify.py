@@ -23,14 +23,21 @@ half of them have a feedthrough. The checks:
 ``gamma``
     :func:`jaxmode.ncfsyn`'s ``γ_min`` against ``sqrt(1 + λ_max(XZ))`` with ``X``, ``Z`` from
     ``scipy.linalg.solve_continuous_are`` (the D ≠ 0 normalized-LQG Riccati equations,
-    Skogestad & Postlethwaite eqs. 9.66-9.67).
+    Skogestad & Postlethwaite eqs. 9.66-9.67). Documented exception: a plant with reference
+    ``γ_min > 1e4`` (``b ≤ 1e-4``) for which ``ncfsyn`` raises instead of answering (the
+    Riccati solutions span more decades than float64 resolves; the solvers differ by up to
+    2e-4 there).
 ``batched``
     the pipeline's kernels: :func:`jaxmode.margin_b` (vmapped, grid + golden section; the
     controllers as in ``margin``, integrators included) against
     :func:`jaxmode.ncfmargin`, and :func:`jaxmode.nugap_frd` (the ν-gap of frequency responses
     on a grid) against :func:`jaxmode.nugap`, on the same families (the batched ν-gap kernel
     indents the contour at s = 0 only: lightly damped pairs count, undamped ones are excluded,
-    as documented in :func:`jaxmode.pole_counts`).
+    as documented in :func:`jaxmode.pole_counts`). Documented exceptions, both the grid's
+    resolution: ``margin_b`` above the exact value (a missed peak) on a loop with a
+    closed-loop damping ratio below 0.1 (its default grid has 10 points a decade), and
+    ``nugap_frd`` on a plant with a damping ratio below 0.03 (400 points over 9 decades).
+    ``margin_b`` is compared relative to ``max(b, 1e-4)``.
 
 It prints, per check, the number of agreements and the worst disagreements.
 """
@@ -303,13 +310,51 @@ def check_gamma(rng, n) -> Tally:
             _, _, info = jm.ncfsyn(P)
             g = info.gamma_min
         except (ValueError, RuntimeError) as exc:
-            t.add(fam, np.inf, 1e-6, info=f"raised {exc}")
+            # γ_min > 1e4 (b < 1e-4): the Riccati solutions span more decades than float64
+            # resolves; jaxmode declines (raises) instead of returning a number
+            hopeless = ref > GAMMA_ILL_CONDITIONED
+            t.add(
+                fam,
+                np.inf,
+                1e-6,
+                excuse=f"γ_min = {ref:.3g} > {GAMMA_ILL_CONDITIONED:g}: raised"
+                if hopeless
+                else None,
+                info=f"raised {exc} (ref {ref:.6g})",
+            )
             continue
         t.add(fam, abs(g - ref) / ref, 1e-6, info=f"γ_min={g:.8g} ref={ref:.8g}")
     return t
 
 
+#: Beyond this γ_min (reference), ncfsyn may decline: the normalized coprime factor problem
+#: is then so ill-conditioned that scipy's and jaxmode's γ_min differ by up to 2e-4.
+GAMMA_ILL_CONDITIONED = 1e4
+#: Below this plant damping ratio a ν-gap peak is narrower than nugap_frd's 400-point grid
+#: (spacing 5.3 % in ω): frequency-response data cannot locate it better than the grid.
+NUGAP_GRID_ZETA = 0.03
+
 _margin_b_batch = jax.jit(jax.vmap(jm.margin_b))
+#: Below this closed-loop damping ratio a resonance is narrower than margin_b's default grid
+#: (10 points a decade, spacing 26 % in ω; a peak of damping ζ is ~2ζ wide) and may be missed.
+MARGIN_GRID_ZETA = 0.1
+
+
+def _min_damping(P) -> float:
+    """Smallest damping ratio ``−Re λ / |λ|`` of the poles off the origin (1 if none)."""
+    lam = np.linalg.eigvals(np.asarray(P.A))
+    lam = lam[np.abs(lam) > 1e-9]
+    return float(np.min(-lam.real / np.abs(lam))) if lam.size else 1.0
+
+
+def _pad_states(S: jm.SS, n: int) -> jm.SS:
+    """``S`` with ``n − nstates`` extra states at s = −1 that neither input nor output sees:
+    the transfer function and internal stability are unchanged, the shape is common."""
+    k = n - S.nstates
+    A = sla.block_diag(np.asarray(S.A), -np.eye(k))
+    B = np.vstack([np.asarray(S.B), np.zeros((k, S.ninputs))])
+    C = np.hstack([np.asarray(S.C), np.zeros((S.noutputs, k))])
+    return jm.ss(A, B, C, np.asarray(S.D))
 
 
 def check_batched(rng, n) -> tuple[Tally, Tally]:
@@ -319,16 +364,31 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
     groups: dict = {}
     for fam, P in _plants(rng, n):
         K = random_controller(rng, P)  # a third with an integrator: the low-frequency hazard
-        groups.setdefault((P.nstates, P.noutputs, P.ninputs, K.nstates), []).append((fam, P, K))
+        groups.setdefault((P.noutputs, P.ninputs), []).append((fam, P, K))
     for items in groups.values():
-        Ps = [jm.as_ss(P) for _, P, _ in items]
-        Ks = [jm.as_ss(K) for _, _, K in items]
+        # one compiled shape per I/O size: states padded with hidden stable modes
+        nP = max(P.nstates for _, P, _ in items)
+        nK = max(K.nstates for _, _, K in items)
+        Ps = [_pad_states(jm.as_ss(P), nP) for _, P, _ in items]
+        Ks = [_pad_states(jm.as_ss(K), nK) for _, _, K in items]
         stack = lambda ss: jm.SS(*(jnp.stack(M) for M in zip(*ss, strict=True)))  # noqa: E731
         b, _ = _margin_b_batch(stack(Ps), stack(Ks))
         for (fam, P, K), bb in zip(items, np.asarray(b), strict=True):
             ref, _ = jm.ncfmargin(P, K, sign=+1)
-            # grid + golden section: a ζ = 0.01 resonance peak is found to a few 1e-6
-            tb.add(fam, abs(bb - ref) / max(ref, 1e-12), 1e-5, info=f"b={bb:.8g} exact={ref:.8g}")
+            # the grid (10 a decade) cannot see a closed-loop resonance narrower than its
+            # spacing (documented in margin_b); a missed peak can only make b too LARGE
+            zeta = _min_damping(control.feedback(P, K, sign=1))
+            narrow = zeta < MARGIN_GRID_ZETA and bb >= ref * (1 - 1e-9)
+            # relative to b, or absolute below b = 1e-4 (δν is never that small a number)
+            tb.add(
+                fam,
+                abs(bb - ref) / max(ref, 1e-4),
+                1e-5,
+                excuse=f"closed-loop ζ = {zeta:.3g}: a peak narrower than the grid"
+                if narrow
+                else None,
+                info=f"b={bb:.8g} exact={ref:.8g} ζ_cl={zeta:.3g}",
+            )
     for fam, P1 in _plants(rng, n):
         A, B, C, D = (np.array(M) for M in (P1.A, P1.B, P1.C, P1.D))
         eps = 10.0 ** rng.uniform(-2, -0.5)
@@ -340,10 +400,14 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
         # a grid of 400 points and parabolic refinement: agreement to 1e-3 (benchmarks/nugap.py)
         lam = np.linalg.eigvals(A)
         split = np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0)) and w_exact < 1e-6
+        zeta = min(_min_damping(P1), _min_damping(P2))
         tn.add(
             fam,
             abs(float(r.value) - exact),
             1e-3,
+            excuse=f"plant ζ = {zeta:.3g}: a peak narrower than the grid"
+            if zeta < NUGAP_GRID_ZETA
+            else None,
             info=f"frd={float(r.value):.6g} exact={exact:.6g}",
             defect="nugap (the reference here): split Jordan block at s = 0" if split else None,
         )

@@ -44,10 +44,41 @@ def rng():
     return np.random.default_rng(20261213)
 
 
+#: The slowest groups, slowest first, with their seconds in a fresh clone on 2 cores (pytest
+#: --durations, summed per group). Workers take groups in collection order, so starting the
+#: long ones first keeps one worker from finishing minutes after the other (longest
+#: processing time first, Graham 1969); every other module follows in collection order.
+SLOW_GROUPS = (
+    ("tests/pipeline/test_pipeline.py", 235),
+    ("tests/pipeline/test_refine.py", 165),
+    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 106),
+    ("tests/pipeline/test_sharding.py", 85),
+    ("tests/robust/test_lsdp.py", 80),
+    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 75),
+    ("tests/test_verify.py", 72),
+    ("tests/lti/test_lti.py", 60),
+    ("tests/test_benchmarks.py", 50),
+    ("tests/robust/test_nugap.py", 45),
+)
+
+
+def _group(item) -> str:
+    return item.nodeid if "test_notebooks.py" in item.nodeid else item.module.__name__
+
+
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``make test`` runs two workers, ``--dist loadgroup``) a module's
     tests stay on one worker, so its module-scoped fixtures (compiled problems) are built
-    once; the notebooks, which share nothing, may run on both workers."""
+    once; the notebooks, which share nothing, may run on both workers. The slowest groups
+    are collected first (:data:`SLOW_GROUPS`)."""
+    rank = {prefix: i for i, (prefix, _) in enumerate(SLOW_GROUPS)}
+
+    def order(item):
+        for prefix, i in rank.items():
+            if item.nodeid == prefix or item.nodeid.startswith(prefix + "::"):
+                return i
+        return len(rank)
+
+    items.sort(key=order)  # stable: collection order within and after the slow groups
     for item in items:
-        group = item.nodeid if "test_notebooks.py" in item.nodeid else item.module.__name__
-        item.add_marker(pytest.mark.xdist_group(group))
+        item.add_marker(pytest.mark.xdist_group(_group(item)))

@@ -51,6 +51,9 @@ DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
 
 #: Largest batch one compiled stage evaluates at a time (memory bound, see evaluate_traced).
 CHUNK = 256
+#: A population larger than every compiled chunk size reuses the largest one if it needs at
+#: most this many chunks of it (instead of compiling its own size).
+REUSE_CHUNKS = 4
 
 
 class EvalReason(IntEnum):
@@ -253,14 +256,24 @@ class Problem:
         A population of ``pop`` is cut into ``ceil(pop / CHUNK)`` equal chunks, each rounded up
         to a multiple of 8 (the UUV design's 6 × 80 = 480 trials: two chunks of 240, no padding;
         one generation of 80: one chunk of 80). A population that fits a chunk size compiled
-        before reuses it instead: evaluating padding rows costs far less than compiling a new
-        shape (a chunk of 256 runs in ~2 s, a compile takes ~25 s on 2 cores).
+        before reuses it instead, and so does a larger one that the largest compiled size
+        covers in at most :data:`REUSE_CHUNKS` chunks (a design of 2 × 8 that then validates
+        its front of ~40: three chunks of 16): evaluating padding rows or a few more chunks
+        costs far less than compiling a new shape (a chunk of 256 runs in ~2 s, a compile
+        takes ~25 s on 2 cores).
         """
         pop = theta.shape[0]
         n_chunks = -(-pop // CHUNK)
         need = -(-pop // n_chunks)
         default = -(-need // 8) * 8
-        size = min((s for s in self._compiled_sizes if s >= need), default=default)
+        fits = [s for s in self._compiled_sizes if s >= need]
+        largest = max(self._compiled_sizes, default=0)
+        if fits:
+            size = min(fits)
+        elif largest and -(-pop // largest) <= REUSE_CHUNKS:
+            size = largest
+        else:
+            size = default
         self._compiled_sizes.add(size)
         total = -(-pop // size) * size
         theta = jnp.concatenate([theta, jnp.broadcast_to(theta[:1], (total - pop, theta.shape[1]))])

@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 import control
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import numpy as np
 
 from ..lti import _pairs, _smallla
@@ -40,7 +41,7 @@ from ..lti._hessfr import evalfr_jw, hessenberg
 from ..lti._peak import sup_over_frequency
 from ..lti._riccati import CareInfo, CareStatus, care, is_hurwitz
 from ..lti._smallla import sigma_max
-from ..lti._ss import SS, as_ss, feedback, series, static_gain
+from ..lti._ss import SS, as_ss, series, static_gain
 
 Array = jax.Array
 
@@ -183,13 +184,43 @@ def _care_reason(info: CareInfo) -> Array:
     ).astype(jnp.int32)
 
 
+def _four_block(G: SS, K: SS) -> SS:
+    """``[I; K](I − G K)⁻¹[I  G]`` (positive feedback ``u = K y``) as ONE state-space system.
+
+    Inputs ``[w1; w2]`` (added to ``y`` and to ``u``), outputs ``[y; u]``, states
+    ``[x_G; x_K]``: ``y = w1 + G (w2 + u)``, ``u = K y``. The algebraic loop is solved with
+    ``E = (I − D_G D_K)⁻¹``. Its state matrix is that of ``feedback(G, K, sign=+1)``.
+    """
+    p, m = G.noutputs, G.ninputs
+    nk = K.nstates
+    dt = G.A.dtype
+    eye_p, eye_m = jnp.eye(p, dtype=dt), jnp.eye(m, dtype=dt)
+    # y = E (C_G x_G + D_G C_K x_K + w1 + D_G w2)
+    rhs = jnp.concatenate([G.C, G.D @ K.C, eye_p, G.D], axis=1)
+    Ysol = _smallla.solve(eye_p - G.D @ K.D, rhs)
+    Y, Yw = Ysol[:, : G.nstates + nk], Ysol[:, G.nstates + nk :]
+    Ux = jnp.concatenate([jnp.zeros((m, G.nstates), dt), K.C], axis=1) + K.D @ Y
+    Uw = K.D @ Yw
+    A = jsl.block_diag(G.A, K.A) + jnp.concatenate([G.B @ Ux, K.B @ Y], axis=0)
+    sel_w2 = jnp.concatenate([jnp.zeros((m, p), dt), eye_m], axis=1)
+    B = jnp.concatenate([G.B @ (sel_w2 + Uw), K.B @ Yw], axis=0)
+    return SS(A, B, jnp.concatenate([Y, Ux], axis=0), jnp.concatenate([Yw, Uw], axis=0))
+
+
 def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     """Generalized stability margin ``b(G, K)`` for POSITIVE feedback ``u = K y``.
 
     ``b = 1 / sup_ω σ_max([I; K](I - G K)⁻¹[I  G])(jω)`` if the loop is internally stable,
     else 0 (S&P §9.4.1, written for positive feedback; McFarlane & Glover 1992).
-    Stability is tested eigenvalue-free (:func:`jaxmode.lti._riccati.is_hurwitz`), the supremum
-    by grid + golden section (:func:`jaxmode.lti._peak.sup_over_frequency`).
+    Stability is tested eigenvalue-free (:func:`jaxmode.lti._riccati.is_hurwitz`) with the
+    tolerance of :func:`jaxmode.ncfmargin`: a closed-loop pole within ``1e-12 (1 + ‖A‖₁)`` of
+    the axis (an integrator the loop neither sees nor moves) is unstable, b = 0. The supremum
+    is a grid search with zoom refinement (:func:`jaxmode.lti._peak.sup_over_frequency`),
+    and the two ends of the axis: ``ω = 0`` as the DC gain of the closed four-block system
+    itself (never ``G(j0)``, ``K(j0)`` apart, which an integrator makes infinite) and
+    ``ω = ∞`` as its feedthrough. A resonance narrower than the grid's spacing can be missed
+    (a peak of damping ζ needs about ``1/ζ`` points a decade): :func:`jaxmode.ncfmargin` is
+    exact.
 
     Returns
     -------
@@ -205,7 +236,17 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     """
     omega = jnp.asarray(DEFAULT_OMEGA if omega is None else omega)
     p, m = G.noutputs, G.ninputs
-    stable = is_hurwitz(feedback(G, K, sign=1.0).A)
+    four = _four_block(G, K)
+    n_cl = four.nstates
+    if n_cl:
+        shift = 1e-12 * (1.0 + jnp.max(jnp.sum(jnp.abs(four.A), axis=0)))
+        stable = is_hurwitz(four.A + shift * jnp.eye(n_cl, dtype=four.A.dtype))
+    else:
+        stable = jnp.asarray(True)
+    # ω = 0 and ω = ∞ from the closed loop's own DC gain and feedthrough (exact, integrators
+    # in G or K included); an unstable loop has a singular or meaningless DC gain, masked below
+    f_zero = sigma_max(_dcgain(four))
+    f_inf = sigma_max(four.D)
     # Hessenberg forms once; every frequency is then an O(n²) solve (Laub 1981)
     Gh, Kh = hessenberg(G), hessenberg(K)
     one, zero = _pairs.Cx(1.0, 0.0), _pairs.Cx(0.0, 0.0)
@@ -237,6 +278,12 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
         return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
 
     peak, w_peak = sup_over_frequency(f, omega, rounds=MARGIN_ROUNDS, points=MARGIN_POINTS)
+    # the two ends as candidates of their own: no search below the grid, where G(jω), K(jω)
+    # evaluated apart lose digits (a double integrator: relative error ~ ε/ω²)
+    at_zero = f_zero > peak
+    peak, w_peak = jnp.where(at_zero, f_zero, peak), jnp.where(at_zero, 0.0, w_peak)
+    at_inf = f_inf > peak
+    peak, w_peak = jnp.where(at_inf, f_inf, peak), jnp.where(at_inf, jnp.inf, w_peak)
     good = stable & jnp.isfinite(peak) & (peak > 0)
     b = jnp.where(good, 1.0 / jnp.where(good, peak, 1.0), 0.0)
     return b, jnp.where(good, w_peak, 0.0)
@@ -245,7 +292,13 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
 # --- the synthesis kernel -------------------------------------------------------------------
 
 
-def lsdp(Gs: SS, factor: float = 1.1, omega: Array | None = None) -> LSDPResult:
+def lsdp(
+    Gs: SS,
+    factor: float = 1.1,
+    omega: Array | None = None,
+    *,
+    care_tol: float = 1e-9,
+) -> LSDPResult:
     """McFarlane–Glover loop-shaping synthesis for ONE shaped plant (general D).
 
     Parameters
@@ -262,6 +315,9 @@ def lsdp(Gs: SS, factor: float = 1.1, omega: Array | None = None) -> LSDPResult:
         ``b = 1/γ_min``. A multiple top eigenvalue of XZ gives ``Reason.OPTIMAL_DEGENERATE``.
     omega : Array, optional  # [n_ω] grid for the margin, default :data:`DEFAULT_OMEGA`
         A traced argument (its length is static); with vmap pass it through a closure.
+    care_tol : float
+        Static. The relative residual each Riccati solution must reach
+        (:func:`jaxmode.lti._riccati.care`).
 
     Returns
     -------
@@ -301,7 +357,7 @@ def lsdp(Gs: SS, factor: float = 1.1, omega: Array | None = None) -> LSDPResult:
 
     Bx, Rx, Sx = pad(B, Sm, C.T @ D)
     Bz, Rz, Sz = pad(C.T, Rm, B @ D.T)
-    XZ, infos = jax.vmap(care)(
+    XZ, infos = jax.vmap(lambda *a: care(*a, tol=care_tol))(
         jnp.stack([A, A.T]),
         jnp.stack([Bx, Bz]),
         jnp.stack([C.T @ C, B @ B.T]),
@@ -561,7 +617,11 @@ class NcfsynInfo(NamedTuple):
     converged: bool
 
 
-_lsdp_jit = jax.jit(lsdp, static_argnames=("factor",))
+_lsdp_jit = jax.jit(lsdp, static_argnames=("factor", "care_tol"))
+#: Riccati residual :func:`ncfsyn` accepts. The batched default 1e-9 is below the rounding
+#: floor of some legitimate plants (a double integrator with γ_min = 67: residual 1.4e-9 after
+#: Newton refinement, γ_min equal to scipy's to 7e-9; benchmarks/verify.py, gamma).
+_NCFSYN_CARE_TOL = 1e-8
 
 _REASON_TEXT = {
     Reason.NOT_STABILIZABLE: (
@@ -648,7 +708,7 @@ def ncfsyn(
         if omega.ndim != 1 or omega.size < 3 or np.any(omega < 0) or np.any(np.diff(omega) <= 0):
             raise ValueError("omega must be a 1-D increasing grid of >= 3 non-negative values")
     Gs = series(series(W1s, Gss), W2s)
-    res = jax.device_get(_lsdp_jit(Gs, factor, omega))
+    res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL))
     reason = Reason(int(res.reason))
     if reason != Reason.OK:
         exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError

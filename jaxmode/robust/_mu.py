@@ -600,3 +600,46 @@ def _lower_complexified_kernel(
     if n_refine:
         lbs = jax.vmap(polish)(wks, lbs)
     return jnp.where(ok, jnp.max(lbs) * sc, jnp.inf)
+
+
+# ---------------------------------------------------------------------------------------------
+# host-side polish: SLICOT's mixed-μ upper bound where the structure allows it
+
+
+def ab13md_structure(st: _Struct) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(nblock, itype)`` of a structure for slycot's AB13MD, or None when it has none.
+
+    AB13MD (Fan, Tits & Doyle, IEEE TAC 36(1), 1991) takes real SCALAR blocks (1×1, not
+    repeated) and square full complex blocks; a complex scalar that is not repeated is a 1×1
+    full block. Repeated scalars and non-square blocks have no AB13MD form.
+    """
+    nblock, itype = [], []
+    for kind, r, c in zip(st.kinds, st.rows, st.cols, strict=True):
+        if r != c or (kind != _FULL and r != 1):
+            return None
+        nblock.append(r)
+        itype.append(1 if kind == _REAL else 2)
+    return np.asarray(nblock, dtype=np.int64), np.asarray(itype, dtype=np.int64)
+
+
+def upper_ab13md(Ms: np.ndarray, st: _Struct) -> np.ndarray:
+    """AB13MD's upper bound of each matrix of ``Ms [k, n, n]`` (``inf`` where it fails).
+
+    A valid upper bound like the D,G iteration of :func:`mussv`; where both exist the smaller
+    is the better bound. Raises ``ValueError`` if the structure has no AB13MD form.
+    """
+    import slycot
+
+    form = ab13md_structure(st)
+    if form is None:
+        raise ValueError("upper_ab13md: the structure has repeated or non-square blocks")
+    nblock, itype = form
+    out = np.full(len(Ms), np.inf)
+    for i, M in enumerate(np.asarray(Ms, dtype=np.complex128)):
+        if not np.all(np.isfinite(M)):
+            continue
+        try:
+            out[i] = float(slycot.ab13md(M, nblock, itype)[0])
+        except (ArithmeticError, ValueError):  # slycot's SlycotArithmeticError: no bound here
+            continue
+    return out

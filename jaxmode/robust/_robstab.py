@@ -37,7 +37,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._mu import _CREP, _REAL, _lower_complexified_kernel, _lower_kernel, _Struct, _upper_kernel
+from ._mu import (
+    _CREP,
+    _REAL,
+    _lower_complexified_kernel,
+    _lower_kernel,
+    _Struct,
+    _upper_kernel,
+    ab13md_structure,
+    upper_ab13md,
+)
 
 Array = jax.Array
 
@@ -174,6 +183,27 @@ def _mu_lower_chunk(L, omega: Array, st: _Struct, eps: float = 0.0) -> Array:
     else:
         lower = lambda M: _lower_kernel(M, st, 40)[0]  # noqa: E731
     return jax.vmap(lambda w: lower(_m_of_w(L, w)))(omega)
+
+
+@partial(jax.jit, static_argnames=("eps",))
+def _m_chunk(L, omega: Array, eps: float) -> Array:
+    """The matrices ``M(jω)`` [_CHUNK, ·, ·] whose μ the bounds take (complexified if ε > 0)."""
+    return jax.vmap(lambda w: _augment(_m_of_w(L, w), eps) if eps > 0 else _m_of_w(L, w))(omega)
+
+
+def _polished_upper(L, st: _Struct, eps: float, n_iter: int):
+    """μ̄(ω) of a chunk: the D,G bound, and where the structure has an AB13MD form (every real
+    parameter entering once, as for the UUV) the smaller of it and SLICOT's AB13MD bound:
+    both are upper bounds, and AB13MD's is often tighter (up to 1.8× on the UUV K2 loop)."""
+    use_slicot = ab13md_structure(st) is not None
+
+    def fn(w):
+        up = np.asarray(_mu_upper_chunk(L, w, st, eps, n_iter))
+        if use_slicot:
+            up = np.minimum(up, upper_ab13md(np.asarray(_m_chunk(L, w, eps)), st))
+        return up
+
+    return fn
 
 
 def _chunked(fn, omega: np.ndarray) -> np.ndarray:
@@ -382,7 +412,7 @@ def robstab(
     else:
         st = _Struct(tuple([_REAL] * K), tuple(reps), tuple(reps))
     eps = float(complexify)
-    ub_fn = lambda w: _mu_upper_chunk(L, w, st, eps, n_iter)  # noqa: E731
+    ub_fn = _polished_upper(L, st, eps, n_iter)
     extra = np.array([0.0, np.inf] + ([w_crit] if np.isfinite(w_crit) else []))
     mu_grid = _chunked(ub_fn, grid)
     mu_extra = _chunked(ub_fn, extra)

@@ -173,7 +173,7 @@ def test_vmap_equals_loop_and_jit_equals_eager():
 
     batched = jax.vmap(kernel)(G1, G2)
     jitted = jax.jit(jax.vmap(kernel))(G1, G2)
-    for i in range(8):
+    for i in (0, 3, 7):  # eager single calls are op-by-op (slow): three of the eight rows
         single = kernel(G1[i], G2[i])
         for b, j, s in zip(batched, jitted, single, strict=True):
             np.testing.assert_allclose(np.asarray(b[i]), np.asarray(s), rtol=1e-13, atol=1e-15)

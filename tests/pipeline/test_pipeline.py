@@ -251,3 +251,19 @@ def test_cli_help_and_bad_config(tmp_path):
     assert r.exit_code == 2 and "config file not found" in r.output
     r = runner.invoke(app, ["design", "--rule", "best"])
     assert r.exit_code == 2 and "selection.rule" in r.output
+
+
+def test_chunk_sizes_reuse_compiled_shapes(problem):
+    """Host-side chunking only (nothing is compiled): a population reuses a compiled chunk
+    size that fits it, or the largest one when at most REUSE_CHUNKS chunks of it cover it."""
+    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS
+
+    prob = Problem(
+        weights=problem.weights, bounds=problem.bounds, data=problem.data, sim=problem.sim
+    )
+    sizes = lambda pop: [c.shape[0] for c in prob._chunks(jnp.zeros((pop, 12)))[0]]  # noqa: E731
+    assert sizes(16) == [16]
+    assert sizes(5) == [16]  # fits the compiled 16: padded, not compiled anew
+    assert sizes(41) == [16, 16, 16]  # three chunks of the compiled 16
+    assert sizes(16 * REUSE_CHUNKS + 1) == [72]  # too many chunks: its own size (×8)
+    assert sizes(480) == [240, 240] and max(sizes(2 * CHUNK + 1)) <= CHUNK

@@ -118,14 +118,16 @@ def test_zero_weights_are_infeasible_without_nan(uuv_batch):
 
 
 def _assert_same(a_tree, b_tree, k=None):
-    """Leaves equal to 1e-10; omega_peak, the argmax of a maximum that is flat (at the grid's
-    end for K2, K3), to 1e-2."""
+    """Leaves equal to 1e-10; omega_peak, the argmax of a maximum that is flat (at ω → 0 for
+    K2, K3, searched between ω = 0 and the grid's first point 1e-4), to 1e-2 or 1e-5 rad/s."""
     pa = jax.tree_util.tree_flatten_with_path(a_tree)[0]
     pb = jax.tree_util.tree_leaves(b_tree)
     for (path, a), b in zip(pa, pb, strict=True):
         b = np.asarray(b) if k is None else np.asarray(b)[k]
-        tol = 1e-2 if "omega_peak" in jax.tree_util.keystr(path) else 1e-10
-        np.testing.assert_allclose(a, b, rtol=tol, atol=1e-10)
+        peak = "omega_peak" in jax.tree_util.keystr(path)
+        np.testing.assert_allclose(
+            a, b, rtol=1e-2 if peak else 1e-10, atol=1e-5 if peak else 1e-10
+        )
 
 
 def test_batched_equals_loop(uuv_batch):
