@@ -230,3 +230,17 @@ def test_ncfsyn_validates_input():
         jm.ncfsyn(bad)
     with pytest.raises(ValueError, match="track"):
         jm.synthesize(jm.as_ss(uuv.nominal_plant()), jm.PaperWeights(), jnp.ones(12), track=(3,))
+
+
+def test_ncfsyn_double_integrator_at_the_riccati_rounding_floor():
+    # benchmarks/verify.py's gamma check, plant 188 (a double integrator in a random basis,
+    # γ_min = 66.6): the filter Riccati equation ends at a relative residual of 1.4e-9 after
+    # Newton refinement, above the batched kernel's 1e-9; ncfsyn accepts 1e-8 and agrees with
+    # scipy's CAREs to 1e-8 (it used to raise RICCATI_NO_CONVERGENCE)
+    from benchmarks import verify
+
+    rng = np.random.default_rng([17, len(verify.FAMILIES), len("gamma")])
+    fam, P = verify._plants(rng, 189)[-1]
+    assert fam == "double_integrator"
+    _, _, info = jm.ncfsyn(P)
+    assert info.gamma_min == pytest.approx(verify.gamma_reference(P), rel=1e-8)

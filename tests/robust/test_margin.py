@@ -165,3 +165,36 @@ def test_input_validation():
         ncfmargin(P, np.ones((2, 1)))
     with pytest.raises(TypeError, match="K"):
         ncfmargin(P, "controller")
+
+
+def _margin_b(P, K):
+    import jaxmode as jm
+
+    b, w = jm.margin_b(jm.as_ss(P), jm.as_ss(K))
+    return float(b), float(w)
+
+
+def test_batched_margin_sees_a_dc_peak_below_its_grid():
+    # G = 1/(s + 1e-5), K = 0: the four block is [[1, G], [0, 0]], σ̄ = sqrt(1 + |G|²), largest
+    # at ω = 0 (G(0) = 1e5), far below the grid's first point 1e-4 rad/s where |G| = 9950:
+    # the grid alone gave b ≈ 1.0e-4, ten times the exact 1/sqrt(1 + 1e10)
+    G = control.ss(-1e-5, 1.0, 1.0, 0.0)
+    b, w = _margin_b(G, _gain(np.zeros((1, 1))))
+    assert b == pytest.approx(1.0 / np.sqrt(1.0 + 1e10), rel=1e-9) and w == 0.0
+    assert b == pytest.approx(ncfmargin(G, _gain(np.zeros((1, 1))), sign=+1)[0], rel=1e-9)
+
+
+def test_batched_margin_is_zero_with_a_hidden_integrator():
+    # A non-square loop (1 output, 2 inputs) with an integrator on each input, designed for
+    # P·(I/s): one integrator direction is neither seen nor moved by the loop, so the closed
+    # loop keeps a pole at s = 0 (at ~1e-17 after rounding in this basis). Internally
+    # unstable: b = 0. The eigenvalue-free test without a tolerance passed it (b ≈ 0.4).
+    rng = np.random.default_rng(4)
+    A = verify._stable_block(rng, 2)
+    P = control.ss(A, rng.standard_normal((2, 2)), rng.standard_normal((1, 2)), 0.0)
+    integ = control.ss(np.zeros((2, 2)), np.eye(2), np.eye(2), np.zeros((2, 2)))
+    K = integ * verify.lqg_positive(P * integ)
+    lam = np.linalg.eigvals(control.feedback(P, K, sign=1).A)
+    assert np.min(np.abs(lam)) < 1e-12  # the hidden integrator
+    assert ncfmargin(P, K, sign=+1)[0] == 0.0
+    assert _margin_b(P, K)[0] == 0.0

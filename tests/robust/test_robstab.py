@@ -118,3 +118,25 @@ def test_input_validation():
         jm.robstab(cl, omega=[1.0, -1.0, 2.0])
     with pytest.raises(ValueError, match="complexify"):
         jm.robstab(cl, complexify=2.0)
+
+
+def test_upper_curve_is_the_smaller_of_dg_and_ab13md(small_results):
+    # every real parameter enters once (k and c): AB13MD applies to the complexified matrix
+    # (real 1×1 and complex 1×1 blocks), and the curve is min(D,G iteration, AB13MD) pointwise
+    import slycot
+
+    from jaxmode.robust import _robstab as R
+    from jaxmode.robust._mu import _CREP, _REAL, _Struct
+
+    _, cl, r = small_results["omega>0"]
+    A0, Bw, Cz, Dzw, blocks, _ = cl.stability_lft()
+    L = tuple(np.asarray(x) for x in (A0, Bw, Cz, Dzw))
+    K = len(blocks)
+    st = _Struct((_REAL,) * K + (_CREP,) * K, (1,) * 2 * K, (1,) * 2 * K)
+    w = r.omega[::8]
+    dg = R._chunked(lambda x: R._mu_upper_chunk(L, x, st, r.complexify, 150), w)
+    Ms = R._chunked(lambda x: R._m_chunk(L, x, r.complexify), w)
+    nb, it = np.ones(2 * K, dtype=np.int64), np.array([1] * K + [2] * K, dtype=np.int64)
+    ab = np.array([slycot.ab13md(M, nb, it)[0] for M in Ms])
+    np.testing.assert_allclose(r.mu_upper[::8], np.minimum(dg, ab), rtol=1e-9)
+    assert np.all(r.mu_lower <= r.mu_upper * (1 + 1e-9))
