@@ -125,9 +125,7 @@ def _assert_same(a_tree, b_tree, k=None):
     for (path, a), b in zip(pa, pb, strict=True):
         b = np.asarray(b) if k is None else np.asarray(b)[k]
         peak = "omega_peak" in jax.tree_util.keystr(path)
-        np.testing.assert_allclose(
-            a, b, rtol=1e-2 if peak else 1e-10, atol=1e-5 if peak else 1e-10
-        )
+        np.testing.assert_allclose(a, b, rtol=1e-2 if peak else 1e-10, atol=1e-5 if peak else 1e-10)
 
 
 def test_batched_equals_loop(uuv_batch):
