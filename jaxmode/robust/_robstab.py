@@ -191,11 +191,11 @@ def _m_chunk(L, omega: Array, eps: float) -> Array:
     return jax.vmap(lambda w: _augment(_m_of_w(L, w), eps) if eps > 0 else _m_of_w(L, w))(omega)
 
 
-def _polished_upper(L, st: _Struct, eps: float, n_iter: int):
-    """μ̄(ω) of a chunk: the D,G bound, and where the structure has an AB13MD form (every real
-    parameter entering once, as for the UUV) the smaller of it and SLICOT's AB13MD bound:
-    both are upper bounds, and AB13MD's is often tighter (up to 1.8× on the UUV K2 loop)."""
-    use_slicot = ab13md_structure(st) is not None
+def _polished_upper(L, st: _Struct, eps: float, n_iter: int, use_slicot: bool = True):
+    """μ̄(ω) of a chunk: the D,G bound, and with ``use_slicot`` (the structure must have an
+    AB13MD form: every real parameter entering once, as for the UUV) the smaller of it and
+    SLICOT's AB13MD bound: both are upper bounds, AB13MD's is often tighter (up to 1.8× on
+    the UUV K2 loop) and much slower (seconds per frequency there)."""
 
     def fn(w):
         up = np.asarray(_mu_upper_chunk(L, w, st, eps, n_iter))
@@ -271,6 +271,8 @@ def robstab(
     n_iter: int = 150,
     seed: int = 0,
     lower_curve: bool = True,
+    polish_iter: int = 1000,
+    ab13md: bool = False,
 ) -> RobStabResult:
     """Robust stability margin of an uncertain closed loop (bounds, critical frequency, values).
 
@@ -295,6 +297,17 @@ def robstab(
     lower_curve : bool
         Also compute the μ lower bound on the grid (for the plot only), complexified like the
         upper bound (:func:`jaxmode.robust._mu._lower_complexified_kernel`).
+    polish_iter : int
+        D,G steps of a second, longer pass at the grid frequencies where the lower bound is
+        below 0.8 μ̄ and at the candidates for the peak (one batched call each; ≤ ``n_iter``
+        turns it off). The smaller value is kept: both passes are valid upper bounds.
+    ab13md : bool
+        Also compute SLICOT's AB13MD mixed-μ upper bound (Fan, Tits & Doyle 1991) at every
+        evaluated frequency and keep the smaller of it and the D,G bound (both are upper
+        bounds). Needs every real parameter to enter once (1×1 blocks; ``ValueError``
+        otherwise). Slow: AB13MD takes seconds per frequency for the UUV's 12 real + 12
+        complex blocks, so the report does not use it; on the UUV K2 loop it is up to 1.8×
+        tighter than 80 D,G iterations (``python -m benchmarks.mu_lower``).
 
     Returns
     -------
@@ -412,9 +425,17 @@ def robstab(
     else:
         st = _Struct(tuple([_REAL] * K), tuple(reps), tuple(reps))
     eps = float(complexify)
-    ub_fn = _polished_upper(L, st, eps, n_iter)
+    if ab13md and ab13md_structure(st) is None:
+        raise ValueError("ab13md=True needs every real parameter to enter once (1x1 blocks)")
+    ub_fn = _polished_upper(L, st, eps, n_iter, ab13md)
     extra = np.array([0.0, np.inf] + ([w_crit] if np.isfinite(w_crit) else []))
     mu_grid = _chunked(ub_fn, grid)
+    st_real = _Struct(st.kinds[:K], st.rows[:K], st.cols[:K])
+    mu_low = (
+        _chunked(lambda w: _mu_lower_chunk(L, w, st_real, eps), grid)
+        if lower_curve
+        else np.zeros_like(grid)
+    )
     mu_extra = _chunked(ub_fn, extra)
     cand_mu, cand_w = list(mu_grid) + list(mu_extra), list(grid) + list(extra)
     peaks = _local_maxima(mu_grid, 3)
@@ -422,16 +443,26 @@ def robstab(
         zv, zw = _zoom(ub_fn, grid, mu_grid, peaks)
         cand_mu += zv
         cand_w += zw
+    cand_mu, cand_w = np.asarray(cand_mu, float), np.asarray(cand_w, float)
+    if polish_iter > n_iter:
+        # the D,G iteration converges slowly on badly scaled matrices (UUV: 80 steps up to 4×
+        # above AB13MD): ONE longer pass at the 8 candidates for the peak (a tighter k_lower)
+        # and at the grid points where the certified lower bound is below 0.8 μ̄; the smaller
+        # value is kept (every iterate is a valid upper bound)
+        ok = np.isfinite(cand_w) & np.isfinite(cand_mu)
+        top = [i for i in np.argsort(-cand_mu) if ok[i]][:8]
+        loose = [
+            i for i in range(len(grid)) if lower_curve and ok[i] and mu_low[i] < 0.8 * cand_mu[i]
+        ]
+        idx = np.array(sorted(set(top) | set(loose)), dtype=int)
+        if idx.size:
+            fine = _chunked(lambda w: _mu_upper_chunk(L, w, st, eps, polish_iter), cand_w[idx])
+            cand_mu[idx] = np.minimum(cand_mu[idx], fine)
+        mu_grid = cand_mu[: len(grid)].copy()
     j = int(np.argmax(cand_mu))
     mu_peak, w_peak = float(cand_mu[j]), float(cand_w[j])
     k_lower = 1.0 / mu_peak if mu_peak > 0 else np.inf
     k_lower = min(k_lower, float(k_best))  # rounding only: μ̄(ω_crit) ≥ 1/k_best
-    st_real = _Struct(st.kinds[:K], st.rows[:K], st.cols[:K])
-    mu_low = (
-        _chunked(lambda w: _mu_lower_chunk(L, w, st_real, eps), grid)
-        if lower_curve
-        else np.zeros_like(grid)
-    )
 
     dn = {n: float(k_best * v) for n, v in zip(names, v_best, strict=True)}
     dp = {n: float(params[n].value(dn[n])) for n in names} if np.isfinite(k_best) else {}

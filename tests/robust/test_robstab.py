@@ -97,14 +97,20 @@ def test_uuv_closed_loop_with_paper_k2(tmp_path):
     K, gmin = _k2_positive_feedback()
     assert gmin == pytest.approx(2.8948, abs=1e-4)  # Table IV RRNC of K2
     cl = uuv.uncertain_plant().feedback(K, sign=1)
-    r = jm.robstab(
-        cl, np.logspace(-3, 3, 48), complexify=0.0, n_directions=32, n_iter=100, lower_curve=False
-    )
+    r = jm.robstab(cl, n_directions=16, n_iter=80)  # the report's settings, fewer directions
     assert r.nominally_stable
     assert 1.0 < r.lower <= r.upper < 10.0  # robustly stable to ±30 %, destabilized below ×10
     lam = np.linalg.eigvals(cl.subs(r.destabilizing).A)
     i = np.argmin(np.abs(lam.real))
     assert abs(lam[i].real) < 1e-6
+    # the μ curves (issue 17): 80 D,G steps leave μ̄ up to 4× above AB13MD where the matrix is
+    # badly scaled; the longer pass where the lower bound is below 0.8 μ̄ brings the lower
+    # bound within 0.8 μ̄ at ≥ 90 % of the frequencies with μ̄ > 0.05 (benchmarks/mu_lower.py
+    # measures 56 of 58 with the report's 64 directions)
+    m = r.mu_upper > 0.05
+    assert m.sum() >= 40 and np.all(r.mu_lower[m] > 0)
+    assert np.mean(r.mu_lower[m] >= 0.8 * r.mu_upper[m]) >= 0.9
+    assert np.all(r.mu_lower <= r.mu_upper * (1 + 1e-9))
     fig = jm.plot_mu(r)
     fig.savefig(tmp_path / "mu.png")
     assert (tmp_path / "mu.png").stat().st_size > 1000
@@ -122,13 +128,16 @@ def test_input_validation():
 
 def test_upper_curve_is_the_smaller_of_dg_and_ab13md(small_results):
     # every real parameter enters once (k and c): AB13MD applies to the complexified matrix
-    # (real 1×1 and complex 1×1 blocks), and the curve is min(D,G iteration, AB13MD) pointwise
+    # (real 1×1 and complex 1×1 blocks), and with ab13md=True the curve is
+    # min(D,G iteration, AB13MD) pointwise
     import slycot
 
     from jaxmode.robust import _robstab as R
     from jaxmode.robust._mu import _CREP, _REAL, _Struct
 
-    _, cl, r = small_results["omega>0"]
+    _, cl, r_default = small_results["omega>0"]
+    r = jm.robstab(cl, ab13md=True, polish_iter=0)
+    assert r.lower >= r_default.lower * (1 - 1e-9) or r.lower == pytest.approx(r_default.lower)
     A0, Bw, Cz, Dzw, blocks, _ = cl.stability_lft()
     L = tuple(np.asarray(x) for x in (A0, Bw, Cz, Dzw))
     K = len(blocks)
