@@ -45,20 +45,22 @@ def rng():
 
 
 #: The slowest groups, slowest first, with their seconds in a fresh clone on 2 cores (pytest
-#: --durations, summed per group). Workers take groups in collection order, so starting the
+#: --durations, summed per group). Workers take groups in collection order (``make test``
+#: passes ``--no-loadscope-reorder``: xdist otherwise sorts groups by test count), so starting the
 #: long ones first keeps one worker from finishing minutes after the other (longest
 #: processing time first, Graham 1969); every other module follows in collection order.
 SLOW_GROUPS = (
-    ("tests/pipeline/test_pipeline.py", 235),
-    ("tests/pipeline/test_refine.py", 165),
-    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 106),
-    ("tests/pipeline/test_sharding.py", 85),
-    ("tests/robust/test_lsdp.py", 80),
-    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 75),
-    ("tests/test_verify.py", 72),
-    ("tests/lti/test_lti.py", 60),
+    ("tests/pipeline/test_refine.py", 180),
+    ("tests/pipeline/test_pipeline.py", 130),
+    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 110),
+    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 85),
+    ("tests/pipeline/test_sharding.py", 70),
+    ("tests/test_verify.py", 50),
     ("tests/test_benchmarks.py", 50),
-    ("tests/robust/test_nugap.py", 45),
+    ("tests/robust/test_lsdp.py", 45),
+    ("tests/robust/test_robstab.py", 40),
+    ("tests/lti/test_lti.py", 40),
+    ("tests/robust/test_nugap.py", 35),
 )
 
 

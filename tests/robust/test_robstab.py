@@ -97,18 +97,19 @@ def test_uuv_closed_loop_with_paper_k2(tmp_path):
     K, gmin = _k2_positive_feedback()
     assert gmin == pytest.approx(2.8948, abs=1e-4)  # Table IV RRNC of K2
     cl = uuv.uncertain_plant().feedback(K, sign=1)
-    r = jm.robstab(cl, n_directions=16, n_iter=80)  # the report's settings, fewer directions
+    # notebook 01's settings (the same compiled programs: one compile serves both)
+    r = jm.robstab(cl, np.logspace(-2, 2, 32), n_directions=16, n_iter=40)
     assert r.nominally_stable
     assert 1.0 < r.lower <= r.upper < 10.0  # robustly stable to ±30 %, destabilized below ×10
     lam = np.linalg.eigvals(cl.subs(r.destabilizing).A)
     i = np.argmin(np.abs(lam.real))
     assert abs(lam[i].real) < 1e-6
-    # the μ curves (issue 17): 80 D,G steps leave μ̄ up to 4× above AB13MD where the matrix is
-    # badly scaled; the longer pass where the lower bound is below 0.8 μ̄ brings the lower
-    # bound within 0.8 μ̄ at ≥ 90 % of the frequencies with μ̄ > 0.05 (benchmarks/mu_lower.py
-    # measures 56 of 58 with the report's 64 directions)
+    # the μ curves (issue 17): a short D,G run leaves μ̄ up to 4× above AB13MD where the matrix
+    # is badly scaled; the longer pass where the lower bound is below 0.8 μ̄ brings the lower
+    # bound within 0.8 μ̄ at ≥ 90 % of the frequencies with μ̄ > 0.05 (28 of 29 here; without
+    # it 2 in 3; benchmarks/mu_lower.py: 56 of 58 with the report's settings)
     m = r.mu_upper > 0.05
-    assert m.sum() >= 40 and np.all(r.mu_lower[m] > 0)
+    assert m.sum() >= 20 and np.all(r.mu_lower[m] > 0)
     assert np.mean(r.mu_lower[m] >= 0.8 * r.mu_upper[m]) >= 0.9
     assert np.all(r.mu_lower <= r.mu_upper * (1 + 1e-9))
     fig = jm.plot_mu(r)
