@@ -43,7 +43,8 @@ def main(argv=None) -> None:
     syn = jm.synthesize(jm.as_ss(uuv.nominal_plant()), jm.PaperWeights(), uuv.paper_candidates()[1])
     cl = uuv.uncertain_plant().feedback(syn.Ks.to_control(), sign=-1)
     t = time.perf_counter()
-    r = jm.robstab(cl, n_directions=64, n_iter=80)  # the report's call (pipeline/_report.py)
+    # the report's call (pipeline/_report.py)
+    r = jm.robstab(cl, n_directions=64, n_iter=80, polish_iter=1000)
     t_rep = time.perf_counter() - t
     A0, Bw, Cz, Dzw, blocks, _ = cl.stability_lft()
     reps = tuple(n for _, n in blocks)

@@ -347,7 +347,7 @@ def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict
     unc = problem.parametric.uncertain(np.asarray(P.C), np.asarray(P.D))
     cl = unc.feedback(Ks)
     # quick settings: 64 box directions, 80 D,G iterations (the defaults take minutes on 2 cores)
-    res = robstab(cl, n_directions=64, n_iter=80)
+    res = robstab(cl, n_directions=64, n_iter=80, polish_iter=1000)
     fig, ax = plt.subplots(figsize=(7, 4))
     plot_mu(res, ax=ax, title=f"{name}: μ bounds of robust stability (cf. Figure 10)")
     path = fig_dir / "fig10_mu.png"

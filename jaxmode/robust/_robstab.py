@@ -271,7 +271,7 @@ def robstab(
     n_iter: int = 150,
     seed: int = 0,
     lower_curve: bool = True,
-    polish_iter: int = 1000,
+    polish_iter: int = 0,
     ab13md: bool = False,
 ) -> RobStabResult:
     """Robust stability margin of an uncertain closed loop (bounds, critical frequency, values).
@@ -299,8 +299,10 @@ def robstab(
         upper bound (:func:`jaxmode.robust._mu._lower_complexified_kernel`).
     polish_iter : int
         D,G steps of a second, longer pass at the grid frequencies where the lower bound is
-        below 0.8 μ̄ and at the candidates for the peak (one batched call each; ≤ ``n_iter``
-        turns it off). The smaller value is kept: both passes are valid upper bounds.
+        below 0.8 μ̄ and at the 8 candidates for the peak (one batched call); off when
+        ``≤ n_iter`` (the default). The smaller value is kept: both passes are valid upper
+        bounds. The report uses 1000: on the UUV K2 loop it lifts the share of frequencies
+        with lower ≥ 0.8 μ̄ from 67 % to 97 % for 4 s more (``python -m benchmarks.mu_lower``).
     ab13md : bool
         Also compute SLICOT's AB13MD mixed-μ upper bound (Fan, Tits & Doyle 1991) at every
         evaluated frequency and keep the smaller of it and the D,G bound (both are upper

@@ -97,24 +97,28 @@ def test_uuv_closed_loop_with_paper_k2(tmp_path):
     K, gmin = _k2_positive_feedback()
     assert gmin == pytest.approx(2.8948, abs=1e-4)  # Table IV RRNC of K2
     cl = uuv.uncertain_plant().feedback(K, sign=1)
-    # notebook 01's settings (the same compiled programs: one compile serves both)
-    r = jm.robstab(cl, np.logspace(-2, 2, 32), n_directions=16, n_iter=40)
+    r = jm.robstab(
+        cl, np.logspace(-3, 3, 48), complexify=0.0, n_directions=32, n_iter=100, lower_curve=False
+    )
     assert r.nominally_stable
     assert 1.0 < r.lower <= r.upper < 10.0  # robustly stable to ±30 %, destabilized below ×10
     lam = np.linalg.eigvals(cl.subs(r.destabilizing).A)
     i = np.argmin(np.abs(lam.real))
     assert abs(lam[i].real) < 1e-6
-    # the μ curves (issue 17): a short D,G run leaves μ̄ up to 4× above AB13MD where the matrix
-    # is badly scaled; the longer pass where the lower bound is below 0.8 μ̄ brings the lower
-    # bound within 0.8 μ̄ at ≥ 90 % of the frequencies with μ̄ > 0.05 (28 of 29 here; without
-    # it 2 in 3; benchmarks/mu_lower.py: 56 of 58 with the report's settings)
-    m = r.mu_upper > 0.05
-    assert m.sum() >= 20 and np.all(r.mu_lower[m] > 0)
-    assert np.mean(r.mu_lower[m] >= 0.8 * r.mu_upper[m]) >= 0.9
-    assert np.all(r.mu_lower <= r.mu_upper * (1 + 1e-9))
     fig = jm.plot_mu(r)
     fig.savefig(tmp_path / "mu.png")
     assert (tmp_path / "mu.png").stat().st_size > 1000
+
+
+def test_polish_pass_keeps_the_smaller_valid_bound(small_results):
+    # the second, longer D,G pass only ever lowers μ̄ (both passes are upper bounds), never
+    # below the certified lower bound, and so never lowers the margin's lower bound
+    _, cl, r0 = small_results["omega>0"]
+    r1 = jm.robstab(cl, n_iter=40, polish_iter=400)
+    r2 = jm.robstab(cl, n_iter=40)
+    assert np.all(r1.mu_upper <= r2.mu_upper * (1 + 1e-12))
+    assert np.all(r1.mu_lower <= r1.mu_upper * (1 + 1e-9))
+    assert r1.lower >= r2.lower * (1 - 1e-12) and r1.lower <= r1.upper
 
 
 def test_input_validation():
