@@ -406,7 +406,7 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
             abs(float(r.value) - exact),
             1e-3,
             excuse=f"plant ζ = {zeta:.3g}: a peak narrower than the grid"
-            if zeta < NUGAP_GRID_ZETA
+            if zeta < NUGAP_GRID_ZETA and not split
             else None,
             info=f"frd={float(r.value):.6g} exact={exact:.6g}",
             defect="nugap (the reference here): split Jordan block at s = 0" if split else None,
