@@ -270,6 +270,13 @@ def check_margin(rng, n) -> Tally:
     return t
 
 
+def _split_jordan(A) -> bool:
+    """A pole at 0 that rounding split off it (``0 < |λ| < 1e-6``): a double integrator in a
+    non-modal basis, whose Jordan block splits by √ε."""
+    lam = np.linalg.eigvals(np.asarray(A))
+    return bool(np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0)))
+
+
 def check_nugap(rng, n) -> Tally:
     t = Tally("nugap vs dense-grid numpy (winding test)")
     for fam, P1 in _plants(rng, n):
@@ -294,8 +301,7 @@ def check_nugap(rng, n) -> Tally:
         # a double pole at 0 in a non-modal basis has eigenvalues ~1e-8 from 0 (a Jordan block
         # splits by √ε, along the real or the imaginary axis); nugap samples G(jω) among them,
         # or counts one as unstable, and reports a spurious peak or winding failure at ω < 1e-6
-        lam = np.linalg.eigvals(A)
-        split = np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0))
+        split = _split_jordan(A)
         defect = "nugap: split Jordan block at s = 0" if split and w_peak < 1e-6 else None
         info = f"nugap={v:.6g} at ω={w_peak:.2g}, ref={ref:.6g} min|det|={dmin:.1e}"
         t.add(fam, err, 1e-6, excuse, info=info, defect=defect)
@@ -398,8 +404,7 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
         G2 = jm.freqresp(jm.as_ss(P2), w)
         r = jm.nugap_frd(G1, G2, w, jm.pole_counts(P1), jm.pole_counts(P2))
         # a grid of 400 points and parabolic refinement: agreement to 1e-3 (benchmarks/nugap.py)
-        lam = np.linalg.eigvals(A)
-        split = np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0)) and w_exact < 1e-6
+        split = _split_jordan(A) and w_exact < 1e-6
         zeta = min(_min_damping(P1), _min_damping(P2))
         tn.add(
             fam,

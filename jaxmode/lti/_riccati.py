@@ -189,11 +189,13 @@ def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
     return 0.5 * (X + X.T), hurwitz
 
 
-def is_hurwitz(A: Array, max_iter: int = 100) -> Array:
-    """True when every eigenvalue of ``A`` has a negative real part, by ``sign(A) = -I``.
+def is_hurwitz(A: Array, max_iter: int = 100, rel_margin: float = 0.0) -> Array:
+    """True when every eigenvalue of ``A`` has a real part below ``−rel_margin (1 + ‖A‖₁)``,
+    by ``sign(A + rel_margin (1 + ‖A‖₁) I) = -I`` (``rel_margin = 0``: plain Hurwitz).
 
     Eigenvalue-free (runs on any backend). Eigenvalues within round-off of the imaginary axis
-    make the sign iteration fail to converge and count as NOT Hurwitz (conservative).
+    make the sign iteration fail to converge and count as NOT Hurwitz (conservative); a
+    positive ``rel_margin`` also rejects a pole that rounding put just left of the axis.
 
     Examples
     --------
@@ -204,6 +206,8 @@ def is_hurwitz(A: Array, max_iter: int = 100) -> Array:
     n = A.shape[-1]
     if n == 0:
         return jnp.asarray(True)
+    if rel_margin:
+        A = A + rel_margin * (1.0 + _norm1(A)) * jnp.eye(n, dtype=A.dtype)
     S, ok, _ = matrix_sign(A, max_iter)
     return ok & (_norm1(S + jnp.eye(n, dtype=A.dtype)) < 1e-6)
 

@@ -237,12 +237,7 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     omega = jnp.asarray(DEFAULT_OMEGA if omega is None else omega)
     p, m = G.noutputs, G.ninputs
     four = _four_block(G, K)
-    n_cl = four.nstates
-    if n_cl:
-        shift = 1e-12 * (1.0 + jnp.max(jnp.sum(jnp.abs(four.A), axis=0)))
-        stable = is_hurwitz(four.A + shift * jnp.eye(n_cl, dtype=four.A.dtype))
-    else:
-        stable = jnp.asarray(True)
+    stable = is_hurwitz(four.A, rel_margin=1e-12)
     # ω = 0 and ω = ∞ from the closed loop's own DC gain and feedthrough (exact, integrators
     # in G or K included); an unstable loop has a singular or meaningless DC gain, masked below
     f_zero = sigma_max(_dcgain(four))

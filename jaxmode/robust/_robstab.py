@@ -453,9 +453,11 @@ def robstab(
         # value is kept (every iterate is a valid upper bound)
         ok = np.isfinite(cand_w) & np.isfinite(cand_mu)
         top = [i for i in np.argsort(-cand_mu) if ok[i]][:8]
-        loose = [
-            i for i in range(len(grid)) if lower_curve and ok[i] and mu_low[i] < 0.8 * cand_mu[i]
-        ]
+        loose = (
+            [i for i in range(len(grid)) if ok[i] and mu_low[i] < 0.8 * cand_mu[i]]
+            if lower_curve
+            else []
+        )
         idx = np.array(sorted(set(top) | set(loose)), dtype=int)
         if idx.size:
             fine = _chunked(lambda w: _mu_upper_chunk(L, w, st, eps, polish_iter), cand_w[idx])

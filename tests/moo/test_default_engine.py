@@ -14,6 +14,7 @@ import pytest
 
 from jaxmode import MODEConfig, hypervolume, mode_ask, mode_init, mode_run, mode_run_scan
 from jaxmode.moo import problems
+from tests.moo.test_mode import _BOUNDS, _HOLEY
 
 
 def _pop_hv(states, ref, s):
@@ -44,16 +45,8 @@ def test_default_engine_reaches_hypervolume(p, ref, pop, n_gen, thr):
     assert np.all(np.isfinite(np.asarray(a.F)[np.asarray(a.valid)]))
 
 
-def _holey_bnh(x):
-    f, g = problems.bnh().fn(x)
-    f = jnp.where(x[0] > 4.5, jnp.nan, f)
-    g = g.at[0].set(jnp.where(x[1] > 2.7, jnp.inf, g[0]))
-    return f, g
-
-
-_HOLEY = jax.vmap(_holey_bnh)
+# BNH with holes (NaN objectives, an infinite constraint), as in the spMODE tests
 _CFG = MODEConfig.default(2, 2, 2, pop_size=12, archive_size=10, alpha=10)
-_BOUNDS = problems.bnh().bounds
 
 
 def _same(a, b):
