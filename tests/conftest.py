@@ -12,9 +12,29 @@ without it.
 import os
 from pathlib import Path
 
-import control
-import numpy as np
-import pytest
+
+def _pin_worker_to_one_cpu() -> None:
+    """Under pytest-xdist, pin each worker (and the subprocesses it starts) to its own CPU.
+
+    Each JAX process sizes its thread pools to the CPUs it may run on; two workers on two
+    cores then run four or more busy threads, and the oversubscribed processes slow each other
+    far more than a fair share: notebook 01 next to the refinement module took 235 s unpinned,
+    111 s pinned (alone: 71 s), with the refinement module's time unchanged. Done here, before
+    numpy and jax start their threads (threads inherit the affinity of their creator)."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    n_workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0") or 0)
+    if not (worker.startswith("gw") and hasattr(os, "sched_setaffinity")):
+        return
+    cpus = sorted(os.sched_getaffinity(0))
+    if 1 < n_workers <= len(cpus):
+        os.sched_setaffinity(0, {cpus[int(worker[2:]) % len(cpus)]})
+
+
+_pin_worker_to_one_cpu()
+
+import control  # noqa: E402  (after the CPU pinning above)
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 _CACHE = os.environ.setdefault(
     "JAXMODE_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache" / "tests")
@@ -50,21 +70,34 @@ def rng():
 #: long ones first keeps one worker from finishing minutes after the other (longest
 #: processing time first, Graham 1969); every other module follows in collection order.
 SLOW_GROUPS = (
-    ("tests/pipeline/test_refine.py", 180),
-    ("tests/pipeline/test_pipeline.py", 130),
-    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 110),
-    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 85),
-    ("tests/pipeline/test_sharding.py", 70),
-    ("tests/test_verify.py", 50),
-    ("tests/test_benchmarks.py", 50),
-    ("tests/robust/test_lsdp.py", 45),
-    ("tests/robust/test_robstab.py", 40),
-    ("tests/lti/test_lti.py", 40),
-    ("tests/robust/test_nugap.py", 35),
+    ("tests/pipeline/test_refine.py", 210),
+    ("tests/pipeline/test_pipeline.py", 105),
+    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 45),
+    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 100),
+    ("tests/pipeline/test_sharding.py", 90),
+    ("tests/test_verify.py", 70),
+    ("tests/moo/test_default_engine.py", 70),
+    ("tests/robust/test_lsdp.py", 70),
+    ("tests/lti/test_lti.py", 65),
+    ("tests/timedomain/test_simulate.py", 55),
+    ("tests/lti/test_hessfr.py", 50),
+    ("tests/moo/test_mode.py", 45),
 )
+
+#: Notebook 01 runs a small UUV design of 2 runs × 8, the shapes of test_pipeline's tiny
+#: designs: in test_pipeline's group it runs on the same worker after that module, and its
+#: kernel loads those compiled stages from the persistent cache (71 s cold, 56 s after
+#: test_pipeline, alone on 2 cores) instead of compiling them a second time beside it.
+_SAME_GROUP = {
+    "tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]": (
+        "tests.pipeline.test_pipeline"
+    ),
+}
 
 
 def _group(item) -> str:
+    if item.nodeid in _SAME_GROUP:
+        return _SAME_GROUP[item.nodeid]
     return item.nodeid if "test_notebooks.py" in item.nodeid else item.module.__name__
 
 
