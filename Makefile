@@ -8,12 +8,13 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: design test lint bench clean
 
-# uv resolves and installs the same packages as pip in about 8 s instead of 30 s; where it
+# uv resolves and installs the same packages as pip in 16 s instead of 30 s (bytecode compiled
+# at install, as pip does, so that the first imports of every test process stay fast); where it
 # cannot (no uv wheel, an index only pip is configured for), pip does the install as before
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	( $(BIN)/pip install --quiet uv && \
-	  $(BIN)/uv pip install --quiet --python $(BIN)/python -e ".[test]" ) || \
+	  $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python -e ".[test]" ) || \
 	( $(BIN)/pip install --quiet --upgrade pip && $(BIN)/pip install --quiet -e ".[test]" )
 	touch $(STAMP)
 
