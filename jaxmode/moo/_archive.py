@@ -242,22 +242,50 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
     be traced; ``alpha_max >= alpha`` (static) sizes the integer sector key.
     """
     n, m = Fn.shape
-    sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
     if float(alpha_max) ** (m - 1) < 2.0**62:
         # one int64 key per sector, then a sort: O(n log n) instead of comparing all pairs
-        weights = jnp.asarray([alpha_max**j for j in range(m - 1)], dtype=jnp.int64)
-        key = jnp.where(mask, jnp.sum(sec.astype(jnp.int64) * weights, axis=1), -1)
+        key = _sector_key(Fn, mask, alpha, alpha_max)
         order = jnp.lexsort((jnp.arange(n), r, key))  # by sector, then norm, then index
         ks = key[order]
         first = jnp.concatenate([jnp.array([True]), ks[1:] != ks[:-1]]) & (ks >= 0)
         win = jnp.zeros(n, bool).at[order].set(first)
     else:  # too many sectors for an int64 key: compare all pairs
+        sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
         idx = jnp.arange(n)
         same = jnp.all(sec[:, None, :] == sec[None, :, :], axis=-1)  # same[j, i]
         better = (r[:, None] < r[None, :]) | ((r[:, None] == r[None, :]) & (idx[:, None] < idx))
         better = better & (idx[:, None] != idx)  # never beaten by itself (r may be recomputed)
         win = mask & ~jnp.any(same & better & mask[:, None], axis=0)
     return (win & mask) | _extremes(Fn, mask)
+
+
+def _sector_key(Fn: Array, mask: Array, alpha, alpha_max: int) -> Array:
+    """One int64 key per sector (``-1`` outside ``mask``); needs ``alpha_max^(m-1) < 2^62``."""
+    m = Fn.shape[1]
+    sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
+    weights = jnp.asarray([alpha_max**j for j in range(m - 1)], dtype=jnp.int64)
+    return jnp.where(mask, jnp.sum(sec.astype(jnp.int64) * weights, axis=1), -1)
+
+
+def _sector_count(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> Array:
+    """``sum(_sector_winners(Fn, mask, r, alpha, alpha_max))`` without finding the winners:
+    the number of occupied sectors, plus the extremes that do not win their sector."""
+    n, m = Fn.shape
+    key = _sector_key(Fn, mask, alpha, alpha_max)
+    ks = jnp.sort(key)
+    occupied = jnp.sum(jnp.concatenate([ks[:1] >= 0, (ks[1:] != ks[:-1]) & (ks[1:] >= 0)]))
+    tot = jnp.sum(Fn, axis=1, keepdims=True)
+    score = (1.0 - _EXTREME_EPS) * Fn + _EXTREME_EPS * tot
+    best = jnp.argmin(jnp.where(mask[:, None], score, jnp.inf), axis=0)  # as in _extremes
+    idx = jnp.arange(n)
+    extra = jnp.zeros((), jnp.int32)
+    for j in range(m):  # m is static and small
+        e = best[j]
+        # e wins its sector unless a member of the same sector precedes it in (r, index)
+        ahead = mask & (key == key[e]) & ((r < r[e]) | ((r == r[e]) & (idx < e)))
+        new = mask[e] & jnp.all(best[:j] != e) & jnp.any(ahead)
+        extra = extra + new.astype(jnp.int32)
+    return occupied.astype(jnp.int32) + extra
 
 
 def spherical_prune(F: Array, mask: Array, alpha: int, norm: float = 2.0) -> Array:
@@ -327,11 +355,18 @@ def spherical_prune_capped(F: Array, mask: Array, alpha: int, cap: int, norm: fl
     Fn = normalize(F, mask)
     r = _pnorm(Fn, norm)
     ladder = jnp.asarray(alpha_ladder(alpha, m, cap))
-    masks = jax.vmap(lambda a: _sector_winners(Fn, mask, r, a, alpha))(ladder)  # [K, n]
-    counts = jnp.sum(masks, axis=1)
-    k = jnp.argmax(counts <= cap)  # finest that fits (alpha = 1 always fits: one sector)
-    base = masks[k]
-    finer = masks[jnp.maximum(k - 1, 0)] & ~base
+    if float(alpha) ** (m - 1) < 2.0**62:
+        # only the survivor COUNT of each sector count is needed to pick one (a sort of one
+        # int64 key each, no 3-key lexsort); the winners are then found for the two used
+        counts = jax.vmap(lambda a: _sector_count(Fn, mask, r, a, alpha))(ladder)
+        k = jnp.argmax(counts <= cap)  # finest that fits (alpha = 1 always fits: one sector)
+        base = _sector_winners(Fn, mask, r, ladder[k], alpha)
+        finer = _sector_winners(Fn, mask, r, ladder[jnp.maximum(k - 1, 0)], alpha) & ~base
+    else:
+        masks = jax.vmap(lambda a: _sector_winners(Fn, mask, r, a, alpha))(ladder)  # [K, n]
+        k = jnp.argmax(jnp.sum(masks, axis=1) <= cap)
+        base = masks[k]
+        finer = masks[jnp.maximum(k - 1, 0)] & ~base
     # with k == 0 nothing is finer: the fill adds nothing and the α-grid survivors stand
     return greedy_maxmin(Fn, base | finer, cap, None, preselected=base)
 

@@ -330,3 +330,27 @@ def test_problems_match_pymoo(rng, ours, name, kw, gscale):
     else:
         # pymoo scales the constraints; the sign (feasibility) is what the problem defines
         np.testing.assert_allclose(G * gscale, out[1], rtol=1e-12, atol=1e-12)
+
+
+def test_sector_count_equals_the_number_of_sector_winners():
+    # spherical_prune_capped picks its sector count from _sector_count (one int64 sort) and
+    # finds the winners only for the two counts it uses; the count must be exactly that of
+    # _sector_winners, ties (rounded objectives, duplicates, a constant objective) included
+    from jaxmode.moo._archive import _pnorm, _sector_count, _sector_winners, normalize
+
+    rng = np.random.default_rng(11)
+    f_count = jax.jit(_sector_count, static_argnums=4)
+    f_win = jax.jit(_sector_winners, static_argnums=4)
+    for m, alpha_max, n in ((2, 100, 60), (3, 20, 80), (5, 50, 120)):
+        for t in range(12):
+            F = rng.random((n, m))
+            if t % 3 == 0:
+                F = np.round(F, 1)
+            if t % 4 == 0:
+                F[:, 0] = 0.0
+            mask = jnp.asarray(rng.random(n) < rng.uniform(0.1, 1.0))
+            Fn = normalize(jnp.asarray(F), mask)
+            r = _pnorm(Fn, 2.0)
+            for alpha in (1, 2, 3, 7, alpha_max):
+                want = int(np.sum(np.asarray(f_win(Fn, mask, r, alpha, alpha_max))))
+                assert int(f_count(Fn, mask, r, alpha, alpha_max)) == want, (m, t, alpha)
