@@ -69,6 +69,7 @@ def rng():
 #: passes ``--no-loadscope-reorder``: xdist otherwise sorts groups by test count), so starting the
 #: long ones first keeps one worker from finishing minutes after the other (longest
 #: processing time first, Graham 1969); every other module follows in collection order.
+#: Notebook 01 stands right after test_pipeline, whose group it joins (:data:`_SAME_GROUP`).
 SLOW_GROUPS = (
     ("tests/pipeline/test_refine.py", 210),
     ("tests/pipeline/test_pipeline.py", 105),
