@@ -105,8 +105,8 @@ def _group(item) -> str:
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``make test`` runs two workers, ``--dist loadgroup``) a module's
     tests stay on one worker, so its module-scoped fixtures (compiled problems) are built
-    once; the notebooks, which share nothing, may run on both workers. The slowest groups
-    are collected first (:data:`SLOW_GROUPS`)."""
+    once; notebook 02 is a group of its own, and notebook 01 joins test_pipeline's group
+    (:data:`_SAME_GROUP`). The slowest groups are collected first (:data:`SLOW_GROUPS`)."""
     rank = {prefix: i for i, (prefix, _) in enumerate(SLOW_GROUPS)}
 
     def order(item):

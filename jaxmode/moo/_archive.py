@@ -218,6 +218,13 @@ def _pnorm(Fn: Array, norm: float) -> Array:
 _EXTREME_EPS = 1e-2
 
 
+def _extreme_index(Fn: Array, mask: Array) -> Array:
+    """Index ``[m]`` of the member of ``mask`` best in each objective (see :func:`_extremes`)."""
+    tot = jnp.sum(Fn, axis=1, keepdims=True)
+    score = (1.0 - _EXTREME_EPS) * Fn + _EXTREME_EPS * tot  # [n, m]
+    return jnp.argmin(jnp.where(mask[:, None], score, jnp.inf), axis=0)
+
+
 def _extremes(Fn: Array, mask: Array) -> Array:
     """The member of ``mask`` best in each objective, as a mask.
 
@@ -227,11 +234,7 @@ def _extremes(Fn: Array, mask: Array) -> Array:
     the others — or an arbitrary one of many ties (clipped bounds make ``f_k = 0`` common).
     Ties go to the lower index.
     """
-    n, m = Fn.shape
-    tot = jnp.sum(Fn, axis=1, keepdims=True)
-    score = (1.0 - _EXTREME_EPS) * Fn + _EXTREME_EPS * tot  # [n, m]
-    best = jnp.argmin(jnp.where(mask[:, None], score, jnp.inf), axis=0)
-    return jnp.zeros(n, bool).at[best].set(True) & mask
+    return jnp.zeros(Fn.shape[0], bool).at[_extreme_index(Fn, mask)].set(True) & mask
 
 
 def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> Array:
@@ -242,13 +245,11 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
     be traced; ``alpha_max >= alpha`` (static) sizes the integer sector key.
     """
     n, m = Fn.shape
-    if float(alpha_max) ** (m - 1) < 2.0**62:
+    if _int_keys_fit(alpha_max, m):
         # one int64 key per sector, then a sort: O(n log n) instead of comparing all pairs
         key = _sector_key(Fn, mask, alpha, alpha_max)
         order = jnp.lexsort((jnp.arange(n), r, key))  # by sector, then norm, then index
-        ks = key[order]
-        first = jnp.concatenate([jnp.array([True]), ks[1:] != ks[:-1]]) & (ks >= 0)
-        win = jnp.zeros(n, bool).at[order].set(first)
+        win = jnp.zeros(n, bool).at[order].set(_first_of_sector(key[order]))
     else:  # too many sectors for an int64 key: compare all pairs
         sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
         idx = jnp.arange(n)
@@ -257,6 +258,16 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
         better = better & (idx[:, None] != idx)  # never beaten by itself (r may be recomputed)
         win = mask & ~jnp.any(same & better & mask[:, None], axis=0)
     return (win & mask) | _extremes(Fn, mask)
+
+
+def _int_keys_fit(alpha_max: int, m: int) -> bool:
+    """Whether ``alpha_max^(m-1)`` sectors can be numbered by one int64 key (static)."""
+    return float(alpha_max) ** (m - 1) < 2.0**62
+
+
+def _first_of_sector(ks: Array) -> Array:
+    """For sorted sector keys: True at the first point of each sector (members only)."""
+    return jnp.concatenate([jnp.array([True]), ks[1:] != ks[:-1]]) & (ks >= 0)
 
 
 def _sector_key(Fn: Array, mask: Array, alpha, alpha_max: int) -> Array:
@@ -272,11 +283,8 @@ def _sector_count(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> Ar
     the number of occupied sectors, plus the extremes that do not win their sector."""
     n, m = Fn.shape
     key = _sector_key(Fn, mask, alpha, alpha_max)
-    ks = jnp.sort(key)
-    occupied = jnp.sum(jnp.concatenate([ks[:1] >= 0, (ks[1:] != ks[:-1]) & (ks[1:] >= 0)]))
-    tot = jnp.sum(Fn, axis=1, keepdims=True)
-    score = (1.0 - _EXTREME_EPS) * Fn + _EXTREME_EPS * tot
-    best = jnp.argmin(jnp.where(mask[:, None], score, jnp.inf), axis=0)  # as in _extremes
+    occupied = jnp.sum(_first_of_sector(jnp.sort(key)))
+    best = _extreme_index(Fn, mask)
     idx = jnp.arange(n)
     extra = jnp.zeros((), jnp.int32)
     for j in range(m):  # m is static and small
@@ -355,7 +363,7 @@ def spherical_prune_capped(F: Array, mask: Array, alpha: int, cap: int, norm: fl
     Fn = normalize(F, mask)
     r = _pnorm(Fn, norm)
     ladder = jnp.asarray(alpha_ladder(alpha, m, cap))
-    if float(alpha) ** (m - 1) < 2.0**62:
+    if _int_keys_fit(alpha, m):
         # only the survivor COUNT of each sector count is needed to pick one (a sort of one
         # int64 key each, no 3-key lexsort); the winners are then found for the two used
         counts = jax.vmap(lambda a: _sector_count(Fn, mask, r, a, alpha))(ladder)
