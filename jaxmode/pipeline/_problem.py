@@ -42,6 +42,7 @@ from ..robust._weights import LeadLagWeights, PaperWeights, WeightStructure
 from ..timedomain._objectives import SimSettings, step_objectives
 from ..timedomain._simulate import closed_loop
 from ._config import DesignConfig, default_config
+from ._exported import StoredStage, static_fingerprint
 
 Array = jax.Array
 
@@ -224,6 +225,16 @@ class Problem:
         merge = jax.jit(jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax)))
         return syn, nug, obj, ess, merge
 
+    @cached_property
+    def _stored_stages(self):
+        """:attr:`_stages` as :class:`~jaxmode.pipeline._exported.StoredStage` s: while the
+        compilation cache is on, a second process loads their programs instead of tracing."""
+        fp = static_fingerprint(
+            self.weights, self.factor, self.track, self.sim, self.gamma_max, self.data.dc_ok
+        )
+        names = ("synthesis", "nugap", "simulation", "ess", "merge")
+        return tuple(StoredStage(n, f, fp) for n, f in zip(names, self._stages, strict=True))
+
     def evaluate(self, theta) -> Evaluation:
         """Evaluate a population ``theta [pop, n_params]`` (batched, jitted stages).
 
@@ -285,7 +296,7 @@ class Problem:
         The population is evaluated in chunks of at most :data:`CHUNK` candidates to bound
         memory (the ν-gap stage holds ``chunk × n_pert × n_ω`` points).
         """
-        syn, nug, obj, ess, merge = self._stages
+        syn, nug, obj, ess, merge = self._stored_stages
         chunks, pop = self._chunks(theta)
         parts = []
         for th in chunks:
@@ -302,7 +313,7 @@ class Problem:
         Uses the same compiled program as :meth:`evaluate` (validation and reports call it
         after a design without compiling anything new).
         """
-        syn = self._stages[0]
+        syn = self._stored_stages[0]
         chunks, pop = self._chunks(self._checked_theta(theta))
         parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
         return _concat(parts, pop)

@@ -25,6 +25,7 @@ from . import _plots
 from ._cache import cache_info
 from ._config import OBJECTIVE_NAMES
 from ._design import DesignResult, normalized_hv
+from ._exported import stored_counts
 from ._problem import EvalReason, Problem
 
 #: Validation grid: 10 ms steps (exact ZOH, so only the plots' resolution depends on it).
@@ -293,7 +294,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "versions": _versions(),
         "seeds": {"mode": cfg.mode.seed, "uncertainty": cfg.uncertainty.seed},
         "timings": result.timings,
-        "compilation_cache": cache_info().to_dict(),
+        "compilation_cache": {**cache_info().to_dict(), "stored_stages": stored_counts()},
         "objective_names": list(OBJECTIVE_NAMES),
         "hv_reference": result.hv_ref.tolist(),
         "runs": runs,
@@ -373,9 +374,12 @@ def _cache_line(c: dict | None) -> str:
     if not c or not c["enabled"]:
         why = c["reason"] if c else "not enabled"
         return f"Compilation cache: off ({why}); every program was compiled in this run."
+    st = c.get("stored_stages") or {}
     return (
         f"Compilation cache: on (`{c['path']}`): {c['hits']} compiled programs loaded from "
-        f"disk, {c['misses']} compiled in this run and stored."
+        f"disk, {c['misses']} compiled in this run and stored; population stages "
+        f"{st.get('loaded', 0)} loaded without tracing, {st.get('written', 0)} traced and "
+        "stored."
     )
 
 

@@ -106,3 +106,52 @@ def test_a_second_process_loads_instead_of_compiling(tmp_path):
         assert r.returncode == 0, r.stderr
     (h1, m1), (h2, m2) = (map(int, r.stdout.split()) for r in runs)
     assert m1 >= 1 and h2 >= 1 and m2 == 0
+
+
+def test_stored_stage_writes_loads_and_survives_a_damaged_file(tmp_path, restore_cache):
+    """A stage is exported once, loaded by the next instance (no tracing), re-exported when
+    its file is damaged, and never stored without a fingerprint; the answers are the jitted
+    stage's, bit for bit."""
+    from jaxmode.pipeline import _exported
+
+    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0)
+    traced = []
+
+    def kernel(x, y):
+        traced.append(1)  # runs only when JAX traces the Python function
+        return {"s": jnp.cumsum(jnp.sin(x) * y["a"]), "n": jnp.sum(x**2)}
+
+    jitted = jax.jit(kernel)
+    args = (jnp.linspace(0.0, 2.0, 9), {"a": jnp.asarray(3.0)})
+    want = jitted(*args)
+    folder = tmp_path / "c" / _exported.SUBDIR
+    _exported._LOADED.clear()
+    before = _exported.stored_counts()
+    got = _exported.StoredStage("k", jitted, "fp")(*args)
+    files = sorted(folder.glob("k-*.bin"))
+    assert len(files) == 1 and _exported.stored_counts()["written"] == before["written"] + 1
+    _exported._LOADED.clear()  # a new process, as far as the store can tell
+    n_traced = len(traced)
+    again = _exported.StoredStage("k", jitted, "fp")(*args)
+    assert len(traced) == n_traced  # loaded, not traced
+    assert _exported.stored_counts()["loaded"] == before["loaded"] + 1
+    for out in (got, again):
+        assert jax.tree_util.tree_all(
+            jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), out, want)
+        )
+    files[0].write_bytes(b"not a program")
+    _exported._LOADED.clear()
+    fixed = _exported.StoredStage("k", jitted, "fp")(*args)
+    assert bool(jnp.array_equal(fixed["s"], want["s"]))
+    assert _exported.stored_counts()["written"] == before["written"] + 2
+    # another fingerprint (other static settings) is another key; None stores nothing
+    _exported.StoredStage("k", jitted, "other")(*args)
+    assert len(list(folder.glob("k-*.bin"))) == 2
+    _exported.StoredStage("k2", jitted, None)(*args)
+    assert not list(folder.glob("k2-*.bin"))
+    jm.disable_cache()
+    _exported._LOADED.clear()
+    n_traced = len(traced)
+    _exported.StoredStage("k", jitted, "fp")(*args)  # cache off: the jitted stage, no store
+    assert _exported.stored_counts()["loaded"] == before["loaded"] + 1
+    assert _exported.static_fingerprint(lambda: 0) is None  # unpicklable statics

@@ -267,3 +267,21 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     assert sizes(41) == [16, 16, 16]  # three chunks of the compiled 16
     assert sizes(16 * REUSE_CHUNKS + 1) == [72]  # too many chunks: its own size (×8)
     assert sizes(480) == [240, 240] and max(sizes(2 * CHUNK + 1)) <= CHUNK
+
+
+def test_a_new_problem_loads_the_stored_stages(problem, paper_eval):
+    """With the compilation cache on (the session's), a second Problem of the same settings
+    runs the stages the first one stored, without tracing them, and gets the same bits."""
+    from jaxmode.pipeline import _exported
+
+    if not jax.config.jax_compilation_cache_dir:
+        pytest.skip("the compilation cache is off in this session")
+    _exported._LOADED.clear()
+    before = _exported.stored_counts()
+    fresh = Problem.from_config()
+    fresh._compiled_sizes.update(problem._compiled_sizes)  # the same chunk size
+    ev = fresh.evaluate(uuv.paper_candidates())
+    after = _exported.stored_counts()
+    assert after["loaded"] - before["loaded"] == 5 and after["written"] == before["written"]
+    same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b, equal_nan=True)), ev, paper_eval)
+    assert jax.tree_util.tree_all(same)
