@@ -28,6 +28,7 @@ ENV_OFF = "JAXMODE_NO_CACHE"
 DEFAULT_MAX_BYTES = 2 * 1024**3
 
 _counts = {"hits": 0, "misses": 0}
+_store = {"on": False}
 _listening = False
 
 
@@ -41,6 +42,7 @@ class CacheInfo:
     path : str | None  # the folder, None when disabled
     reason : str  # why it is on or off, in words
     hits, misses : int  # compilations served from / written to disk since enabled
+    store_stages : bool  # population stages stored as serialized programs too
     """
 
     enabled: bool
@@ -48,6 +50,7 @@ class CacheInfo:
     reason: str
     hits: int = 0
     misses: int = 0
+    store_stages: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -88,6 +91,7 @@ def enable_cache(
     *,
     max_bytes: int = DEFAULT_MAX_BYTES,
     min_compile_seconds: float = 0.5,
+    store_stages: bool = False,
 ) -> CacheInfo:
     """Turn on JAX's persistent compilation cache in ``path`` (created if missing).
 
@@ -101,6 +105,11 @@ def enable_cache(
     min_compile_seconds : float
         Programs that compile faster than this are not written (their disk round trip would
         cost about as much as compiling them).
+    store_stages : bool
+        Also store the population stages as serialized programs, so that a later process
+        skips tracing them (:mod:`jaxmode.pipeline._exported`; the command line turns it on).
+        Off by default: exporting costs a few seconds more at each first compilation, which a
+        process that compiles many one-off problems (a test suite) does not win back.
 
     Returns
     -------
@@ -142,6 +151,7 @@ def enable_cache(
     jax.config.update("jax_compilation_cache_dir", str(folder))
     _listen()
     _counts.update(hits=0, misses=0)
+    _store["on"] = bool(store_stages)
     return cache_info()
 
 
@@ -149,6 +159,7 @@ def disable_cache() -> CacheInfo:
     """Turn the persistent cache off again (compilations stay in memory only)."""
     jax.config.update("jax_compilation_cache_dir", None)
     _jax_cache.reset_cache()
+    _store["on"] = False
     return cache_info()
 
 
@@ -158,4 +169,4 @@ def cache_info() -> CacheInfo:
     if not folder:
         why = f"disabled by ${ENV_OFF}" if disabled_by_env() else "not enabled"
         return CacheInfo(False, None, why)
-    return CacheInfo(True, str(folder), "enabled", _counts["hits"], _counts["misses"])
+    return CacheInfo(True, str(folder), "enabled", _counts["hits"], _counts["misses"], _store["on"])

@@ -13,19 +13,27 @@ A stored program is used only when everything that went into it matches. Its fil
 hash of
 
 * the stage's name and a fingerprint of the static values the kernel closes over (the
-  pickled weight structure, controller factor, tracked outputs, simulation settings, γ limit),
+  pickled weight structure, controller factor, tracked outputs, simulation settings, γ limit);
+  only plain values qualify (numbers, arrays, jaxmode's own dataclasses and NamedTuples of
+  them): a user's weight function pickles by name only, so a Problem with ``CustomWeights``
+  is never stored,
 * the argument shapes and dtypes (the values are arguments, not constants),
-* the jax and jaxlib versions, the backend, the ``jax_enable_x64`` setting,
+* the jax, jaxlib and numpy versions, the backend and device kind, the x64, matmul precision,
+  dtype promotion and shardy settings,
 * the bytes of every source file of the ``jaxmode`` package (any code change gives new keys).
 
-It is active only while the compilation cache is enabled (the command line's default; the
-library uses it after :func:`jaxmode.enable_cache`), on one device. Any failure to export,
-write or read falls back to the ordinary jitted stage, so the results never depend on it:
-the stored program is the same StableHLO the jitted stage compiles.
+It is active only while the compilation cache is enabled with ``store_stages=True`` (the
+command line's default; the library after ``jaxmode.enable_cache(store_stages=True)``) in a
+local folder, on one device, with no
+``jax_default_device`` set. A stored program is deserialized, lowered and compiled inside the
+loader; any failure there (a damaged or foreign file) removes the file and exports afresh,
+and any failure to export or write runs the ordinary jitted stage, so the results never
+depend on the store: the stored program is the same StableHLO the jitted stage compiles.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import pickle
@@ -38,13 +46,14 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import jaxlib
+import numpy as np
 
 from ._cache import cache_info
 
 #: Subfolder of the compilation cache that holds the serialized stages.
 SUBDIR = "exported"
-#: Most files kept in it (the newest); about 1 MB each for the UUV's stages.
-MAX_FILES = 100
+#: Most files kept in it (the most recently used); 12–200 kB each for the UUV's stages.
+MAX_FILES = 400
 
 _counts = {"loaded": 0, "written": 0}
 #: Calls loaded or exported in this process, by key (shared by every Problem).
@@ -52,18 +61,56 @@ _LOADED: dict[str, Callable] = {}
 
 
 @cache
-def _source_digest() -> str:
-    """Hash of every ``.py`` file of the installed ``jaxmode`` package (computed once)."""
+def _source_digest() -> str | None:
+    """Hash of every ``.py`` file of the installed ``jaxmode`` package (computed once per
+    process); None, which turns the store off, if a file cannot be read."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        h.update(str(path.relative_to(root)).encode())
-        h.update(path.read_bytes())
+    try:
+        for path in sorted(root.rglob("*.py")):
+            if path.name.startswith(".") or not path.is_file():  # editor lock files
+                continue
+            h.update(str(path.relative_to(root)).encode())
+            h.update(path.read_bytes())
+    except OSError:
+        return None
     return h.hexdigest()
 
 
+_SCALARS = (bool, int, float, complex, str, bytes, type(None))
+
+
+def _plain(v) -> bool:
+    """True when ``v`` is made only of values whose pickle is their whole content.
+
+    Scalars, strings, numpy arrays and tuples/lists/dicts of them, and the dataclasses and
+    NamedTuples of jaxmode's own modules (whose code the source digest covers) made of them.
+    Anything else — a user's function (pickled by name only, so an edited body would keep its
+    key), a class or an object from another module — is refused.
+    """
+    if isinstance(v, _SCALARS):
+        return True
+    if isinstance(v, np.ndarray | np.generic):
+        return v.dtype != object
+    if isinstance(v, jax.Array):
+        return True
+    mod = type(v).__module__ or ""
+    if isinstance(v, tuple) and (type(v) is tuple or mod.startswith("jaxmode.")):
+        return all(_plain(x) for x in v)
+    if type(v) is list:
+        return all(_plain(x) for x in v)
+    if type(v) is dict:
+        return all(_plain(k) and _plain(x) for k, x in v.items())
+    if dataclasses.is_dataclass(v) and not isinstance(v, type) and mod.startswith("jaxmode."):
+        return all(_plain(getattr(v, f.name)) for f in dataclasses.fields(v))
+    return False
+
+
 def static_fingerprint(*values) -> str | None:
-    """Hash of the pickled static values a kernel closes over (None if they do not pickle)."""
+    """Hash of the static values a kernel closes over, or None (do not store) unless each is
+    :func:`_plain` (so that equal hashes mean equal values, hence the same program)."""
+    if not all(_plain(v) for v in values):
+        return None
     try:
         return hashlib.sha256(pickle.dumps(values, protocol=4)).hexdigest()
     except Exception:  # noqa: BLE001 - an unpicklable static just means: do not store
@@ -122,7 +169,14 @@ class StoredStage:
 
     def __call__(self, *args):
         info = cache_info()
-        if self.fingerprint is None or not info.enabled or jax.device_count() != 1:
+        if (
+            self.fingerprint is None
+            or not (info.enabled and info.store_stages)
+            or "://" in str(info.path)  # a remote compilation cache: no local folder
+            or jax.device_count() != 1
+            or jax.config.jax_default_device is not None
+            or _source_digest() is None
+        ):
             return self.jitted(*args)
         # every argument committed to the one device: the loaded call is compiled for one
         # placement, and a population from ``ask`` (committed) after an initial one (not)
@@ -142,8 +196,21 @@ class StoredStage:
             repr(sig),
             jax.__version__,
             jaxlib.__version__,
+            np.__version__,
             jax.default_backend(),
-            str(jax.config.jax_enable_x64),
+            jax.devices()[0].platform,
+            jax.devices()[0].device_kind,
+            repr(
+                [
+                    getattr(jax.config, f, None)
+                    for f in (
+                        "jax_enable_x64",
+                        "jax_default_matmul_precision",
+                        "jax_numpy_dtype_promotion",
+                        "jax_use_shardy_partitioner",
+                    )
+                ]
+            ),
             _source_digest(),
         ):
             h.update(part.encode())
@@ -157,42 +224,62 @@ class StoredStage:
             return _LOADED[key]
         path = folder / f"{self.name}-{key}.bin"
         try:
-            call = _LOADED[key] = _callable(path.read_bytes())
+            call = _LOADED[key] = _compiled(path.read_bytes(), args)
             _counts["loaded"] += 1
+            os.utime(path)  # recently used: the eviction keeps it
             return call
         except FileNotFoundError:
             pass
-        except Exception:  # noqa: BLE001 - a damaged or foreign file: export afresh
-            pass
+        except Exception:  # noqa: BLE001 - a damaged or foreign file: remove it, export afresh
+            path.unlink(missing_ok=True)
         try:
             blob = jax.export.export(self.jitted)(*args).serialize()
             # the program every later process will run, bit for bit (and the same compilation
             # cache key: an in-process Exported lowers with other metadata than a loaded one)
-            call = _callable(blob)
-        except Exception:  # noqa: BLE001 - not exportable: run the jitted stage
+            call = _compiled(blob, args)
+        except Exception:  # noqa: BLE001 - not exportable: run the jitted stage from now on
+            _LOADED[key] = self.jitted
             return self.jitted
         _LOADED[key] = call
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            # write-then-rename: a concurrent reader sees the whole file or none
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=path.name, suffix=".tmp")
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-            os.replace(tmp, path)
-            _counts["written"] += 1
-            _evict(folder)
-        except OSError:
-            pass
+        _write(path, blob)
         return call
 
 
-def _callable(blob: bytes) -> Callable:
-    """The jitted call of a serialized :class:`jax.export.Exported`."""
-    return jax.jit(jax.export.deserialize(bytearray(blob)).call)
+def _compiled(blob: bytes, args) -> Callable:
+    """The compiled call of a serialized :class:`jax.export.Exported` for ``args``' shapes.
+
+    Compiled here, not at the first call, so that a file which deserializes but whose program
+    does not lower or compile (damaged bytes, another platform) fails inside the loader's
+    ``try`` and is replaced, instead of raising from the user's evaluation.
+    """
+    return jax.jit(jax.export.deserialize(bytearray(blob)).call).lower(*args).compile()
+
+
+def _write(path: Path, blob: bytes) -> None:
+    """Write-then-rename (a concurrent reader sees the whole file or none), readable like any
+    file the user creates (the umask decides), then evict; an OS error only skips storing."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(blob)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o644 & ~umask)
+        os.replace(tmp, path)
+        tmp = None
+        _counts["written"] += 1
+        _evict(path.parent)
+    except OSError:
+        pass
+    finally:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def _evict(folder: Path, keep: int = MAX_FILES) -> None:
-    """Remove the least recently written files beyond ``keep`` (each code change adds keys)."""
+    """Remove the least recently used files beyond ``keep`` (each code change adds keys)."""
     files = sorted(folder.glob("*.bin"), key=lambda f: f.stat().st_mtime, reverse=True)
     for old in files[keep:]:
         old.unlink(missing_ok=True)

@@ -375,11 +375,15 @@ def _cache_line(c: dict | None) -> str:
         why = c["reason"] if c else "not enabled"
         return f"Compilation cache: off ({why}); every program was compiled in this run."
     st = c.get("stored_stages") or {}
+    stages = (
+        f"population stages {st.get('loaded', 0)} loaded without tracing, "
+        f"{st.get('written', 0)} traced and stored"
+        if c.get("store_stages")
+        else "population stages not stored"
+    )
     return (
         f"Compilation cache: on (`{c['path']}`): {c['hits']} compiled programs loaded from "
-        f"disk, {c['misses']} compiled in this run and stored; population stages "
-        f"{st.get('loaded', 0)} loaded without tracing, {st.get('written', 0)} traced and "
-        "stored."
+        f"disk, {c['misses']} compiled in this run and stored; {stages}."
     )
 
 

@@ -79,7 +79,7 @@ def test_cli_switch_and_environment(tmp_path, monkeypatch, restore_cache):
     cli._setup_cache(False)  # --no-cache
     assert not jm.cache_info().enabled
     cli._setup_cache(True)
-    assert jm.cache_info().path == str(tmp_path / "cli")
+    assert jm.cache_info().path == str(tmp_path / "cli") and jm.cache_info().store_stages
 
 
 def test_a_second_process_loads_instead_of_compiling(tmp_path):
@@ -109,49 +109,77 @@ def test_a_second_process_loads_instead_of_compiling(tmp_path):
 
 
 def test_stored_stage_writes_loads_and_survives_a_damaged_file(tmp_path, restore_cache):
-    """A stage is exported once, loaded by the next instance (no tracing), re-exported when
-    its file is damaged, and never stored without a fingerprint; the answers are the jitted
-    stage's, bit for bit."""
+    """A stage is exported once, loaded by the next instance, re-exported when its file is
+    damaged (unreadable, or readable with a broken program inside), and never stored without
+    a fingerprint or with the cache off; the answers are the jitted stage's, bit for bit."""
     from jaxmode.pipeline import _exported
 
-    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0)
-    traced = []
+    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0, store_stages=True)
 
     def kernel(x, y):
-        traced.append(1)  # runs only when JAX traces the Python function
         return {"s": jnp.cumsum(jnp.sin(x) * y["a"]), "n": jnp.sum(x**2)}
 
     jitted = jax.jit(kernel)
     args = (jnp.linspace(0.0, 2.0, 9), {"a": jnp.asarray(3.0)})
     want = jitted(*args)
-    folder = tmp_path / "c" / _exported.SUBDIR
-    _exported._LOADED.clear()
-    before = _exported.stored_counts()
-    got = _exported.StoredStage("k", jitted, "fp")(*args)
-    files = sorted(folder.glob("k-*.bin"))
-    assert len(files) == 1 and _exported.stored_counts()["written"] == before["written"] + 1
-    _exported._LOADED.clear()  # a new process, as far as the store can tell
-    n_traced = len(traced)
-    again = _exported.StoredStage("k", jitted, "fp")(*args)
-    assert len(traced) == n_traced  # loaded, not traced
-    assert _exported.stored_counts()["loaded"] == before["loaded"] + 1
-    for out in (got, again):
-        assert jax.tree_util.tree_all(
+
+    def same(out):
+        return jax.tree_util.tree_all(
             jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), out, want)
         )
+
+    def run(name="k", fp="fp"):
+        _exported._LOADED.clear()  # a new process, as far as the store can tell
+        c0 = _exported.stored_counts()
+        out = _exported.StoredStage(name, jitted, fp)(*args)
+        c1 = _exported.stored_counts()
+        return out, c1["written"] - c0["written"], c1["loaded"] - c0["loaded"]
+
+    folder = tmp_path / "c" / _exported.SUBDIR
+    out, written, loaded = run()
+    files = sorted(folder.glob("k-*.bin"))
+    assert same(out) and (written, loaded) == (1, 0) and len(files) == 1
+    assert not list(folder.glob("*.tmp"))
+    out, written, loaded = run()
+    assert same(out) and (written, loaded) == (0, 1)
     files[0].write_bytes(b"not a program")
-    _exported._LOADED.clear()
-    fixed = _exported.StoredStage("k", jitted, "fp")(*args)
-    assert bool(jnp.array_equal(fixed["s"], want["s"]))
-    assert _exported.stored_counts()["written"] == before["written"] + 2
+    out, written, loaded = run()
+    assert same(out) and (written, loaded) == (1, 0)
+    # a valid container whose program bytes are damaged: found when lowering, then replaced
+    blob = bytearray(files[0].read_bytes())
+    mid = len(blob) // 2
+    blob[mid : mid + 64] = bytes(64)
+    files[0].write_bytes(bytes(blob))
+    out, written, loaded = run()
+    assert same(out) and written + loaded == 1
+    out, written, loaded = run()
+    assert same(out) and (written, loaded) == (0, 1)
     # another fingerprint (other static settings) is another key; None stores nothing
-    _exported.StoredStage("k", jitted, "other")(*args)
-    assert len(list(folder.glob("k-*.bin"))) == 2
-    _exported.StoredStage("k2", jitted, None)(*args)
-    assert not list(folder.glob("k2-*.bin"))
+    assert run(fp="other")[1] == 1 and len(list(folder.glob("k-*.bin"))) == 2
+    out, written, loaded = run("k2", None)
+    assert same(out) and (written, loaded) == (0, 0) and not list(folder.glob("k2-*.bin"))
+    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0)  # store_stages off (default)
+    assert run()[1:] == (0, 0)
     jm.disable_cache()
-    _exported._LOADED.clear()
-    n_traced = len(traced)
-    _exported.StoredStage("k", jitted, "fp")(*args)  # cache off: the jitted stage, no store
-    assert _exported.stored_counts()["loaded"] == before["loaded"] + 1
-    assert _exported.static_fingerprint(lambda: 0) is None  # unpicklable statics
+    out, written, loaded = run()
+    assert same(out) and (written, loaded) == (0, 0)
+
+
+def test_static_fingerprints_refuse_what_pickles_by_name():
+    """Plain settings give one hash per value; a user's function (pickled by its name only,
+    so an edited body would keep the key) or a foreign object gives None (not stored)."""
+    from jaxmode.pipeline._exported import static_fingerprint
+    from jaxmode.pipeline._problem import Problem
+
+    p = Problem.from_config()
+    fp = static_fingerprint(p.weights, p.factor, p.track, p.sim, p.gamma_max, True)
+    assert fp is not None
+    assert fp == static_fingerprint(p.weights, p.factor, p.track, p.sim, p.gamma_max, True)
+    assert fp != static_fingerprint(p.weights, p.factor, p.track, p.sim, 2.5, True)
+    assert static_fingerprint(jm.CustomWeights(_module_level_weights, 2, 1, 1)) is None
+    assert static_fingerprint(lambda: 0) is None
+    assert static_fingerprint(object()) is None
+
+
+def _module_level_weights(theta):  # pragma: no cover - only its pickle matters
+    return theta

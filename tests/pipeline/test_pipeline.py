@@ -269,19 +269,36 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     assert sizes(480) == [240, 240] and max(sizes(2 * CHUNK + 1)) <= CHUNK
 
 
-def test_a_new_problem_loads_the_stored_stages(problem, paper_eval):
-    """With the compilation cache on (the session's), a second Problem of the same settings
-    runs the stages the first one stored, without tracing them, and gets the same bits."""
+def test_a_new_problem_loads_the_stored_stages(problem, paper_eval, tmp_path):
+    """With the store on, the UUV's e_ss and merge stages are exported by one Problem and
+    loaded by a second one of the same settings (no tracing), with the plain jitted stages'
+    bits. (Synthesis, ν-gap and simulation are stored the same way; they would cost a minute
+    of compiling here, and the CLI's run measures them: README, compilation cache.)"""
     from jaxmode.pipeline import _exported
 
-    if not jax.config.jax_compilation_cache_dir:
-        pytest.skip("the compilation cache is off in this session")
-    _exported._LOADED.clear()
-    before = _exported.stored_counts()
-    fresh = Problem.from_config()
-    fresh._compiled_sizes.update(problem._compiled_sizes)  # the same chunk size
-    ev = fresh.evaluate(uuv.paper_candidates())
-    after = _exported.stored_counts()
-    assert after["loaded"] - before["loaded"] == 5 and after["written"] == before["written"]
-    same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b, equal_nan=True)), ev, paper_eval)
-    assert jax.tree_util.tree_all(same)
+    size = min(problem._compiled_sizes)  # a chunk size the module has compiled
+    th = jnp.asarray(np.resize(uuv.paper_candidates(), (size, problem.n_params)))
+    syn, nug, obj, ess, merge = problem._stages
+    sy = syn(th, problem.data.plant)
+    nu, ob = nug(th, problem.data), obj(sy.K2dof, problem.data.plant)
+    e_plain = ess(sy.K2dof, problem.data)
+    plain = merge(sy, nu, ob, e_plain)
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        jm.enable_cache(tmp_path / "c", store_stages=True)
+        counts, outs = [_exported.stored_counts()], []
+        for p in (problem, Problem.from_config()):
+            _exported._LOADED.clear()  # a new process, as far as the store can tell
+            e = p._stored_stages[3](sy.K2dof, p.data)
+            outs.append((e, p._stored_stages[4](sy, nu, ob, e)))
+            counts.append(_exported.stored_counts())
+    finally:
+        jm.enable_cache(before) if before else jm.disable_cache()
+    (c0, c1, c2) = counts
+    assert (c1["written"] - c0["written"], c1["loaded"] - c0["loaded"]) == (2, 0)
+    assert (c2["written"] - c1["written"], c2["loaded"] - c1["loaded"]) == (0, 2)
+    for e, ev in outs:
+        assert bool(jnp.array_equal(e, e_plain, equal_nan=True))
+        same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b, equal_nan=True)), ev, plain)
+        assert jax.tree_util.tree_all(same)
+    assert bool(jnp.any(plain.ok))  # real designs among them, not only failure codes
