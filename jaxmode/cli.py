@@ -43,8 +43,9 @@ def _setup_cache(enabled: bool) -> None:
     try:
         # every program, however quick to compile: a second `jaxmode design --generations 1
         # --no-mu` then compiles nothing (at JAX's 0.5 s threshold it still compiled 77 small
-        # programs, 2.3 s); the folder stays small (about 2.4 MB for the UUV design)
-        # and the population stages as serialized programs (a second run skips tracing them)
+        # programs, 2.3 s); the folder stays small (about 2.4 MB for the UUV design). The
+        # population stages are stored as serialized programs too: a second run skips tracing
+        # them (first generation 8.3 s -> 4.8 s median)
         enable_cache(min_compile_seconds=0.0, store_stages=True)
     except ValueError as exc:  # an unusable folder costs speed, not the run
         typer.secho(f"warning: compilation cache off: {exc}", fg=typer.colors.YELLOW, err=True)

@@ -18,7 +18,7 @@ hash of
   them): a user's weight function pickles by name only, so a Problem with ``CustomWeights``
   is never stored,
 * the argument shapes and dtypes (the values are arguments, not constants),
-* the jax, jaxlib and numpy versions, the backend and device kind, the x64, matmul precision,
+* the jax, jaxlib and numpy versions, the platform and device kind, the x64, matmul precision,
   dtype promotion and shardy settings,
 * the bytes of every source file of the ``jaxmode`` package (any code change gives new keys).
 
@@ -165,7 +165,6 @@ class StoredStage:
 
     def __init__(self, name: str, jitted: Callable, fingerprint: str | None):
         self.name, self.jitted, self.fingerprint = name, jitted, fingerprint
-        self._calls: dict[tuple, Callable] = {}
 
     def __call__(self, *args):
         info = cache_info()
@@ -182,10 +181,10 @@ class StoredStage:
         # placement, and a population from ``ask`` (committed) after an initial one (not)
         # would otherwise compile it twice
         args = jax.device_put(args, jax.devices()[0])
-        sig = _signature(args)
-        call = self._calls.get(sig)
+        key = self._key(_signature(args))
+        call = _LOADED.get(key)  # this stage (or another Problem's same one) seen before
         if call is None:
-            call = self._calls[sig] = self._load_or_export(Path(info.path) / SUBDIR, sig, args)
+            call = _LOADED[key] = self._load_or_export(Path(info.path) / SUBDIR, key, args)
         return call(*args)
 
     def _key(self, sig: tuple) -> str:
@@ -197,7 +196,6 @@ class StoredStage:
             jax.__version__,
             jaxlib.__version__,
             np.__version__,
-            jax.default_backend(),
             jax.devices()[0].platform,
             jax.devices()[0].device_kind,
             repr(
@@ -217,14 +215,13 @@ class StoredStage:
             h.update(b"\0")
         return h.hexdigest()[:40]
 
-    def _load_or_export(self, folder: Path, sig: tuple, args) -> Callable:
+    def _load_or_export(self, folder: Path, key: str, args) -> Callable:
+        """The compiled call for ``key``: loaded from its file, else exported and written,
+        else (not exportable) the jitted stage."""
         _register_namedtuples()
-        key = self._key(sig)
-        if key in _LOADED:  # another Problem with the same stage: share its compiled call
-            return _LOADED[key]
         path = folder / f"{self.name}-{key}.bin"
         try:
-            call = _LOADED[key] = _compiled(path.read_bytes(), args)
+            call = _compiled(path.read_bytes(), args)
             _counts["loaded"] += 1
             os.utime(path)  # recently used: the eviction keeps it
             return call
@@ -238,9 +235,7 @@ class StoredStage:
             # cache key: an in-process Exported lowers with other metadata than a loaded one)
             call = _compiled(blob, args)
         except Exception:  # noqa: BLE001 - not exportable: run the jitted stage from now on
-            _LOADED[key] = self.jitted
             return self.jitted
-        _LOADED[key] = call
         _write(path, blob)
         return call
 

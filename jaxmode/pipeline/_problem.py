@@ -228,7 +228,8 @@ class Problem:
     @cached_property
     def _stored_stages(self):
         """:attr:`_stages` as :class:`~jaxmode.pipeline._exported.StoredStage` s: while the
-        compilation cache is on, a second process loads their programs instead of tracing."""
+        cache stores stages (``enable_cache(store_stages=True)``), a second process loads
+        their programs instead of tracing them."""
         fp = static_fingerprint(
             self.weights, self.factor, self.track, self.sim, self.gamma_max, self.data.dc_ok
         )
