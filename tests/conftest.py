@@ -33,6 +33,7 @@ def _pin_worker_to_one_cpu() -> None:
 _pin_worker_to_one_cpu()
 
 import control  # noqa: E402  (after the CPU pinning above)
+import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
@@ -49,6 +50,36 @@ import jaxmode  # noqa: E402  (enables jax_enable_x64)
 
 if "JAX_COMPILATION_CACHE_DIR" in os.environ:
     jaxmode.enable_cache(os.environ["JAX_COMPILATION_CACHE_DIR"], max_bytes=4 * 1024**3)
+
+
+@pytest.fixture(autouse=True)
+def _cache_settings_stay_per_test():
+    """Undo what an in-process CLI call leaves switched on for the rest of the worker.
+
+    ``jaxmode design`` / ``refine`` start with ``enable_cache(min_compile_seconds=0,
+    store_stages=True)``; called through typer's ``CliRunner`` it would leave every later test
+    of the worker exporting its population stages (a few seconds more at each first compile,
+    :func:`jaxmode.enable_cache`) and writing every small program to disk. A test that changes
+    the cache settings gets the suite's own back afterwards (folder, threshold, store off)."""
+    from jaxmode.pipeline import _cache
+
+    def state():
+        return (
+            jax.config.jax_compilation_cache_dir,
+            jax.config.jax_persistent_cache_min_compile_time_secs,
+            _cache._store["on"],
+        )
+
+    before = state()
+    yield
+    if state() != before:
+        folder, min_s, store = before
+        if folder:
+            _cache.enable_cache(
+                folder, max_bytes=4 * 1024**3, min_compile_seconds=min_s, store_stages=store
+            )
+        else:
+            _cache.disable_cache()
 
 
 def random_stable_ss(rng: np.random.Generator, n: int, m: int, p: int, strictly_proper=False):
