@@ -366,17 +366,20 @@ def _clean(M: Array, ok: Array) -> Array:
     return jnp.where(okb & jnp.isfinite(M), M, 0.0)
 
 
-@functools.lru_cache(maxsize=8)
 def make_value_and_jacobian(problem: Problem, settings: SurrogateSettings | None = None):
     """A jitted ``theta [pop, n] -> SurrogateJacobian`` (values and ∂/∂θ in one pass).
 
     ``jax.jacfwd`` (forward mode: 12 tangents pushed through the synthesis's while-loops)
     with the value as an auxiliary output, vmapped over the batch. Call it on batches of at
     a few candidates (the XLA CPU runtime of jaxlib 0.10.2 hung here on 8 at once); use
-    :func:`chunked`. Cached per ``(problem, settings)``: one compilation per problem.
+    :func:`chunked`. Cached per ``(problem, settings)``: one compilation per problem, however
+    the settings are spelled (``None``, the defaults, by keyword).
     """
-    settings = settings or SurrogateSettings()
+    return _value_and_jacobian(problem, settings or SurrogateSettings())
 
+
+@functools.lru_cache(maxsize=8)
+def _value_and_jacobian(problem: Problem, settings: SurrogateSettings):
     def one(th, data):
         def f(x):
             s = surrogates(x, problem, data, settings)
@@ -386,13 +389,6 @@ def make_value_and_jacobian(problem: Problem, settings: SurrogateSettings | None
         return SurrogateJacobian(S=s.S, z=s.z, dS=_clean(dS, s.ok), dz=_clean(dz, s.ok), ok=s.ok)
 
     return jax.jit(jax.vmap(one, in_axes=(0, None)))
-
-
-@functools.lru_cache(maxsize=8)
-def make_values(problem: Problem, settings: SurrogateSettings | None = None):
-    """A jitted ``theta [pop, n] -> Surrogates`` (values only; finite differences, tests)."""
-    settings = settings or SurrogateSettings()
-    return jax.jit(jax.vmap(lambda th, d: surrogates(th, problem, d, settings), in_axes=(0, None)))
 
 
 def chunked(fn, theta: Array, data: ProblemData, chunk: int):
@@ -413,7 +409,6 @@ __all__ = [
     "Surrogates",
     "barrier",
     "make_value_and_jacobian",
-    "make_values",
     "soft_exit_time",
     "surrogates",
 ]

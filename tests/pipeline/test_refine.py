@@ -16,7 +16,7 @@ from jaxmode.cli import app
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import Problem
 from jaxmode.pipeline._refine import feasible_mask
-from jaxmode.pipeline._surrogates import chunked, make_value_and_jacobian, make_values
+from jaxmode.pipeline._surrogates import chunked, make_value_and_jacobian
 from jaxmode.plants import uuv
 
 #: Feasible UUV candidates: paper K2 and K4 (Table III) and a point near K4.
@@ -52,15 +52,18 @@ def test_surrogates_track_the_true_objectives(prob, jac):
 
 
 def test_gradients_match_central_differences(prob, jac):
-    """Forward-mode Jacobians (through Riccati, ZOH and simulation) vs central differences."""
-    vals = make_values(prob)
+    """Forward-mode Jacobians (through Riccati, ZOH and simulation) vs central differences.
+
+    The differences are taken of the Jacobian program's own values (its auxiliary output: the
+    primal of the same forward pass, what refinement descends on): 6 calls of 0.3 s instead of
+    compiling a values-only program (30 s on one core)."""
     for c, th in enumerate(CANDIDATES[:2]):
         # fourth-order central differences (f(-2h), f(-h), f(h), f(2h)): truncation error
         # O(h^4), so the reference itself is good to ~1e-8 at h = 1e-4 relative
         h = 1e-4 * np.maximum(np.abs(th), 1.0)
         E = np.diag(h)
         rows = np.concatenate([th + 2 * E, th + E, th - E, th - 2 * E])
-        s = chunked(vals, rows, prob.data, 8)
+        s = chunked(make_value_and_jacobian(prob), rows, prob.data, 8)
         v = np.concatenate([s.S, s.z], axis=1).reshape(4, 12, -1)
         fd = ((-v[0] + 8 * v[1] - 8 * v[2] + v[3]) / (12 * h[:, None])).T  # [7, 12]
         ad = np.concatenate([jac.dS[c], jac.dz[c]])
@@ -114,6 +117,10 @@ def test_cli_refine(tmp_path, prob, monkeypatch):
     cfg = config_from_dict({"uncertainty": {"n_plants": 8}})
     # reuse the compiled problem of this module (the CLI would otherwise rebuild it)
     monkeypatch.setattr(Problem, "from_config", staticmethod(lambda c=None, omega=None: prob))
+    # and the suite's cache as it is: the CLI would turn the stage store on, and this problem's
+    # stages would be exported and compiled again from their serialized form (about 25 s);
+    # the CLI's cache switch is test_cache.py's
+    monkeypatch.setenv("JAXMODE_NO_CACHE", "1")
     d = _results_json(tmp_path, cfg.to_dict(), CANDIDATES)
     runner = CliRunner()
     out = runner.invoke(
