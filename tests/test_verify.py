@@ -5,7 +5,9 @@ from benchmarks import verify
 
 def test_verify_sample_has_no_unexplained_disagreement(capsys):
     assert verify.main(["--n", "12", "--checks", "margin,nugap"]) == 0
-    assert verify.main(["--n", "4", "--checks", "gamma,batched"]) == 0
+    # two plants of each family here: the γ and batched checks compile ncfsyn and margin_b
+    # once per plant shape (four plants per family: 49 s on one core, two: 29 s)
+    assert verify.main(["--n", "2", "--checks", "gamma,batched"]) == 0
     out = capsys.readouterr().out
     for name in (
         "ncfmargin vs slycot",
