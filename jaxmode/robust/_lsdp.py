@@ -222,6 +222,13 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     (a peak of damping ζ needs about ``1/ζ`` points a decade): :func:`jaxmode.ncfmargin` is
     exact.
 
+    Differentiable (forward and reverse mode) by the envelope theorem: ``b = 1 / max_ω f(ω)``,
+    so ``ḃ = −b² ∂f/∂(G, K)`` at the peak frequency, with ``∂σ̄ = Re(u* Ṫ v)`` for the top
+    singular pair ``(u, v)`` of the four-block ``T(jω_peak)`` (Danskin's theorem; the
+    derivative exists where the peak and its singular value are simple). A tangent traced
+    through the grid search and its zoom rounds is the same number at four times the program
+    (the surrogate Jacobian of ``jaxmode refine`` compiled 64 s of its 76 s there).
+
     Returns
     -------
     (b, omega_peak) : (Array, Array)  # scalars
@@ -235,6 +242,11 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     0.7071
     """
     omega = jnp.asarray(DEFAULT_OMEGA if omega is None else omega)
+    return _margin_b(G, K, omega)
+
+
+@jax.custom_jvp
+def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
     p, m = G.noutputs, G.ninputs
     four = _four_block(G, K)
     stable = is_hurwitz(four.A, rel_margin=1e-12)
@@ -282,6 +294,35 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     good = stable & jnp.isfinite(peak) & (peak > 0)
     b = jnp.where(good, 1.0 / jnp.where(good, peak, 1.0), 0.0)
     return b, jnp.where(good, w_peak, 0.0)
+
+
+@_margin_b.defjvp
+def _margin_b_jvp(primals, tangents):
+    """Envelope-theorem tangent of :func:`margin_b` (see its docstring); ``ω_peak``'s is 0."""
+    G, K, omega = primals
+    dG, dK, _ = tangents
+    b, w = _margin_b(G, K, omega)
+    # every mask below is a function of primal values only, so the tangent stays linear (and
+    # transposes: reverse mode); b > 0 means a stable loop, so sI − A is invertible at s = jω
+    ok = b > 0
+    fin = jnp.isfinite(w)
+    s = 1j * jnp.where(fin, w, 0.0)
+
+    def four_at_peak(G, K):
+        # T(s) = C (sI − A)⁻¹ B + D of the closed four-block at s = jω_peak (ω = 0: the DC
+        # gain; ω = ∞: the feedthrough), a complex solve of the closed loop's order
+        four = _four_block(G, K)
+        n = four.A.shape[0]
+        eye = jnp.eye(n, dtype=jnp.complex128)
+        M = jnp.where(ok, s * eye - four.A.astype(jnp.complex128), eye)
+        T = four.C @ jnp.linalg.solve(M, four.B.astype(jnp.complex128)) + four.D
+        return jnp.where(fin, T, four.D.astype(jnp.complex128))
+
+    T, dT = jax.jvp(four_at_peak, (G, K), (dG, dK))
+    U, _, Vh = jnp.linalg.svd(jnp.where(ok & jnp.all(jnp.isfinite(T)), T, 0.0))
+    u, v = jnp.where(ok, U[:, 0], 0.0), jnp.where(ok, jnp.conj(Vh[0, :]), 0.0)
+    dsig = jnp.real(jnp.conj(u) @ dT @ v)
+    return (b, w), (-(b * b) * dsig, jnp.zeros_like(w))
 
 
 # --- the synthesis kernel -------------------------------------------------------------------

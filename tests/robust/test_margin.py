@@ -198,3 +198,63 @@ def test_batched_margin_is_zero_with_a_hidden_integrator():
     assert np.min(np.abs(lam)) < 1e-12  # the hidden integrator
     assert ncfmargin(P, K, sign=+1)[0] == 0.0
     assert _margin_b(P, K)[0] == 0.0
+
+
+def _margin_derivatives(G0, K, dA, dB, h=1e-4):
+    """b(G(t), K) along G(t) = (A + t dA, B + t dB, C, D) at t = 0: the value and peak, the
+    fourth-order central difference of the values, and the forward and reverse derivatives
+    (one compiled program for every loop of the same shapes)."""
+    import jax
+
+    import jaxmode as jm
+
+    def b_of(t):
+        return jm.margin_b(G0._replace(A=G0.A + t * dA, B=G0.B + t * dB), K)[0]
+
+    bm2, bm1, bp1, bp2 = jax.vmap(b_of)(jnp.array([-2 * h, -h, h, 2 * h]))
+    fd = (-bp2 + 8 * bp1 - 8 * bm1 + bm2) / (12 * h)
+    b0, w0 = jm.margin_b(G0, K)
+    return b0, w0, fd, jax.jvp(b_of, (0.0,), (1.0,))[1], jax.grad(b_of)(0.0)
+
+
+@pytest.mark.parametrize("seed, interior", [(18, True), (11, False)])
+def test_batched_margin_derivative_is_the_envelope_derivative(seed, interior):
+    """margin_b's tangent (forward and reverse mode) against fourth-order central differences
+    of its own values, on 2 × 2 loops whose peak lies inside the grid (seed 18, ω ≈ 0.54) or
+    at ω = 0 (seed 11)."""
+    import jax
+
+    import jaxmode as jm
+
+    rng = np.random.default_rng(seed)
+    A = verify._stable_block(rng, 3)
+    P = control.ss(A, rng.standard_normal((3, 2)), rng.standard_normal((2, 3)), 0.0)
+    K = jm.as_ss(verify.lqg_positive(P))
+    dA, dB = rng.standard_normal((3, 3)), rng.standard_normal((3, 2))
+    b0, w0, fd, fwd, rev = jax.jit(_margin_derivatives)(jm.as_ss(P), K, dA, dB)
+    assert float(b0) > 0 and (float(w0) > 0) == interior
+    assert abs(float(fd)) > 1e-3  # the comparison is not vacuous
+    np.testing.assert_allclose(float(fwd), float(fd), rtol=1e-6)
+    np.testing.assert_allclose(float(rev), float(fd), rtol=1e-6)
+
+
+def test_batched_margin_derivative_at_a_dc_peak_has_its_closed_form():
+    """G = 1/(s + a), K = 0: the four block is [[1, G], [0, 0]], its peak is at ω = 0 and
+    b = a / sqrt(1 + a²), so db/da = (1 + a²)^(-3/2)."""
+    import jax
+
+    import jaxmode as jm
+
+    zero = jm.as_ss(_gain(np.zeros((1, 1))))
+
+    def b_dc(a):
+        G = jm.SS(jnp.reshape(-a, (1, 1)), jnp.ones((1, 1)), jnp.ones((1, 1)), jnp.zeros((1, 1)))
+        return jm.margin_b(G, zero)
+
+    b_dc = jax.jit(b_dc)
+    a = 0.5
+    b, w = b_dc(a)
+    assert float(w) == 0.0 and float(b) == pytest.approx(a / np.sqrt(1 + a * a), rel=1e-12)
+    np.testing.assert_allclose(
+        float(jax.grad(lambda a: b_dc(a)[0])(a)), (1 + a * a) ** -1.5, rtol=1e-9
+    )
