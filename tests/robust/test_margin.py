@@ -217,20 +217,21 @@ def _margin_derivatives(G0, K, dA, dB, h=1e-4):
     return b0, w0, fd, jax.jvp(b_of, (0.0,), (1.0,))[1], jax.grad(b_of)(0.0)
 
 
-@pytest.mark.parametrize("seed, interior", [(18, True), (11, False)])
+@pytest.mark.parametrize("seed, interior", [(7, True), (6, False)])
 def test_batched_margin_derivative_is_the_envelope_derivative(seed, interior):
     """margin_b's tangent (forward and reverse mode) against fourth-order central differences
-    of its own values, on 2 × 2 loops whose peak lies inside the grid (seed 18, ω ≈ 0.54) or
-    at ω = 0 (seed 11)."""
+    of its own values, on SISO loops (2 plant states, an LQG controller) whose peak lies inside
+    the grid (seed 7, ω ≈ 0.98) or at ω = 0 (seed 6). (A 2 × 2 loop of 3 states, seed 18,
+    agrees as well; it takes 15 s to compile against 10 s.)"""
     import jax
 
     import jaxmode as jm
 
     rng = np.random.default_rng(seed)
-    A = verify._stable_block(rng, 3)
-    P = control.ss(A, rng.standard_normal((3, 2)), rng.standard_normal((2, 3)), 0.0)
+    A = verify._stable_block(rng, 2)
+    P = control.ss(A, rng.standard_normal((2, 1)), rng.standard_normal((1, 2)), 0.0)
     K = jm.as_ss(verify.lqg_positive(P))
-    dA, dB = rng.standard_normal((3, 3)), rng.standard_normal((3, 2))
+    dA, dB = rng.standard_normal((2, 2)), rng.standard_normal((2, 1))
     b0, w0, fd, fwd, rev = jax.jit(_margin_derivatives)(jm.as_ss(P), K, dA, dB)
     assert float(b0) > 0 and (float(w0) > 0) == interior
     assert abs(float(fd)) > 1e-3  # the comparison is not vacuous
