@@ -53,8 +53,10 @@ DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
 #: Largest batch one compiled stage evaluates at a time (memory bound, see evaluate_traced).
 CHUNK = 256
 #: A population larger than every compiled chunk size reuses the largest one if it needs at
-#: most this many chunks of it (instead of compiling its own size).
+#: most this many chunks of it, or at most :data:`REUSE_ROWS` rows in all (instead of
+#: compiling its own size).
 REUSE_CHUNKS = 4
+REUSE_ROWS = CHUNK
 
 
 class EvalReason(IntEnum):
@@ -269,10 +271,11 @@ class Problem:
         to a multiple of 8 (the UUV design's 6 × 80 = 480 trials: two chunks of 240, no padding;
         one generation of 80: one chunk of 80). A population that fits a chunk size compiled
         before reuses it instead, and so does a larger one that the largest compiled size
-        covers in at most :data:`REUSE_CHUNKS` chunks (a design of 2 × 8 that then validates
-        its front of ~40: three chunks of 16): evaluating padding rows or a few more chunks
-        costs far less than compiling a new shape (a chunk of 256 runs in ~2 s, a compile
-        takes ~25 s on 2 cores).
+        covers in at most :data:`REUSE_CHUNKS` chunks, or in at most :data:`REUSE_ROWS` rows
+        (a design of 2 × 8 that then validates its front of ~40: three chunks of 16; of 69:
+        five): evaluating padding rows or a few more chunks costs far less than compiling a
+        new shape (a chunk of 256 runs in ~2 s, five chunks of 16 in ~0.5 s; compiling the
+        synthesis stage for a new size takes 15–25 s on 2 cores).
         """
         pop = theta.shape[0]
         n_chunks = -(-pop // CHUNK)
@@ -282,7 +285,9 @@ class Problem:
         largest = max(self._compiled_sizes, default=0)
         if fits:
             size = min(fits)
-        elif largest and -(-pop // largest) <= REUSE_CHUNKS:
+        elif largest and (
+            -(-pop // largest) <= REUSE_CHUNKS or -(-pop // largest) * largest <= REUSE_ROWS
+        ):
             size = largest
         else:
             size = default

@@ -255,17 +255,24 @@ def test_cli_help_and_bad_config(tmp_path):
 
 def test_chunk_sizes_reuse_compiled_shapes(problem):
     """Host-side chunking only (nothing is compiled): a population reuses a compiled chunk
-    size that fits it, or the largest one when at most REUSE_CHUNKS chunks of it cover it."""
-    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS
+    size that fits it, or the largest one when at most REUSE_CHUNKS chunks or REUSE_ROWS rows
+    of it cover it."""
+    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS, REUSE_ROWS
 
-    prob = Problem(
-        weights=problem.weights, bounds=problem.bounds, data=problem.data, sim=problem.sim
-    )
-    sizes = lambda pop: [c.shape[0] for c in prob._chunks(jnp.zeros((pop, 12)))[0]]  # noqa: E731
+    def fresh():
+        prob = Problem(
+            weights=problem.weights, bounds=problem.bounds, data=problem.data, sim=problem.sim
+        )
+        return lambda pop: [c.shape[0] for c in prob._chunks(jnp.zeros((pop, 12)))[0]]
+
+    sizes = fresh()
     assert sizes(16) == [16]
     assert sizes(5) == [16]  # fits the compiled 16: padded, not compiled anew
     assert sizes(41) == [16, 16, 16]  # three chunks of the compiled 16
-    assert sizes(16 * REUSE_CHUNKS + 1) == [72]  # too many chunks: its own size (×8)
+    assert sizes(69) == [16] * 5  # notebook 01's front: 80 rows <= REUSE_ROWS, 5 > REUSE_CHUNKS
+    assert REUSE_ROWS < 17 * 16 and REUSE_CHUNKS < 17
+    assert sizes(REUSE_ROWS + 1) == [136, 136]  # 17 chunks of 16: its own size (2 × 129 -> ×8)
+    sizes = fresh()
     assert sizes(480) == [240, 240] and max(sizes(2 * CHUNK + 1)) <= CHUNK
 
 
