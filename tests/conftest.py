@@ -96,30 +96,34 @@ def rng():
 
 
 #: The slowest groups, slowest first, with their seconds in a fresh clone on 2 cores (pytest
-#: --durations, summed per group). Workers take groups in collection order (``make test``
-#: passes ``--no-loadscope-reorder``: xdist otherwise sorts groups by test count), so starting the
-#: long ones first keeps one worker from finishing minutes after the other (longest
-#: processing time first, Graham 1969); every other module follows in collection order.
-#: Notebook 01 stands right after test_pipeline, whose group it joins (:data:`_SAME_GROUP`).
+#: --durations=0 summed per group, 2026-12-15: 1 159 s of work on two workers). Workers take
+#: groups in collection order (``make test`` passes ``--no-loadscope-reorder``: xdist otherwise
+#: sorts groups by test count), so starting the long ones first keeps one worker from finishing
+#: minutes after the other (longest processing time first, Graham 1969); every other module
+#: follows in collection order. Notebook 01 stands right after test_pipeline, whose group it
+#: joins (:data:`_SAME_GROUP`): together they are the longest group.
 SLOW_GROUPS = (
-    ("tests/pipeline/test_refine.py", 210),
-    ("tests/pipeline/test_pipeline.py", 105),
-    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 45),
-    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 100),
-    ("tests/pipeline/test_sharding.py", 90),
-    ("tests/test_verify.py", 70),
-    ("tests/moo/test_default_engine.py", 70),
-    ("tests/robust/test_lsdp.py", 70),
-    ("tests/lti/test_lti.py", 65),
-    ("tests/timedomain/test_simulate.py", 55),
-    ("tests/lti/test_hessfr.py", 50),
-    ("tests/moo/test_mode.py", 45),
+    ("tests/pipeline/test_pipeline.py", 107),
+    ("tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]", 50),
+    ("tests/pipeline/test_refine.py", 96),
+    ("tests/test_notebooks.py::test_notebook_executes[02_your_plant.ipynb]", 96),
+    ("tests/pipeline/test_sharding.py", 83),
+    ("tests/robust/test_lsdp.py", 67),
+    ("tests/moo/test_default_engine.py", 66),
+    ("tests/lti/test_lti.py", 64),
+    ("tests/robust/test_margin.py", 48),
+    ("tests/moo/test_mode.py", 47),
+    ("tests/lti/test_hessfr.py", 43),
+    ("tests/timedomain/test_simulate.py", 42),
+    ("tests/test_verify.py", 41),
 )
 
 #: Notebook 01 runs a small UUV design of 2 runs × 8, the shapes of test_pipeline's tiny
 #: designs: in test_pipeline's group it runs on the same worker after that module, and its
-#: kernel loads those compiled stages from the persistent cache (71 s cold, 56 s after
-#: test_pipeline, alone on 2 cores) instead of compiling them a second time beside it.
+#: kernel loads those compiled stages from the persistent cache instead of compiling them a
+#: second time beside it (its design cell alone on one core: 71 s cold, 37 s after
+#: test_pipeline; in the suite the notebook took 81 s, and 50 s once its front of 69 reused
+#: the compiled chunk of 16, jaxmode.pipeline._problem.REUSE_ROWS).
 _SAME_GROUP = {
     "tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]": (
         "tests.pipeline.test_pipeline"
