@@ -42,8 +42,9 @@ staying close to (and ordered like) the true values:
 
 The margin ``b`` and ``γ_min`` are the synthesis's own values (:func:`jaxmode.synthesize`):
 ``γ_min = sqrt(1 + λ_max(XZ))`` is smooth where the top eigenvalue is simple; the margin is a
-supremum over frequency found by golden section (its derivative is the partial derivative at
-the peak, by the envelope theorem, which is what a forward tangent through the search gives).
+supremum over frequency found by a grid and zoom search; its derivative is the partial
+derivative at the peak (the envelope theorem), which :func:`jaxmode.margin_b` supplies as a
+custom JVP instead of tracing tangents through the search.
 
 How it is differentiated
 ------------------------
