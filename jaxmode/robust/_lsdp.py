@@ -226,8 +226,9 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     so ``ḃ = −b² ∂f/∂(G, K)`` at the peak frequency, with ``∂σ̄ = Re(u* Ṫ v)`` for the top
     singular pair ``(u, v)`` of the four-block ``T(jω_peak)`` (Danskin's theorem; the
     derivative exists where the peak and its singular value are simple). A tangent traced
-    through the grid search and its zoom rounds is the same number at four times the program
-    (the surrogate Jacobian of ``jaxmode refine`` compiled 64 s of its 76 s there).
+    through the grid search and its zoom rounds gives the same number from a larger program:
+    in the surrogate Jacobian of ``jaxmode refine`` the margin's part took 64 s to compile
+    that way, 23 s this way.
 
     Returns
     -------
