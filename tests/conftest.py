@@ -37,6 +37,8 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+#: Size limit of the suite's cache folder (the same for this process and its subprocesses).
+_MAX_BYTES = 4 * 1024**3
 _CACHE = os.environ.setdefault(
     "JAXMODE_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache" / "tests")
 )
@@ -44,12 +46,12 @@ if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "
     # JAX reads these when a subprocess imports it; the values match jaxmode.enable_cache
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE)
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
-    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(4 * 1024**3))
+    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(_MAX_BYTES))
 
 import jaxmode  # noqa: E402  (enables jax_enable_x64)
 
 if "JAX_COMPILATION_CACHE_DIR" in os.environ:
-    jaxmode.enable_cache(os.environ["JAX_COMPILATION_CACHE_DIR"], max_bytes=4 * 1024**3)
+    jaxmode.enable_cache(os.environ["JAX_COMPILATION_CACHE_DIR"], max_bytes=_MAX_BYTES)
 
 
 @pytest.fixture(autouse=True)
@@ -61,25 +63,21 @@ def _cache_settings_stay_per_test():
     of the worker exporting its population stages (a few seconds more at each first compile,
     :func:`jaxmode.enable_cache`) and writing every small program to disk. A test that changes
     the cache settings gets the suite's own back afterwards (folder, threshold, store off)."""
-    from jaxmode.pipeline import _cache
 
     def state():
-        return (
-            jax.config.jax_compilation_cache_dir,
-            jax.config.jax_persistent_cache_min_compile_time_secs,
-            _cache._store["on"],
-        )
+        info = jaxmode.cache_info()
+        return info.path, jax.config.jax_persistent_cache_min_compile_time_secs, info.store_stages
 
     before = state()
     yield
     if state() != before:
         folder, min_s, store = before
         if folder:
-            _cache.enable_cache(
-                folder, max_bytes=4 * 1024**3, min_compile_seconds=min_s, store_stages=store
+            jaxmode.enable_cache(
+                folder, max_bytes=_MAX_BYTES, min_compile_seconds=min_s, store_stages=store
             )
         else:
-            _cache.disable_cache()
+            jaxmode.disable_cache()
 
 
 def random_stable_ss(rng: np.random.Generator, n: int, m: int, p: int, strictly_proper=False):

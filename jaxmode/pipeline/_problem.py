@@ -285,9 +285,7 @@ class Problem:
         largest = max(self._compiled_sizes, default=0)
         if fits:
             size = min(fits)
-        elif largest and (
-            -(-pop // largest) <= REUSE_CHUNKS or -(-pop // largest) * largest <= REUSE_ROWS
-        ):
+        elif largest and -(-pop // largest) * largest <= max(REUSE_CHUNKS * largest, REUSE_ROWS):
             size = largest
         else:
             size = default

@@ -222,7 +222,7 @@ def test_batched_margin_derivative_is_the_envelope_derivative(seed, interior):
     """margin_b's tangent (forward and reverse mode) against fourth-order central differences
     of its own values, on SISO loops (2 plant states, an LQG controller) whose peak lies inside
     the grid (seed 7, ω ≈ 0.98) or at ω = 0 (seed 6). (A 2 × 2 loop of 3 states, seed 18,
-    agrees as well; it takes 15 s to compile against 10 s.)"""
+    agrees as well; it made this test 18 s in the suite, against 8 s cold for these.)"""
     import jax
 
     import jaxmode as jm
