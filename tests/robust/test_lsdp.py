@@ -230,15 +230,63 @@ def test_ncfsyn_validates_input():
         jm.synthesize(jm.as_ss(uuv.nominal_plant()), jm.PaperWeights(), jnp.ones(12), track=(3,))
 
 
+def _gamma_min_mp(P, digits: int = 50) -> float:
+    """γ_min = sqrt(1 + λmax(XZ)) (S&P eqs. 9.66-9.67) in ``digits``-digit arithmetic (mpmath):
+    X and Z from the stable invariant subspaces of the two Hamiltonians (Laub 1979), an
+    independent reference where float64 Riccati solvers are at their rounding floor."""
+    import mpmath as mp
+
+    with mp.workdps(digits):
+        A, B, C, D = (mp.matrix(np.atleast_2d(np.asarray(M, float)).tolist()) for M in
+                      (P.A, P.B, P.C, P.D))  # fmt: skip
+
+        def care(A, B, Q, S, N):  # A'X + XA - (XB + N) S^-1 (B'X + N') + Q = 0
+            n, Si = A.rows, mp.inverse(S)
+            Ab = A - B * Si * N.T
+            blocks = ((Ab, -B * Si * B.T), (-(Q - N * Si * N.T), -Ab.T))
+            H = mp.matrix(2 * n, 2 * n)
+            for bi, bj in np.ndindex(2, 2):
+                for i, j in np.ndindex(n, n):
+                    H[bi * n + i, bj * n + j] = blocks[bi][bj][i, j]
+            E, V = mp.eig(H)
+            stable = [k for k in range(2 * n) if mp.re(E[k]) < 0]
+            assert len(stable) == n
+            U1 = mp.matrix([[V[i, k] for k in stable] for i in range(n)])
+            U2 = mp.matrix([[V[n + i, k] for k in stable] for i in range(n)])
+            return U2 * mp.inverse(U1)
+
+        S, R = mp.eye(B.cols) + D.T * D, mp.eye(C.rows) + D * D.T
+        X = care(A, B, C.T * C, S, C.T * D)
+        Z = care(A.T, C.T, B * B.T, R, B * D.T)
+        lam = max(mp.re(e) for e in mp.eig(X * Z)[0])
+        return float(mp.sqrt(1 + lam))
+
+
+def test_high_precision_gamma_reference_on_closed_forms():
+    # G = 1/s: X = Z = 1, γ_min = sqrt(2); G = 1/(s + 1): X = Z = sqrt(2) - 1,
+    # γ_min = sqrt(1 + (sqrt(2) - 1)^2) (scalar CAREs 2aX - X^2 + 1 = 0 with a = -1)
+    assert _gamma_min_mp(control.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]])) == pytest.approx(
+        np.sqrt(2.0), rel=1e-15
+    )
+    x = np.sqrt(2.0) - 1.0
+    assert _gamma_min_mp(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])) == pytest.approx(
+        np.sqrt(1.0 + x * x), rel=1e-15
+    )
+
+
 def test_ncfsyn_double_integrator_at_the_riccati_rounding_floor():
     # benchmarks/verify.py's gamma check, plant 188 (a double integrator in a random basis,
     # γ_min = 66.6): the filter Riccati equation ends at a relative residual of 1.4e-9 after
-    # Newton refinement, above the batched kernel's 1e-9; ncfsyn accepts 1e-8 and agrees with
-    # scipy's CAREs to 1e-8 (it used to raise RICCATI_NO_CONVERGENCE)
+    # Newton refinement, above the batched kernel's 1e-9; ncfsyn accepts 1e-8 (it used to raise
+    # RICCATI_NO_CONVERGENCE). The reference is the 50-digit solution: scipy's CAREs are at
+    # their own rounding floor here and move with the CPU (on an AMD EPYC 2026-12-16 they were
+    # 2.7e-8 off it, jaxmode 1.9e-10), so scipy is held to the looser 1e-6 of verify.py only.
     from benchmarks import verify
 
     rng = np.random.default_rng([17, len(verify.FAMILIES), len("gamma")])
     fam, P = verify._plants(rng, 189)[-1]
     assert fam == "double_integrator"
+    exact = _gamma_min_mp(P)
     _, _, info = jm.ncfsyn(P)
-    assert info.gamma_min == pytest.approx(verify.gamma_reference(P), rel=1e-8)
+    assert info.gamma_min == pytest.approx(exact, rel=2e-9)
+    assert verify.gamma_reference(P) == pytest.approx(exact, rel=1e-6)
