@@ -457,11 +457,11 @@ class Archive(NamedTuple):
 
 
 def archive_empty(cap: int, n_var: int, n_obj: int, n_con: int) -> Archive:
-    """An archive with ``cap`` empty slots."""
+    """An archive with ``cap`` empty slots (strongly typed float64, as the updates return)."""
     return Archive(
-        x=jnp.zeros((cap, n_var)),
-        F=jnp.full((cap, n_obj), jnp.inf),
-        G=jnp.full((cap, n_con), jnp.inf),
+        x=jnp.zeros((cap, n_var), jnp.float64),
+        F=jnp.full((cap, n_obj), jnp.inf, jnp.float64),
+        G=jnp.full((cap, n_con), jnp.inf, jnp.float64),
         valid=jnp.zeros(cap, bool),
     )
 

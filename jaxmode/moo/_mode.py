@@ -414,7 +414,7 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
         archive_size=zero,
         feasible_frac=jnp.zeros(()),
         hv=jnp.zeros(()),
-        best=jnp.full(cfg.n_obj, jnp.inf),
+        best=jnp.full(cfg.n_obj, jnp.inf, jnp.float64),
     )
     return MODEState(
         config=cfg,
@@ -426,9 +426,11 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
         lower=lo,
         upper=hi,
         x=x,
-        F=jnp.full((cfg.pop_size, cfg.n_obj), jnp.inf),
-        G=jnp.full((cfg.pop_size, cfg.n_con), jnp.inf),
-        v=jnp.full(cfg.pop_size, jnp.inf),
+        # explicit dtypes: a Python-scalar fill is weakly typed, tell's outputs are not, and a
+        # weak-typed first state made ask and tell compile twice (12-25 s more per design)
+        F=jnp.full((cfg.pop_size, cfg.n_obj), jnp.inf, jnp.float64),
+        G=jnp.full((cfg.pop_size, cfg.n_con), jnp.inf, jnp.float64),
+        v=jnp.full(cfg.pop_size, jnp.inf, jnp.float64),
         archive=archive,
         Fi=Fi,
         CRi=CRi,

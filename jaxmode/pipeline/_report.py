@@ -149,7 +149,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
     syn = problem.synthesize(thetas)
     r_amp = problem.sim.r_amplitude
     t_step = np.arange(0, problem.sim.horizon + VALIDATION_DT / 2, VALIDATION_DT)
-    r_step = jnp.full((len(t_step), 1), r_amp)
+    r_step = jnp.full((len(t_step), 1), r_amp, jnp.float64)
     step = _sim_batch(problem, syn.K2dof, r_step)
     state_labels = list(cfg.plant.state_names)
     panels = [(problem.sim.tracked_state, f"{state_labels[problem.sim.tracked_state]}")] + [

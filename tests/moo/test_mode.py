@@ -178,6 +178,33 @@ def test_same_key_same_bits_and_scan_equals_host_loop():
     assert r1.hv_exact[-1] == hypervolume(F, _SMALL.hv_ref)
 
 
+@pytest.mark.parametrize("engine", ["spmode", "default"])
+def test_init_state_has_the_types_tell_returns(engine):
+    """The state of ``mode_init`` and the one ``mode_tell`` returns have the same leaves (shape,
+    dtype, weak type), so a jitted ask/tell loop compiles each function once. A Python-scalar
+    fill (``jnp.full(n, jnp.inf)``) is weakly typed; it made every design compile ask and tell
+    twice (tell: 12 s and 11 s for the UUV, ``jax_log_compiles``)."""
+    cfg = _SMALL if engine == "spmode" else MODEConfig.default(2, 2, 2, pop_size=12)
+    traces = {"ask": 0, "tell": 0}
+
+    def traced(name, f):  # the Python body runs once per trace (= once per compile)
+        def g(*args):
+            traces[name] += 1
+            return f(*args)
+
+        return jax.jit(g)
+
+    ask, tell = traced("ask", mode_ask), traced("tell", mode_tell)
+    state = mode_init(jax.random.key(0), cfg, _BOUNDS)
+    types = [jax.typeof(x) for x in jax.tree_util.tree_leaves(state)]
+    for g in range(3):
+        x, state = ask(jax.random.key(g), state)
+        F, G = _HOLEY(x)
+        state = tell(x, F, G, state)
+    assert [jax.typeof(x) for x in jax.tree_util.tree_leaves(state)] == types
+    assert traces == {"ask": 1, "tell": 1}
+
+
 def test_vmap_over_seeds_equals_loop_and_early_stop():
     keys = jax.random.split(jax.random.key(11), 3)
     batched = jax.vmap(lambda k: mode_run_scan(k, _SMALL, _BOUNDS, _HOLEY, 12))(keys)
