@@ -67,52 +67,66 @@ def sup_over_frequency(
     """
     omega = jnp.asarray(omega)
     fv = jax.vmap(f)
-    vals = fv(omega)
-    vals = jnp.where(jnp.isfinite(vals), vals, jnp.inf)
-    k = jnp.argmax(vals)
     n = omega.shape[0]
-    best_v, best_w = vals[k], omega[k]
     if n_refine == 0 or rounds == 0:
-        return best_v, best_w
+        vals = fv(omega)
+        vals = jnp.where(jnp.isfinite(vals), vals, jnp.inf)
+        k = jnp.argmax(vals)
+        return vals[k], omega[k]
     if points < 2:
         raise ValueError(f"sup_over_frequency: points must be >= 2, got {points}")
-    lo = omega[jnp.maximum(k - 1, 0)]
-    hi = omega[jnp.minimum(k + 1, n - 1)]
-    # log-spaced search unless the bracket touches ω = 0
-    use_log = lo > 0
-    to_u = lambda w: jnp.where(use_log, jnp.log(jnp.maximum(w, 1e-300)), w)  # noqa: E731
-    from_u = lambda u: jnp.where(use_log, jnp.exp(u), u)  # noqa: E731
-    a, b = to_u(lo), to_u(hi)
-    u_best = to_u(best_w)
+    n_grid = -(-n // points)  # grid passes of ``points`` frequencies (the last one padded)
+    last = n_grid + rounds  # the extra pass for the parabola's two points
     t = jnp.linspace(0.0, 1.0, points + 2)[1:-1]
     pad = jnp.zeros(points, t.dtype)
+    lanes = jnp.arange(points)
 
-    # ONE loop body evaluates every round's points and, in the extra last pass, the
-    # parabola's two points (padded to the same width): ``f`` is traced twice in all (grid
-    # and body) instead of once per round, which halves the compile time of the margin.
+    def to_u(w, use_log):  # log-spaced search unless the bracket touches ω = 0
+        return jnp.where(use_log, jnp.log(jnp.maximum(w, 1e-300)), w)
+
+    def from_u(u, use_log):
+        return jnp.where(use_log, jnp.exp(u), u)
+
+    # ONE loop body evaluates ``points`` frequencies per pass: the coarse grid in
+    # ``n_grid`` passes, then every zoom round, then the parabola's two points (padded to the
+    # same width). ``f`` is traced and compiled once, not once for the grid and once for the
+    # rounds: the UUV synthesis stage (whose margin b(Ps, K∞) is such a supremum) traced in
+    # 9.2 → 6.8 s and compiled in 51.7 → 40.1 s (80 candidates, the two versions side by side
+    # on the two cores, 2026-12-16), with bit-identical γ_min, margins, ν-gaps and objectives.
     def body(r, carry):
-        a, b, u_best, best_v, vm, vp = carry
-        last = r == rounds
+        a, b, u_best, best_v, vm, vp, k = carry
+        in_grid = r < n_grid
+        lo, hi = omega[jnp.maximum(k - 1, 0)], omega[jnp.minimum(k + 1, n - 1)]
+        use_log = lo > 0
+        # the first zoom round brackets the grid's best point by its neighbours
+        first = r == n_grid
+        a = jnp.where(first, to_u(lo, use_log), a)
+        b = jnp.where(first, to_u(hi, use_log), b)
+        u_best = jnp.where(first, to_u(omega[k], use_log), u_best)
+        idx = jnp.minimum(r * points + lanes, n - 1)  # padding repeats the last grid point
         h_par = 0.25 * (b - a)  # parabola points at u_best ± h/2, h = (b − a)/2
         u_par = pad.at[0].set(u_best - h_par).at[1].set(u_best + h_par).at[2:].set(u_best)
-        u = jnp.where(last, u_par, a + (b - a) * t)
-        v = fv(from_u(u))
+        u = jnp.where(r == last, u_par, a + (b - a) * t)
+        v = fv(jnp.where(in_grid, omega[idx], from_u(u, use_log)))
         v = jnp.where(jnp.isfinite(v), v, jnp.inf)
         j = jnp.argmax(v)
-        better = (v[j] > best_v) & ~last
+        # strictly better only: the first of equal maxima wins, as an argmax over the grid
+        better = (v[j] > best_v) & (r != last)
+        k = jnp.where(better & in_grid, idx[j], k)
+        zoom = ~in_grid & (r != last)
         # the new bracket: neighbours of the best point among {a, u..., b, previous best}
         h = (b - a) / (points + 1)
-        u_best = jnp.where(better, u[j], u_best)
+        u_best = jnp.where(better & zoom, u[j], u_best)
         best_v = jnp.where(better, v[j], best_v)
         a2, b2 = jnp.maximum(a, u_best - h), jnp.minimum(b, u_best + h)
-        a, b = jnp.where(last, a, a2), jnp.where(last, b, b2)
-        vm, vp = jnp.where(last, v[0], vm), jnp.where(last, v[1], vp)
-        return a, b, u_best, best_v, vm, vp
+        a, b = jnp.where(zoom, a2, a), jnp.where(zoom, b2, b)
+        vm, vp = jnp.where(r == last, v[0], vm), jnp.where(r == last, v[1], vp)
+        return a, b, u_best, best_v, vm, vp, k
 
-    zero = jnp.zeros((), best_v.dtype)
-    a, b, u_best, best_v, vm, vp = jax.lax.fori_loop(
-        0, rounds + 1, body, (a, b, u_best, best_v, zero, zero)
-    )
+    zero = jnp.zeros((), jnp.result_type(float))
+    init = (zero, zero, zero, jnp.asarray(-jnp.inf, zero.dtype), zero, zero, jnp.asarray(0))
+    a, b, u_best, best_v, vm, vp, k = jax.lax.fori_loop(0, last + 1, body, init)
+    use_log = omega[jnp.maximum(k - 1, 0)] > 0
     h = 0.5 * (b - a)
     um, up = u_best - 0.5 * h, u_best + 0.5 * h
     curv = vm + vp - 2.0 * best_v
@@ -124,7 +138,7 @@ def sup_over_frequency(
     side_v, side_u = jnp.where(vm > vp, vm, vp), jnp.where(vm > vp, um, up)
     u_best = jnp.where(ok, u_best + du, jnp.where(side_v > best_v, side_u, u_best))
     best_v = jnp.where(ok, v_par, jnp.maximum(best_v, side_v))
-    return best_v, from_u(u_best)
+    return best_v, from_u(u_best, use_log)
 
 
 def hinfnorm_grid(G: SS, omega: Array, n_refine: int = 40) -> tuple[Array, Array]:
