@@ -65,8 +65,14 @@ SCRIPT = textwrap.dedent(
     )
     out["n_ok"] = int(ev1.ok.sum())
 
+    # count the traces of the MODE tell (one per design: each builds its own jitted step)
+    from jaxmode.moo import _mode
+    tell, traces = _mode.tell, []
+    _mode.tell = lambda *a: (traces.append(1), tell(*a))[1]
     r1 = design(cfg, problem=prob)
     r2 = design(cfg, problem=prob, devices=2)
+    _mode.tell = tell
+    out["tell_traces"] = len(traces)
     a1, a2 = r1.state.mode.archive, r2.state.mode.archive
     out["archive_valid"] = int(np.asarray(a1.valid).sum())
     out["archive_same_valid"] = bool(np.array_equal(np.asarray(a1.valid), np.asarray(a2.valid)))
@@ -127,6 +133,9 @@ def test_sharded_design_same_archive(two_device_run):
     assert r["archive_x_max_abs"] == 0.0
     assert r["archive_F_max_abs"] <= 1e-9
     assert r["front_equal"] and r["selected_equal"]
+    # ask and tell see the same placements in every generation, sharded or not: the first
+    # generation of the sharded design used to trace (and compile) tell a second time
+    assert r["tell_traces"] == 2
 
 
 def test_mesh_arguments_validated():
