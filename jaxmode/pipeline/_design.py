@@ -203,15 +203,9 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
         jax.vmap(lambda st, k, g: _mode.ask(jax.random.fold_in(k, g), st), in_axes=(0, 0, None))
     )
     tell = jax.jit(jax.vmap(_mode.tell))
-    # ask and tell always see arrays committed to the default device: a program is compiled
-    # for its arguments' placements, and a sharded evaluation's results come back committed
-    # while a fresh state is not, so the first generation of a multi-device design compiled
-    # ask and tell once more (7-10 s each on one core, tests/pipeline/test_sharding.py)
-    home = jax.local_devices()[0]
 
     def step(states, k_loop, g):
-        states = jax.device_put(states, home)
-        trials, states = ask(states, jax.device_put(k_loop, home), g)
+        trials, states = ask(states, k_loop, g)
         flat = trials.reshape(runs * pop, -1)
         if space is not None:
             flat = space.to_user(flat)
@@ -219,8 +213,8 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
             ev = problem.evaluate_traced(flat)
         else:
             ev = evaluate_on_mesh(problem, flat, mesh)
-        F = jax.device_put(ev.F.reshape(runs, pop, -1), home)
-        G = jax.device_put(ev.G.reshape(runs, pop, -1), home)
+        F = ev.F.reshape(runs, pop, -1)
+        G = ev.G.reshape(runs, pop, -1)
         return tell(trials, F, G, states), ev
 
     return step
