@@ -134,6 +134,10 @@ def gather(x: Array, n: int | None = None) -> Array:
 
     The rows go through host memory (they are the small ``[pop, ...]`` results): slicing the
     sharded array would be one more SPMD program (see :func:`_per_shard` on CPU meshes).
+    The result is uncommitted, as an unsharded evaluation's: a program is compiled for its
+    arguments' placements, and committed results made the MODE step of a multi-device design
+    compile ask and tell a second time (and would make any stage fed with them compile
+    again beside the one unsharded calls use).
     """
     if x.is_fully_addressable:
         host = np.asarray(x)
@@ -142,7 +146,7 @@ def gather(x: Array, n: int | None = None) -> Array:
 
         host = np.asarray(multihost_utils.process_allgather(x, tiled=True))
     host = host if n is None else host[:n]
-    return jax.device_put(host, jax.local_devices()[0])
+    return jnp.asarray(host)  # the default device (local device 0), uncommitted
 
 
 _STAGE_CACHE: dict = {}
