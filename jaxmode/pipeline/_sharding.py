@@ -199,9 +199,10 @@ def _per_shard(problem, xs: Array):
     compiled single-device stages; the result is laid out exactly as the SPMD one.
     """
     shards = sorted(xs.addressable_shards, key=lambda sh: sh.index[0].start or 0)
-    home = shards[0].device
+    # each shard's rows as an uncommitted array on the default device, as an unsharded call
+    # gets them: the stages compiled for the unsharded population serve the shards too
     evs = [
-        jax.block_until_ready(problem.evaluate_traced(jax.device_put(sh.data, home)))
+        jax.block_until_ready(problem.evaluate_traced(jnp.asarray(np.asarray(sh.data))))
         for sh in shards
     ]
 
