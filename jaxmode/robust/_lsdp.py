@@ -656,9 +656,9 @@ class NcfsynInfo(NamedTuple):
 
 _lsdp_jit = jax.jit(lsdp, static_argnames=("factor", "care_tol"))
 #: Riccati residual :func:`ncfsyn` accepts. The batched default 1e-9 is below the rounding
-#: floor of some legitimate plants (a double integrator with γ_min = 67: residual 1.4e-9 after
-#: Newton refinement, γ_min within 2e-10 of a 50-digit solution, where scipy's CAREs are off by
-#: 7e-9 to 3e-8 depending on the CPU; benchmarks/verify.py, gamma; tests/robust/test_lsdp.py).
+#: floor of some legitimate plants (a double integrator with γ_min = 67: residual ~2e-9 after
+#: Newton refinement, γ_min within 2.2e-9 of a 50-digit solution, where scipy's CAREs are off
+#: by 7e-9 to 3e-8 depending on the CPU; benchmarks/verify.py, gamma; tests/robust/test_lsdp.py).
 _NCFSYN_CARE_TOL = 1e-8
 
 _REASON_TEXT = {

@@ -155,3 +155,25 @@ def test_sign_lyapunov_and_hurwitz_against_scipy():
     assert bool(is_hurwitz(jnp.asarray(F)))
     assert not bool(is_hurwitz(jnp.asarray(F + 8.0 * np.eye(6))))
     assert not bool(is_hurwitz(jnp.asarray([[0.0, 1.0], [-1.0, 0.0]])))  # on the axis
+
+
+def test_gauss_jordan_inverse_and_log_determinant_against_lapack():
+    # the sign iterations' inverse (_smallla.inv_logabsdet) against numpy's LAPACK inv/slogdet
+    from jaxmode.lti import _smallla
+
+    rng = np.random.default_rng(11)
+    real = rng.standard_normal((6, 7, 7))
+    real[0, 0, :] = 0.0  # a zero first row: every pivot choice matters
+    real[0, 0, 3] = 1e-3
+    real[1] = np.diag(10.0 ** -np.arange(7.0)) @ real[1]  # graded rows, cond ~1e7
+    cplx = rng.standard_normal((4, 5, 5)) + 1j * rng.standard_normal((4, 5, 5))
+    for M in (real, cplx):
+        X, logdet = jax.jit(jax.vmap(_smallla.inv_logabsdet))(jnp.asarray(M))
+        ref = np.linalg.inv(M)
+        err = np.linalg.norm(np.asarray(X) - ref, axis=(1, 2)) / np.linalg.norm(ref, axis=(1, 2))
+        # forward error of a partial-pivoting inverse: a small multiple of n·ε·cond(M)
+        assert np.all(err <= 100 * M.shape[-1] * 2.2e-16 * np.linalg.cond(M)), err
+        np.testing.assert_allclose(logdet, np.linalg.slogdet(M)[1], rtol=0, atol=1e-12)
+    # an exactly singular matrix: log|det| = -inf, which the sign iterations treat as failure
+    _, logdet = _smallla.inv_logabsdet(jnp.array([[1.0, 2.0], [2.0, 4.0]]))
+    assert float(logdet) == -np.inf

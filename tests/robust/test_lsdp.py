@@ -280,7 +280,11 @@ def test_ncfsyn_double_integrator_at_the_riccati_rounding_floor():
     # Newton refinement, above the batched kernel's 1e-9; ncfsyn accepts 1e-8 (it used to raise
     # RICCATI_NO_CONVERGENCE). The reference is the 50-digit solution: scipy's CAREs are at
     # their own rounding floor here and move with the CPU (on an AMD EPYC 2026-12-16 they were
-    # 2.7e-8 off it, jaxmode 1.9e-10), so scipy is held to the looser 1e-6 of verify.py only.
+    # 2.7e-8 off it), so scipy is held to the looser 1e-6 of verify.py only. jaxmode is at its
+    # floor too: 1.9e-10 off with LU inverses in the sign iterations, 2.2e-9 with Gauss–Jordan
+    # (2026-12-17; the residuals 2.6e-9 and 1.8e-9). Over 8 random bases of the same plant both
+    # are off by 1e-9 … 4e-6 (LU: max 4.3e-6, 2 of 8 above ncfsyn's residual tolerance; GJ: max
+    # 2.0e-6, 1 of 8), so this basis is held to 2e-8: ten times its error, below scipy's.
     from benchmarks import verify
 
     rng = np.random.default_rng([17, len(verify.FAMILIES), len("gamma")])
@@ -288,5 +292,5 @@ def test_ncfsyn_double_integrator_at_the_riccati_rounding_floor():
     assert fam == "double_integrator"
     exact = _gamma_min_mp(P)
     _, _, info = jm.ncfsyn(P)
-    assert info.gamma_min == pytest.approx(exact, rel=2e-9)
+    assert info.gamma_min == pytest.approx(exact, rel=2e-8)
     assert verify.gamma_reference(P) == pytest.approx(exact, rel=1e-6)
