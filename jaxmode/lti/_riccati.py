@@ -234,10 +234,12 @@ def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array
         r = jnp.sum(M[i, :] * off)
         usable = (c > 0) & (r > 0) & jnp.isfinite(c) & jnp.isfinite(r)
         f = jnp.where(usable, jnp.round(0.5 * jnp.log2(jnp.where(usable, r / c, 1.0))), 0.0)
-        # M <- D^{-1} M D with d_i <- d_i 2^f: column i times 2^f, row i divided by 2^f
+        # M <- D^{-1} M D with d_i <- d_i 2^f: column i times 2^f, row i divided by 2^f (as
+        # masked products, not scatters: exact either way, powers of two, and faster to compile)
         s = jnp.exp2(f)
-        M = M.at[:, i].multiply(s).at[i, :].divide(s)
-        return M, logd.at[i].add(f)
+        at_i = jnp.arange(N) == i
+        M = M * jnp.where(at_i, s, 1.0)[None, :] / jnp.where(at_i, s, 1.0)[:, None]
+        return M, logd + jnp.where(at_i, f, 0.0)
 
     _, logd = jax.lax.fori_loop(0, sweeps * N, step, (H, jnp.zeros(N, A.dtype)))
     return jnp.round(0.5 * (logd[:n] - logd[n:]))

@@ -216,16 +216,24 @@ def qr_solve(A: Array, B: Array) -> tuple[Array, Array]:
     B = jnp.asarray(B)
     m, n = A.shape
     idx = jnp.arange(m)
-    for k in range(n):
-        x = jnp.where(idx >= k, A[:, k], 0.0)
+
+    # a loop over the columns, not unrolled: the same arithmetic, compiled once (the unrolled
+    # form was a third of the compile time of a CARE's back end)
+    def step(k, carry):
+        A, B = carry
+        col = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)
+        x = jnp.where(idx >= k, col, 0.0)
         nrm = jnp.sqrt(jnp.sum(x * x))
-        x0 = A[k, k]
+        x0 = jax.lax.dynamic_index_in_dim(col, k, keepdims=False)
         alpha = -jnp.where(x0 >= 0, 1.0, -1.0) * nrm  # R[k, k]; sign avoids cancellation
         v = x - alpha * (idx == k)
         vv = jnp.sum(v * v)
         beta = jnp.where(vv > 0, 2.0 / jnp.where(vv > 0, vv, 1.0), 0.0)
         A = A - beta * v[:, None] * jnp.sum(v[:, None] * A, axis=0)[None, :]
         B = B - beta * v[:, None] * jnp.sum(v[:, None] * B, axis=0)[None, :]
+        return A, B
+
+    A, B = jax.lax.fori_loop(0, n, step, (A, B))
     R = A[:n]
     rdiag = jnp.abs(jnp.diagonal(R))
     R = R + jnp.diag(jnp.where(rdiag > 0, 0.0, 1.0))
