@@ -9,6 +9,7 @@ clone starts cold, and a rerun is served from disk. ``JAXMODE_NO_CACHE=1`` runs 
 without it.
 """
 
+import functools
 import os
 from pathlib import Path
 
@@ -86,6 +87,21 @@ def random_stable_ss(rng: np.random.Generator, n: int, m: int, p: int, strictly_
     np.random.seed(int(rng.integers(0, 2**31 - 1)))  # noqa: NPY002
     sys = control.rss(n, p, m, strictly_proper=strictly_proper)
     return sys
+
+
+@functools.cache
+def uuv_problem():
+    """The default UUV problem with 8 perturbed plants, one per test process.
+
+    Its synthesis stage does not depend on the plant set, so ``uuv_problem().synthesize(θ)``
+    runs the same compiled program as every default UUV problem at that chunk size (8 rows for
+    up to 8 candidates): the modules that synthesize the paper's candidates share it, through
+    the persistent cache, with each other and with test_ess and the quick generation benchmark
+    (one compile of 15–25 s instead of one per module)."""
+    from jaxmode.pipeline._config import config_from_dict
+    from jaxmode.pipeline._problem import Problem
+
+    return Problem.from_config(config_from_dict({"uncertainty": {"n_plants": 8}}))
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@ import numpy as np
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import Problem, robust_ess, robust_ess_closed_loop
 from jaxmode.plants import uuv
+from tests.conftest import uuv_problem
 
 
 def _both(prob, theta):
@@ -24,7 +25,7 @@ def _both(prob, theta):
 
 
 def test_woodbury_equals_the_closed_loop_solve():
-    prob = Problem.from_config(config_from_dict({"uncertainty": {"n_plants": 8}}))
+    prob = uuv_problem()  # 8 perturbed plants; its synthesis program is shared (conftest)
     assert prob.data.dc_ok
     rng = np.random.default_rng(7)
     theta = np.vstack([uuv.paper_candidates(), rng.uniform(1.0, 500.0, (3, 12))])

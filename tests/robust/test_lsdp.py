@@ -9,13 +9,13 @@ import pytest
 import jaxmode as jm
 from jaxmode.plants import uuv
 from jaxmode.robust._lsdp import Reason
+from tests.conftest import uuv_problem
 
 # Paper Table IV, RRNC column = γ_min (K3 from the unrounded parameters, see DESIGN.md)
 GAMMA_MIN_TABLE_IV = [2.2674, 2.8948, 2.3021, 1.9136, 2.3915]
 # DESIGN.md: b(Ps, K∞) at γ = 1.1 γ_min for K1..K5 (3 decimals)
 MARGIN_DESIGN = [0.403, 0.316, 0.398, 0.477, 0.382]
 
-_synth_batched = jax.jit(jax.vmap(jm.synthesize, in_axes=(None, None, 0)), static_argnums=(1,))
 _synth_single = jax.jit(jm.synthesize, static_argnums=(1,))
 
 
@@ -30,8 +30,12 @@ def _uuv_thetas():
 
 @pytest.fixture(scope="module")
 def uuv_batch():
-    P = jm.as_ss(uuv.nominal_plant())
-    return P, jax.device_get(_synth_batched(P, jm.PaperWeights(), jnp.asarray(_uuv_thetas())))
+    # the pipeline's own batched synthesis (Problem.synthesize: vmap of jm.synthesize with the
+    # default factor 1.1 and track (2,)) at its 8-row chunk, the program test_simulate,
+    # test_ess and the quick generation benchmark run too: compiled once in the suite and
+    # loaded from the persistent cache by the other processes
+    prob = uuv_problem()
+    return prob.data.plant, jax.device_get(prob.synthesize(_uuv_thetas()))
 
 
 def _pick(tree, k):

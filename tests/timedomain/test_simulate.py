@@ -17,14 +17,13 @@ import pytest
 
 import jaxmode as jm
 from jaxmode.plants import uuv
-from jaxmode.robust._lsdp import synthesize
 from jaxmode.timedomain._simulate import (
     STATUS_NONFINITE,
     STATUS_OK,
     STATUS_UNSTABLE,
     spectral_abscissa_zoh,
 )
-from tests.conftest import random_stable_ss
+from tests.conftest import random_stable_ss, uuv_problem
 
 RTOL = 1e-8
 DT = 0.01
@@ -34,11 +33,11 @@ N = 2001  # 20 s
 @functools.cache
 def uuv_k2dof():
     """K1-K5 (Table III) from the synthesis kernel (``_lsdp.synthesize``, γ = 1.1 γ_min), one
-    vmapped call per test process, as a list of ``control.StateSpace`` 2-DOF controllers."""
-    P, ws = jm.as_ss(uuv.nominal_plant()), jm.PaperWeights()
-    syn = jax.jit(jax.vmap(synthesize, in_axes=(None, None, 0)), static_argnums=1)(
-        P, ws, jnp.asarray(uuv.paper_candidates())
-    )
+    vmapped call per test process, as a list of ``control.StateSpace`` 2-DOF controllers.
+
+    The call is the pipeline's own compiled synthesis stage (:func:`tests.conftest.uuv_problem`),
+    which other modules and processes share through the persistent cache."""
+    syn = uuv_problem().synthesize(uuv.paper_candidates())
     assert np.all(np.asarray(syn.ok))
     return [syn.K2dof[k].to_control() for k in range(5)]
 
