@@ -160,13 +160,13 @@ def inv_logabsdet(A: Array) -> tuple[Array, Array]:
 
     The matrix-sign iterations need both, every step. Gauss–Jordan reduces ``[A | I]`` to
     ``[I | A⁻¹]`` in ONE loop over the columns; LU plus a back substitution against the
-    identity takes two loops and about 3n³ instead of 2n³ operations. Measured on 160 batched
-    16×16 matrices (one core, 2026-12-17, ``/tmp/exp/gj.py`` in the session notes): compile
-    0.89 → 0.49 s, run 4.3 → 2.5 ms, same accuracy (max error 2.8e-13 against
-    ``numpy.linalg.inv`` relative to the largest entry, both). The pivots are those of LU with
-    partial pivoting (rows below the pivot get the same updates), so ``log|det A|`` is too;
-    for inversion Gauss–Jordan with partial pivoting has the error bounds of the LU-based
-    inverse (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §14.4).
+    identity takes two loops and about 3n³ instead of 2n³ operations. Measured on a jitted
+    vmap over 160 random 16×16 matrices (one core, 2026-12-17): compile 0.89 → 0.49 s, run
+    4.3 → 2.5 ms, same accuracy (max error 2.8e-13 against ``numpy.linalg.inv`` relative to
+    the largest entry, both; ``tests/lti/test_riccati.py`` checks it). The pivots are those
+    of LU with partial pivoting (rows below the pivot get the same updates), so ``log|det A|``
+    is too; for inversion Gauss–Jordan with partial pivoting has the error bounds of the
+    LU-based inverse (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §14.4).
     An exactly singular ``A`` gives ``log|det A| = −inf`` and a non-finite inverse.
 
     Examples
@@ -217,8 +217,8 @@ def qr_solve(A: Array, B: Array) -> tuple[Array, Array]:
     m, n = A.shape
     idx = jnp.arange(m)
 
-    # a loop over the columns, not unrolled: the same arithmetic, compiled once (the unrolled
-    # form was a third of the compile time of a CARE's back end)
+    # a loop over the columns, not unrolled: the same arithmetic, compiled once (160 batched
+    # 16×8 problems: 1.39 s of compile unrolled, 0.65 s as a loop; a whole CARE takes ~5 s)
     def step(k, carry):
         A, B = carry
         col = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)
