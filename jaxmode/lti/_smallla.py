@@ -165,8 +165,8 @@ def inv_logabsdet(A: Array) -> tuple[Array, Array]:
     4.3 → 2.5 ms, same accuracy (max error 2.8e-13 against ``numpy.linalg.inv`` relative to
     the largest entry, both; ``tests/lti/test_riccati.py`` checks it). The pivots are those
     of LU with partial pivoting (rows below the pivot get the same updates), so ``log|det A|``
-    is too; for inversion Gauss–Jordan with partial pivoting has the error bounds of the
-    LU-based inverse (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §14.4).
+    is too; for inversion Gauss–Jordan with partial pivoting has forward error bounds like the
+    LU-based inverse's (Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §14.4).
     An exactly singular ``A`` gives ``log|det A| = −inf`` and a non-finite inverse.
 
     Examples
