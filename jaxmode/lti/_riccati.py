@@ -229,7 +229,8 @@ def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array
     def step(t, carry):
         M, logd = carry
         i = t % N
-        off = 1.0 - (jnp.arange(N) == i)
+        at_i = jnp.arange(N) == i
+        off = 1.0 - at_i
         c = jnp.sum(M[:, i] * off)
         r = jnp.sum(M[i, :] * off)
         usable = (c > 0) & (r > 0) & jnp.isfinite(c) & jnp.isfinite(r)
@@ -237,7 +238,6 @@ def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array
         # M <- D^{-1} M D with d_i <- d_i 2^f: column i times 2^f, row i divided by 2^f (as
         # masked products, not scatters: exact either way, powers of two, and faster to compile)
         s = jnp.exp2(f)
-        at_i = jnp.arange(N) == i
         M = M * jnp.where(at_i, s, 1.0)[None, :] / jnp.where(at_i, s, 1.0)[:, None]
         return M, logd + jnp.where(at_i, f, 0.0)
 

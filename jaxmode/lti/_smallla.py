@@ -33,6 +33,21 @@ def _mag(x: Array) -> Array:
     return jnp.abs(x)
 
 
+def _pivot(col: Array, k, idx: Array) -> tuple[Array, Array, Array]:
+    """Partial pivoting at column ``k``: the row ``p ≥ k`` of the largest ``|col[p]|``, and the
+    row masks ``[n, 1]`` of rows ``k`` and ``p``."""
+    p = jnp.argmax(jnp.where(idx >= k, _mag(col), -1.0))
+    return p, (idx == k)[:, None], (idx == p)[:, None]
+
+
+def _swap_rows(X: Array, k, is_k: Array, is_p: Array) -> tuple[Array, Array]:
+    """``X`` with rows ``k`` and ``p`` exchanged (masks from :func:`_pivot`), and its new row
+    ``k`` (the old row ``p``)."""
+    row_p = jnp.sum(jnp.where(is_p, X, 0.0), axis=0)
+    row_k = jax.lax.dynamic_index_in_dim(X, k, axis=0, keepdims=False)
+    return jnp.where(is_k, row_p[None, :], jnp.where(is_p, row_k[None, :], X)), row_p
+
+
 def _eliminate(A: Array, B: Array) -> tuple[Array, Array, Array, Array]:
     """Gaussian elimination with partial pivoting of ``[A | B]``.
 
@@ -51,16 +66,9 @@ def _eliminate(A: Array, B: Array) -> tuple[Array, Array, Array, Array]:
     def step(k, carry):
         A, B, logdet, phase = carry
         colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)
-        p = jnp.argmax(jnp.where(idx >= k, _mag(colk), -1.0))
-        is_p = (idx == p)[:, None]
-        is_k = (idx == k)[:, None]
-        row_p_a = jnp.sum(jnp.where(is_p, A, 0.0), axis=0)
-        row_p_b = jnp.sum(jnp.where(is_p, B, 0.0), axis=0)
-        row_k_a = jax.lax.dynamic_index_in_dim(A, k, axis=0, keepdims=False)
-        row_k_b = jax.lax.dynamic_index_in_dim(B, k, axis=0, keepdims=False)
-        # swap rows k and p (p ≥ k)
-        A = jnp.where(is_k, row_p_a[None, :], jnp.where(is_p, row_k_a[None, :], A))
-        B = jnp.where(is_k, row_p_b[None, :], jnp.where(is_p, row_k_b[None, :], B))
+        p, is_k, is_p = _pivot(colk, k, idx)
+        A, row_p_a = _swap_rows(A, k, is_k, is_p)
+        B, row_p_b = _swap_rows(B, k, is_k, is_p)
         piv = jnp.sum(jnp.where(idx == k, row_p_a, 0.0))
         safe = jnp.where(piv == 0, 1.0, piv)
         colk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)  # after the swap
@@ -187,11 +195,8 @@ def inv_logabsdet(A: Array) -> tuple[Array, Array]:
     def step(k, carry):
         M, logdet = carry
         colk = jax.lax.dynamic_index_in_dim(M, k, axis=1, keepdims=False)
-        p = jnp.argmax(jnp.where(idx >= k, _mag(colk), -1.0))
-        is_p, is_k = (idx == p)[:, None], (idx == k)[:, None]
-        row_p = jnp.sum(jnp.where(is_p, M, 0.0), axis=0)
-        row_k = jax.lax.dynamic_index_in_dim(M, k, axis=0, keepdims=False)
-        M = jnp.where(is_k, row_p[None, :], jnp.where(is_p, row_k[None, :], M))  # swap k, p
+        _, is_k, is_p = _pivot(colk, k, idx)
+        M, row_p = _swap_rows(M, k, is_k, is_p)
         piv = jnp.sum(jnp.where(idx == k, row_p[:n], 0.0))
         pivot_row = row_p / piv
         # eliminate column k from every other row, above the pivot as well as below
