@@ -519,8 +519,11 @@ def _certify_complexified(M: Array, w: Array, rep: np.ndarray, eps: float) -> Ar
     ``det(I − M Z) = 0``; each ``z_i = w_i/λ`` is ``k_i (x_i + ε y_i)`` with ``k_i`` its stadium
     gauge, so the complexified Δ of size ``max_i k_i`` is singular and ``μ ≥ 1/max_i k_i``.
     """
-    wv = w[rep]
-    lam = jnp.linalg.eigvals(M * wv[None, :])
+    return _certify_from_eigs(jnp.linalg.eigvals(M * w[rep][None, :]), w, eps)
+
+
+def _certify_from_eigs(lam: Array, w: Array, eps: float) -> Array:
+    """:func:`_certify_complexified` from the eigenvalues ``lam`` of ``M W``, already known."""
     mag = jnp.abs(lam)
     z = w[None, :] / jnp.where(mag > 0, lam, 1.0)[:, None]
     k = jnp.max(_stadium_gauge(z, eps), axis=1)
@@ -579,22 +582,23 @@ def _lower_complexified_kernel(
         w = p[:K] + 1j * p[K:]
         lam = jnp.linalg.eigvals(M * w[rep][None, :])
         lg = jnp.log(jnp.maximum(_stadium_gauge(w[None, :] / lam[:, None], eps), 1e-300))
-        return -jax.nn.logsumexp(-jax.nn.logsumexp(30.0 * lg, axis=1)) / 30.0
+        return -jax.nn.logsumexp(-jax.nn.logsumexp(30.0 * lg, axis=1)) / 30.0, lam
 
     opt = optax.adam(0.02)
 
     def polish(wk, lb):
+        # every iterate p_0 … p_n is certified; p_t from the eigenvalues the gradient at p_t
+        # computed anyway (one eigendecomposition per step instead of two), p_n after the loop
         def step(c, _):
             p, state, best = c
-            g = jax.grad(smoothed)(p)
+            (_, lam), g = jax.value_and_grad(smoothed, has_aux=True)(p)
+            best = jnp.maximum(best, _certify_from_eigs(lam, p[:K] + 1j * p[K:], eps))
             upd, state = opt.update(jnp.where(jnp.isfinite(g), g, 0.0), state, p)
-            p = p + upd
-            best = jnp.maximum(best, _certify_complexified(M, p[:K] + 1j * p[K:], rep, eps))
-            return (p, state, best), None
+            return (p + upd, state, best), None
 
         p0 = jnp.concatenate([jnp.real(wk), jnp.imag(wk)])
-        (_, _, best), _ = jax.lax.scan(step, (p0, opt.init(p0), lb), None, length=n_refine)
-        return best
+        (p, _, best), _ = jax.lax.scan(step, (p0, opt.init(p0), lb), None, length=n_refine)
+        return jnp.maximum(best, _certify_complexified(M, p[:K] + 1j * p[K:], rep, eps))
 
     lbs, wks = jax.vmap(power)(jax.random.split(jax.random.PRNGKey(0), n_restarts))
     if n_refine:

@@ -206,11 +206,11 @@ def _polished_upper(L, st: _Struct, eps: float, n_iter: int, use_slicot: bool = 
     return fn
 
 
-def _chunked(fn, omega: np.ndarray) -> np.ndarray:
+def _chunked(fn, omega: np.ndarray, size: int = _CHUNK) -> np.ndarray:
     out = []
-    for s in range(0, len(omega), _CHUNK):
-        w = omega[s : s + _CHUNK]
-        pad = np.concatenate([w, np.full(_CHUNK - len(w), w[0])])
+    for s in range(0, len(omega), size):
+        w = omega[s : s + size]
+        pad = np.concatenate([w, np.full(size - len(w), w[0])])
         out.append(np.asarray(fn(jnp.asarray(pad)))[: len(w)])
     return np.concatenate(out) if out else np.zeros(0)
 
@@ -433,8 +433,13 @@ def robstab(
     extra = np.array([0.0, np.inf] + ([w_crit] if np.isfinite(w_crit) else []))
     mu_grid = _chunked(ub_fn, grid)
     st_real = _Struct(st.kinds[:K], st.rows[:K], st.cols[:K])
+    # the lower curve is the costliest kernel (restarts and Adam steps at every frequency)
+    # and runs on the grid only: chunks of the grid's own size (a multiple of 8, at most
+    # _CHUNK) instead of _CHUNK padded, e.g. 32 frequencies evaluated for a grid of 32, not 48
+    n_low = -(-len(grid) // _CHUNK)
+    low_size = 8 * -(-len(grid) // (8 * n_low))
     mu_low = (
-        _chunked(lambda w: _mu_lower_chunk(L, w, st_real, eps), grid)
+        _chunked(lambda w: _mu_lower_chunk(L, w, st_real, eps), grid, low_size)
         if lower_curve
         else np.zeros_like(grid)
     )
