@@ -17,8 +17,8 @@ from jaxmode.moo import problems
 from tests.moo.test_mode import _BOUNDS, _HOLEY
 
 
-def _pop_hv(states, ref, s):
-    F, v = np.asarray(states.F[s]), np.asarray(states.v[s])
+def _pop_hv(state, ref):
+    F, v = np.asarray(state.F), np.asarray(state.v)
     assert np.all(np.isfinite(F[v == 0]))
     return hypervolume(F[v == 0], ref)
 
@@ -36,13 +36,15 @@ _CASES = [
 @pytest.mark.parametrize("p,ref,pop,n_gen,thr", _CASES, ids=[c[0].name for c in _CASES])
 def test_default_engine_reaches_hypervolume(p, ref, pop, n_gen, thr):
     cfg = MODEConfig.default(p.n_var, p.n_obj, p.n_con, pop_size=pop, archive_size=pop)
-    keys = jax.random.split(jax.random.key(0), 2)
-    states, _ = jax.vmap(lambda k: mode_run_scan(k, cfg, p.bounds, p.evaluate, n_gen))(keys)
-    for s in range(2):
-        assert _pop_hv(states, ref, s) >= thr
-    # the archive beside the population holds feasible, finite points only
-    a = states.archive
-    assert np.all(np.isfinite(np.asarray(a.F)[np.asarray(a.valid)]))
+    # the two seeds one after the other through ONE compiled run: a vmap over the keys gives
+    # the same bits (test_mode.py::test_vmap_over_seeds_equals_loop_and_early_stop) but
+    # compiles batched loops, 14.1 instead of 9.1 s for ZDT4 on one core
+    for key in jax.random.split(jax.random.key(0), 2):
+        state, _ = mode_run_scan(key, cfg, p.bounds, p.evaluate, n_gen)
+        assert _pop_hv(state, ref) >= thr
+        # the archive beside the population holds feasible, finite points only
+        a = state.archive
+        assert np.all(np.isfinite(np.asarray(a.F)[np.asarray(a.valid)]))
 
 
 # BNH with holes (NaN objectives, an infinite constraint), as in the spMODE tests
