@@ -45,6 +45,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _smallla
+from ._eager import eager_jit
 
 Array = jax.Array
 
@@ -98,6 +99,7 @@ def _inv_and_det_scale(M: Array, n: int) -> tuple[Array, Array]:
     return Mi, jnp.exp(-logabsdet / n)
 
 
+@eager_jit(static_argnames=("max_iter", "tol"))
 def matrix_sign(M: Array, max_iter: int = 100, tol: float = 1e-13) -> tuple[Array, Array, Array]:
     """Matrix sign function by the scaled Newton iteration (Higham 2008, alg. 5.14).
 
@@ -142,6 +144,7 @@ def matrix_sign(M: Array, max_iter: int = 100, tol: float = 1e-13) -> tuple[Arra
     return S, ok, k
 
 
+@eager_jit(static_argnames=("max_iter",))
 def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
     """Solve ``F'X + XF + Q = 0`` for Hurwitz ``F`` by the block sign iteration (Roberts 1980).
 
@@ -189,6 +192,7 @@ def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
     return 0.5 * (X + X.T), hurwitz
 
 
+@eager_jit(static_argnames=("max_iter", "rel_margin"))
 def is_hurwitz(A: Array, max_iter: int = 100, rel_margin: float = 0.0) -> Array:
     """True when every eigenvalue of ``A`` has a real part below ``−rel_margin (1 + ‖A‖₁)``,
     by ``sign(A + rel_margin (1 + ‖A‖₁) I) = -I`` (``rel_margin = 0``: plain Hurwitz).
@@ -248,6 +252,7 @@ def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array
 # --- the solver -----------------------------------------------------------------------------
 
 
+@eager_jit(static_argnames=("max_iter", "n_refine", "tol", "balance"))
 def care(
     A: Array,
     B: Array,

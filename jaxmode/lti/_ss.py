@@ -20,6 +20,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from . import _smallla
+from ._eager import eager_jit
 
 Array = jax.Array
 
@@ -324,6 +325,7 @@ def feedback(sys1, sys2=1, sign: float = -1):
 # --- analysis --------------------------------------------------------------------------------
 
 
+@eager_jit()
 def evalfr(G: SS, s: Array) -> Array:
     """``G(s) = C (sI - A)^{-1} B + D`` at one complex point, by a linear solve (no inverse).
 
@@ -336,6 +338,7 @@ def evalfr(G: SS, s: Array) -> Array:
     return G.C @ X + G.D
 
 
+@eager_jit()
 def freqresp(G: SS, omega: Array) -> Array:
     """Frequency response on a grid: ``G(j omega)`` of shape ``[n_omega, p, m]`` (complex).
 
@@ -353,6 +356,7 @@ def freqresp(G: SS, omega: Array) -> Array:
     return jax.vmap(lambda w: evalfr(G, 1j * w))(omega)
 
 
+@eager_jit()
 def c2d_zoh(G: SS, dt: float) -> tuple[Array, Array, Array, Array]:
     """Exact zero-order-hold discretization via ``expm([[A, B], [0, 0]] dt)``.
 
@@ -378,6 +382,7 @@ def is_stable(G: SS, tol: float = 0.0) -> Array:
     return jnp.max(jnp.real(poles(G))) < -tol
 
 
+@eager_jit()
 def dcgain(G: SS) -> Array:
     """``G(0) = D - C A^{-1} B`` (inf/NaN where A is singular, as with an integrator)."""
     return jnp.real(evalfr(G, jnp.asarray(0.0 + 0.0j)))

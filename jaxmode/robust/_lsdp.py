@@ -37,6 +37,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from ..lti import _pairs, _smallla
+from ..lti._eager import eager_jit
 from ..lti._hessfr import evalfr_jw, hessenberg
 from ..lti._peak import sup_over_frequency
 from ..lti._riccati import CareInfo, CareStatus, care, is_hurwitz
@@ -207,6 +208,7 @@ def _four_block(G: SS, K: SS) -> SS:
     return SS(A, B, jnp.concatenate([Y, Ux], axis=0), jnp.concatenate([Yw, Uw], axis=0))
 
 
+@eager_jit()
 def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     """Generalized stability margin ``b(G, K)`` for POSITIVE feedback ``u = K y``.
 
@@ -329,6 +331,7 @@ def _margin_b_jvp(primals, tangents):
 # --- the synthesis kernel -------------------------------------------------------------------
 
 
+@eager_jit(static_argnames=("factor", "care_tol"))
 def lsdp(
     Gs: SS,
     factor: float = 1.1,

@@ -87,6 +87,10 @@ def test_lapack_free_eigen_det_sigma_match_numpy(k):
     from jaxmode.lti import _smallla
 
     rng = np.random.default_rng(k)
+    # jitted once each: called eagerly, their loops would compile again on every call
+    lam_max, sigma_max, det = (
+        jax.jit(f) for f in (_smallla.lam_max_herm, _smallla.sigma_max, _smallla.det)
+    )
     for trial in range(12):
         X = rng.standard_normal((k, k)) + 1j * rng.standard_normal((k, k))
         H = X + X.conj().T  # indefinite Hermitian
@@ -97,23 +101,21 @@ def test_lapack_free_eigen_det_sigma_match_numpy(k):
         if trial % 3 == 2:  # PSD of rank 2 (a Gram matrix of a thin factor)
             Y = X[:, :2]
             H = Y @ Y.conj().T
-        lam = float(jax.jit(_smallla.lam_max_herm)(jnp.asarray(H)))
+        lam = float(lam_max(jnp.asarray(H)))
         ref = np.linalg.eigvalsh(H)[-1]
         s = np.abs(H).sum(axis=1).max()
         assert abs(lam - ref) <= 1e-9 * s, (trial, lam, ref)
         M = X[:, : k - 1] if trial % 2 else X
         np.testing.assert_allclose(
-            float(_smallla.sigma_max(jnp.asarray(M))),
+            float(sigma_max(jnp.asarray(M))),
             np.linalg.svd(M, compute_uv=False)[0],
             rtol=1e-9,
         )
-        np.testing.assert_allclose(
-            complex(_smallla.det(jnp.asarray(X))), np.linalg.det(X), rtol=1e-11
-        )
+        np.testing.assert_allclose(complex(det(jnp.asarray(X))), np.linalg.det(X), rtol=1e-11)
     A = rng.standard_normal((k, k))
     A[[0, 1]] = A[[1, 0]]
     A[0, 0] = 0.0  # pivoting and a row swap's sign
-    np.testing.assert_allclose(float(_smallla.det(jnp.asarray(A))), np.linalg.det(A), rtol=1e-11)
+    np.testing.assert_allclose(float(det(jnp.asarray(A))), np.linalg.det(A), rtol=1e-11)
 
 
 def test_margin_of_a_four_output_loop_matches_slycot():

@@ -1,0 +1,62 @@
+"""Eager calls of the public kernels through one cached ``jax.jit`` per shape.
+
+The kernels are written for one sample and traced into the callers' programs (the pipeline's
+stages, a user's ``vmap``/``jit``). Called eagerly, from a notebook or a Python loop, JAX would
+run them op by op, and every ``lax`` loop inside (the sign iterations of :func:`care`, the
+frequency sweeps of ``margin_b``) is compiled again on EVERY call: its body is a new function
+object each time, so JAX's per-primitive cache never hits. Measured on one core, the second
+of two eager calls with the same shapes took 2.9 s for ``care`` of order 4, 4.7 s for
+``margin_b`` and 11.2 s for ``lsdp`` of order 3. :func:`eager_jit` sends a call made outside
+every JAX transformation to a jitted copy instead (compiled once per shapes and static
+arguments, then milliseconds), and leaves a call made under ``jit``/``vmap``/``grad`` exactly
+as it was: the function itself is traced into the caller's program, which therefore stays
+bit-identical (same HLO, same persistent-cache keys).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+
+import jax
+
+try:  # JAX's own test for "no transformation is active"; private, so guarded
+    from jax._src.core import trace_state_clean as _no_trace
+except ImportError:  # pragma: no cover - a JAX without it: never dispatch to the jitted copy
+    _no_trace = None
+
+
+def _eager() -> bool:
+    return _no_trace is not None and bool(_no_trace())
+
+
+def eager_jit(*, static_argnames: tuple[str, ...] = ()) -> Callable[[Callable], Callable]:
+    """Decorator: eager calls of ``fun`` run ``jax.jit(fun, static_argnames=...)``.
+
+    The arguments named in ``static_argnames`` must be hashable (ints, floats, bools, as the
+    kernels' iteration counts and tolerances are); every other argument is an array or a
+    pytree of arrays. Shape errors are raised at trace time with the function's own message.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> @eager_jit(static_argnames=("n",))
+    ... def power(x, n=2):
+    ...     return jax.lax.fori_loop(0, n - 1, lambda _, y: y * x, x)
+    >>> float(power(jnp.asarray(3.0), n=3))  # compiled once, reused by the next eager call
+    27.0
+    """
+
+    def decorate(fun: Callable) -> Callable:
+        jitted = jax.jit(fun, static_argnames=static_argnames)
+
+        @functools.wraps(fun)
+        def wrapper(*args, **kwargs):
+            if _eager():
+                return jitted(*args, **kwargs)
+            return fun(*args, **kwargs)
+
+        wrapper.jitted = jitted  # the compiled copy (e.g. for its cache statistics)
+        return wrapper
+
+    return decorate
