@@ -501,6 +501,7 @@ def _close_2dof(P: SS, K2: SS) -> SS:
     return SS(A, B, Cy, Dy)
 
 
+@eager_jit(static_argnames=("weights", "factor", "track"))
 def synthesize(
     P: SS,
     weights: Any,

@@ -51,6 +51,7 @@ import jax
 import jax.numpy as jnp
 
 from ..lti import _smallla
+from ..lti._eager import eager_jit
 from ..lti._ss import SS, as_ss
 from ._simulate import (
     STATUS_NONFINITE,
@@ -230,6 +231,7 @@ def refined_max(t: Array, v: Array) -> Array:
     return jnp.where(concave, jnp.maximum(vertex, v1), v1)
 
 
+@eager_jit(static_argnames=("settings",))
 def step_objectives(plant: SS, K2dof: SS, settings: SimSettings = DEFAULT_SETTINGS) -> Objectives:
     """The five objectives (eq. 34) of ONE candidate; traceable, vmap it over candidates.
 

@@ -24,13 +24,12 @@ def test_repeated_eager_calls_compile_once_and_equal_the_kernel():
     f(jnp.asarray(_stable(rng, 5)), rel_margin=0.0)
     f(jnp.asarray(_stable(rng, 4)), rel_margin=0.0)
     assert f.jitted._cache_size() == before + 3
-    # the jitted copy and the traced function give the same answer (here: bits)
-    A, B = jnp.asarray(_stable(rng, 4)), jnp.asarray(rng.standard_normal((4, 2)))
-    Q, R = jnp.eye(4), jnp.eye(2)
-    X1, info1 = jm.care(A, B, Q, R)
-    X2, info2 = jm.care.__wrapped__(A, B, Q, R)
+    # the jitted copy and the function run op by op give the same answer (here: bits)
+    F, Q = jnp.asarray(_stable(rng, 4)), jnp.eye(4)
+    X1, ok1 = jm.lyap_sign(F, Q)
+    X2, ok2 = jm.lyap_sign.__wrapped__(F, Q)
     np.testing.assert_array_equal(np.asarray(X1), np.asarray(X2))
-    assert int(info1.status) == int(info2.status)
+    assert bool(ok1) and bool(ok2)
 
 
 def test_traced_calls_inline_the_kernel_itself():
