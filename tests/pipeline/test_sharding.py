@@ -21,10 +21,9 @@ from jaxmode.pipeline._sharding import padded_size, population_mesh, shard_popul
 SCRIPT = textwrap.dedent(
     """
     import json, sys
-    from dataclasses import replace
     import jax, numpy as np
     import jaxmode  # noqa: F401  (float64)
-    from jaxmode.pipeline._config import default_config
+    from jaxmode.pipeline._config import config_from_dict
     from jaxmode.pipeline._design import design
     from jaxmode.pipeline._problem import Problem
     from jaxmode.pipeline._sharding import evaluate_sharded, population_mesh, shard_population
@@ -37,18 +36,23 @@ SCRIPT = textwrap.dedent(
     out["pad_devices"] = len(xs.sharding.device_set)
     out["pad_rows"] = np.asarray(xs).tolist()
 
-    base = default_config()
-    cfg = replace(
-        base,
-        uncertainty=replace(base.uncertainty, n_plants=8),
-        mode=replace(base.mode, runs=1, generations=2, pop_size=8, archive_size=8, alpha=8,
-                     reduce_to=3),
-    )
-    prob = Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, 64))
+    # a first-order SISO plant: the sharding is plant-agnostic, and its stages compile in
+    # about 60 % of the UUV's time (this process shares no compiled program with the suite:
+    # two devices change every cache key); every row of the uniform box is feasible here
+    cfg = config_from_dict({
+        "name": "siso",
+        "plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]},
+        "uncertainty": {"percent": 20.0, "n_plants": 8, "seed": 0},
+        "weights": {"integrators": [True], "lower": [0.0] * 4, "upper": [20.0, 1.0, 10.0, 10.0]},
+        "simulation": {"track": 0, "step": 1.0, "horizon": 20.0, "n_steps": 400},
+        "mode": {"runs": 1, "generations": 2, "pop_size": 8, "archive_size": 8, "alpha": 8,
+                 "reduce_to": 3},
+    })
+    prob = Problem.from_config(cfg)
     rng = np.random.default_rng(3)
     lo, hi = prob.bounds
-    th = rng.uniform(lo, hi, size=(7, 12))
-    th[:5] = jaxmode.plants.uuv.paper_candidates()  # feasible rows next to random ones
+    th = rng.uniform(lo, hi, size=(7, len(lo)))
+    th[0] = 0.0  # a degenerate row (every weight 0: not stabilizable) next to feasible ones
     ev1 = jax.tree_util.tree_map(np.asarray, prob.evaluate(th))
     ev2 = evaluate_sharded(prob, th, devices=2)
     out["eval_devices"] = len(ev2.F.sharding.device_set)
@@ -117,7 +121,7 @@ def test_two_devices_visible_and_padding(two_device_run):
 def test_sharded_evaluation_equals_unsharded(two_device_run):
     r = two_device_run
     assert r["eval_devices"] == 1  # gathered back to the default device
-    assert r["n_ok"] >= 5  # the paper's candidates evaluate: the comparison is not vacuous
+    assert r["n_ok"] >= 5  # most rows evaluate: the comparison is not vacuous
     assert r["eval_same_pattern"]
     # same kernels on the same rows; SPMD partitioning may only reorder nothing per row, so
     # agreement is to rounding (absolute, objectives are O(1e-3..1e4))
