@@ -16,9 +16,11 @@ bit-identical (same HLO, same persistent-cache keys).
 from __future__ import annotations
 
 import functools
+import inspect
 from collections.abc import Callable
 
 import jax
+import numpy as np
 
 try:  # JAX's own test for "no transformation is active"; private, so guarded
     from jax._src.core import trace_state_clean as _no_trace
@@ -26,16 +28,24 @@ except ImportError:  # pragma: no cover - a JAX without it: never dispatch to th
     _no_trace = None
 
 
-def _eager() -> bool:
-    return _no_trace is not None and bool(_no_trace())
+#: Leaf types a jitted call takes; anything else (a python-control system passed where an
+#: :class:`SS` is expected, say) keeps the op-by-op call and its own behaviour.
+_ARRAY_LIKE = (jax.Array, np.ndarray, np.generic, bool, int, float, complex)
+
+
+def _eager(dynamic) -> bool:
+    if _no_trace is None or not _no_trace():
+        return False
+    return all(isinstance(x, _ARRAY_LIKE) for x in jax.tree_util.tree_leaves(dynamic))
 
 
 def eager_jit(*, static_argnames: tuple[str, ...] = ()) -> Callable[[Callable], Callable]:
     """Decorator: eager calls of ``fun`` run ``jax.jit(fun, static_argnames=...)``.
 
     The arguments named in ``static_argnames`` must be hashable (ints, floats, bools, as the
-    kernels' iteration counts and tolerances are); every other argument is an array or a
-    pytree of arrays. Shape errors are raised at trace time with the function's own message.
+    kernels' iteration counts and tolerances are); every other argument is an array, a number
+    or a pytree of them (a call with any other leaf runs op by op, as without the decorator).
+    Shape errors are raised at trace time with the function's own message.
 
     Examples
     --------
@@ -49,11 +59,17 @@ def eager_jit(*, static_argnames: tuple[str, ...] = ()) -> Callable[[Callable], 
 
     def decorate(fun: Callable) -> Callable:
         jitted = jax.jit(fun, static_argnames=static_argnames)
+        signature = inspect.signature(fun)
 
         @functools.wraps(fun)
         def wrapper(*args, **kwargs):
-            if _eager():
-                return jitted(*args, **kwargs)
+            if _no_trace is not None and _no_trace():  # cheap test first: traced calls skip
+                try:
+                    bound = signature.bind(*args, **kwargs).arguments
+                except TypeError:  # wrong arguments: the function's own error message
+                    return fun(*args, **kwargs)
+                if _eager([v for k, v in bound.items() if k not in static_argnames]):
+                    return jitted(*args, **kwargs)
             return fun(*args, **kwargs)
 
         wrapper.jitted = jitted  # the compiled copy (e.g. for its cache statistics)

@@ -174,7 +174,7 @@ def _mu_upper_chunk(L, omega: Array, st: _Struct, eps: float, n_iter: int) -> Ar
 
 @partial(jax.jit, static_argnames=("st", "eps"))
 def _mu_lower_chunk(L, omega: Array, st: _Struct, eps: float = 0.0) -> Array:
-    """μ lower bound [_CHUNK] of the real structure ``st``, complexified by ``eps`` like the
+    """μ lower bound [len(omega)] of the real structure ``st``, complexified by ``eps`` like the
     upper bound (so both curves bound the same μ); ``eps = 0``: the real-μ power iteration."""
     if eps > 0:
         # 8 restarts × 60 power steps, then 100 Adam steps each (UUV K2 loop: a bound at every

@@ -63,3 +63,28 @@ def test_decorator_keeps_name_doc_and_shape_errors():
     np.testing.assert_array_equal(np.asarray(scaled(jnp.arange(3.0), k=3)), [0.0, 3.0, 6.0])
     with pytest.raises(ValueError, match=r"x must be a vector, got shape \(2, 2\)"):
         scaled(jnp.ones((2, 2)))
+
+
+def test_static_objects_and_foreign_arguments():
+    """A static argument may be any hashable object (the weight structure of ``synthesize``);
+    a non-array argument elsewhere (a python-control system) keeps the op-by-op call."""
+    import dataclasses
+
+    import control
+
+    @dataclasses.dataclass(frozen=True)
+    class Gain:
+        k: float
+
+    @eager_jit(static_argnames=("g",))
+    def apply(x, g):
+        return x * g.k
+
+    before = apply.jitted._cache_size()
+    np.testing.assert_array_equal(np.asarray(apply(jnp.ones(2), Gain(3.0))), [3.0, 3.0])
+    assert apply.jitted._cache_size() == before + 1  # the dataclass did not block the jit
+    G = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
+    before = jm.freqresp.jitted._cache_size()
+    H = jm.freqresp(G, jnp.array([0.0, 1.0]))  # works as before the decorator, op by op
+    np.testing.assert_allclose(np.asarray(H)[:, 0, 0], [1.0, 1.0 / (1.0 + 1j)], rtol=1e-14)
+    assert jm.freqresp.jitted._cache_size() == before
