@@ -33,10 +33,17 @@ except ImportError:  # pragma: no cover - a JAX without it: never dispatch to th
 _ARRAY_LIKE = (jax.Array, np.ndarray, np.generic, bool, int, float, complex)
 
 
-def _eager(dynamic) -> bool:
-    if _no_trace is None or not _no_trace():
+def _array_like(values) -> bool:
+    return all(isinstance(x, _ARRAY_LIKE) for x in jax.tree_util.tree_leaves(values))
+
+
+def _hashable(values) -> bool:
+    """Static arguments must hash (a user's weight structure may be a mutable dataclass)."""
+    try:
+        hash(tuple(values))
+    except TypeError:
         return False
-    return all(isinstance(x, _ARRAY_LIKE) for x in jax.tree_util.tree_leaves(dynamic))
+    return True
 
 
 def eager_jit(*, static_argnames: tuple[str, ...] = ()) -> Callable[[Callable], Callable]:
@@ -44,7 +51,8 @@ def eager_jit(*, static_argnames: tuple[str, ...] = ()) -> Callable[[Callable], 
 
     The arguments named in ``static_argnames`` must be hashable (ints, floats, bools, as the
     kernels' iteration counts and tolerances are); every other argument is an array, a number
-    or a pytree of them (a call with any other leaf runs op by op, as without the decorator).
+    or a pytree of them (a call with any other leaf, or with an unhashable static argument,
+    runs op by op, as without the decorator).
     Shape errors are raised at trace time with the function's own message.
 
     Examples
@@ -68,7 +76,9 @@ def eager_jit(*, static_argnames: tuple[str, ...] = ()) -> Callable[[Callable], 
                     bound = signature.bind(*args, **kwargs).arguments
                 except TypeError:  # wrong arguments: the function's own error message
                     return fun(*args, **kwargs)
-                if _eager([v for k, v in bound.items() if k not in static_argnames]):
+                static = [v for k, v in bound.items() if k in static_argnames]
+                dynamic = [v for k, v in bound.items() if k not in static_argnames]
+                if _hashable(static) and _array_like(dynamic):
                     return jitted(*args, **kwargs)
             return fun(*args, **kwargs)
 

@@ -83,6 +83,13 @@ def test_static_objects_and_foreign_arguments():
     before = apply.jitted._cache_size()
     np.testing.assert_array_equal(np.asarray(apply(jnp.ones(2), Gain(3.0))), [3.0, 3.0])
     assert apply.jitted._cache_size() == before + 1  # the dataclass did not block the jit
+
+    @dataclasses.dataclass  # mutable, so unhashable: op by op, as without the decorator
+    class MutableGain:
+        k: float
+
+    np.testing.assert_array_equal(np.asarray(apply(jnp.ones(2), MutableGain(2.0))), [2.0, 2.0])
+    assert apply.jitted._cache_size() == before + 1
     G = control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]])
     before = jm.freqresp.jitted._cache_size()
     H = jm.freqresp(G, jnp.array([0.0, 1.0]))  # works as before the decorator, op by op
