@@ -104,12 +104,6 @@ def uuv_problem():
     return Problem.from_config(config_from_dict({"uncertainty": {"n_plants": 8}}))
 
 
-#: ``jm.synthesize`` for ONE θ (default factor 1.1 and track (2,)), jitted once for the suite:
-#: test_lsdp and test_pipeline compare batched against single evaluations with the same
-#: program, so the persistent cache serves the second module.
-synthesize_one = jax.jit(jaxmode.synthesize, static_argnums=(1,))
-
-
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)

@@ -18,7 +18,6 @@ from jaxmode.pipeline._design import design
 from jaxmode.pipeline._problem import Problem
 from jaxmode.pipeline._report import validate_and_report, weakly_dominated
 from jaxmode.plants import uuv
-from tests.conftest import synthesize_one
 
 
 @pytest.fixture(scope="module")
@@ -55,11 +54,12 @@ def test_paper_candidates_through_the_evaluator(problem, paper_eval):
 def test_evaluation_parts_match_the_kernels(problem, paper_eval):
     th = uuv.paper_candidates()[1]
 
-    # jitted (one compile each instead of op-by-op dispatch); the synthesis program is the one
-    # test_lsdp runs (conftest.synthesize_one), loaded from the persistent cache
+    # eager calls run the kernels' jitted copies (jaxmode/lti/_eager.py); the single-θ
+    # synthesis with the default factor 1.1 and track (2,) is the program test_lsdp runs too,
+    # loaded from the persistent cache by whichever module comes second
     assert problem.factor == 1.1 and problem.track == (2,)
-    syn = synthesize_one(problem.data.plant, problem.weights, jnp.asarray(th))
-    obj = jax.jit(lambda K: jm.step_objectives(problem.data.plant, K, problem.sim))(syn.K2dof)
+    syn = jm.synthesize(problem.data.plant, problem.weights, jnp.asarray(th))
+    obj = jm.step_objectives(problem.data.plant, syn.K2dof, problem.sim)
     F = np.asarray(paper_eval.F[1])
     # batched and single evaluation differ by rounding only (a 9e-5 % overshoot to 2e-11)
     np.testing.assert_allclose(

@@ -9,7 +9,7 @@ import pytest
 import jaxmode as jm
 from jaxmode.plants import uuv
 from jaxmode.robust._lsdp import Reason
-from tests.conftest import synthesize_one, uuv_problem
+from tests.conftest import uuv_problem
 
 # Paper Table IV, RRNC column = γ_min (K3 from the unrounded parameters, see DESIGN.md)
 GAMMA_MIN_TABLE_IV = [2.2674, 2.8948, 2.3021, 1.9136, 2.3915]
@@ -134,7 +134,7 @@ def test_batched_equals_loop(uuv_batch):
     P, out = uuv_batch
     ws = jm.PaperWeights()
     for k in (1, 5):  # a feasible and an infeasible candidate
-        one = jax.device_get(synthesize_one(P, ws, jnp.asarray(_uuv_thetas()[k])))
+        one = jax.device_get(jm.synthesize(P, ws, jnp.asarray(_uuv_thetas()[k])))  # jitted copy
         _assert_same(one, out, k)
 
 
