@@ -38,11 +38,13 @@ Failures are data: ``CareInfo.status`` says why a solution is not usable, ``X`` 
 
 from __future__ import annotations
 
+import functools
 from enum import IntEnum
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _smallla
 from ._eager import eager_jit
@@ -179,7 +181,10 @@ def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
         F_new = 0.5 * (mu * Fk + Fi / mu)
         E_new = 0.5 * (mu * Ek + (Fi.T @ Ek @ Fi) / mu)
         change = _norm1(F_new - Fk) / _norm1(F_new)
-        finite = jnp.all(jnp.isfinite(F_new)) & jnp.all(jnp.isfinite(E_new))
+        # the stop depends on the F-block only (E's finiteness is checked after the loop): then
+        # a batch of right-hand sides sharing one F (the tangents of care's implicit JVP under
+        # jacfwd) keeps F unbatched instead of iterating it once per right-hand side
+        finite = jnp.all(jnp.isfinite(F_new))
         stagnant = (~scaling) & (change < 1e-6) & (change >= 0.5 * prev)
         done = (change <= 1e-13) | stagnant | ~finite
         return F_new, E_new, k + 1, done, change, scaling & (change > 1e-2)
@@ -305,8 +310,6 @@ def care(
     B = jnp.asarray(B, jnp.float64)
     Q = jnp.asarray(Q, jnp.float64)
     R = jnp.asarray(R, jnp.float64)
-    n = A.shape[-1]
-    eye = jnp.eye(n, dtype=A.dtype)
 
     # 1. eliminate the cross term (R is SPD: Cholesky solves)
     Rs = 0.5 * (R + R.T)
@@ -322,12 +325,33 @@ def care(
     G = 0.5 * (G + G.T)
     Qt = 0.5 * (Qt + Qt.T)
 
+    X, rel, status, iters = _care_reduced(At, G, Qt, max_iter, n_refine, tol, balance)
+    info = CareInfo(
+        residual=rel,
+        converged=status == CareStatus.OK,
+        iterations=iters,
+        status=status,
+    )
+    return X, info
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3, 4, 5, 6))
+def _care_reduced(
+    At: Array, G: Array, Qt: Array, max_iter: int, n_refine: int, tol: float, balance: bool
+) -> tuple[Array, Array, Array, Array]:
+    """Steps 2-5 of :func:`care` on the reduced equation ``Ã'X + XÃ - XGX + Q̃ = 0``:
+    ``(X, relative residual, CareStatus, sign iterations)``, X zeros where not usable.
+
+    Differentiated implicitly (:func:`_care_reduced_jvp`), never through its iterations."""
+    n = At.shape[-1]
+    eye = jnp.eye(n, dtype=At.dtype)
+
     def residual(X):
         AX = At.T @ X
         XGX = X @ G @ X
         Res = AX + AX.T - XGX + Qt
         scale = 2.0 * jnp.linalg.norm(AX) + jnp.linalg.norm(XGX) + jnp.linalg.norm(Qt)
-        rel = jnp.linalg.norm(Res) / jnp.maximum(scale, jnp.finfo(A.dtype).tiny)
+        rel = jnp.linalg.norm(Res) / jnp.maximum(scale, jnp.finfo(At.dtype).tiny)
         return Res, jnp.where(jnp.isfinite(rel), rel, jnp.inf)
 
     # 2. scaling: X = D^{-1} X̂s D^{-1} α  with  Â = D^{-1} Ã D, Ĝ = D^{-1} G D^{-1}, Q̂ = D Q̃ D
@@ -335,7 +359,7 @@ def care(
         e = _balance_hamiltonian(At, G, Qt)
         d = jnp.exp2(e)
     else:
-        d = jnp.ones(n, A.dtype)
+        d = jnp.ones(n, At.dtype)
     As = At * d[None, :] / d[:, None]
     Gs = G / (d[:, None] * d[None, :])
     Qs = Qt * (d[:, None] * d[None, :])
@@ -346,7 +370,7 @@ def care(
             ok_n, jnp.exp2(jnp.round(0.5 * jnp.log2(jnp.where(ok_n, nq / ng, 1.0)))), 1.0
         )
     else:
-        alpha = jnp.asarray(1.0, A.dtype)
+        alpha = jnp.asarray(1.0, At.dtype)
     Gs = alpha * Gs
     Qs = Qs / alpha
 
@@ -401,10 +425,31 @@ def care(
     ).astype(jnp.int32)
     usable = (status == CareStatus.OK) | (status == CareStatus.INACCURATE)
     X = jnp.where(usable & finite, X, 0.0)
-    info = CareInfo(
-        residual=rel,
-        converged=status == CareStatus.OK,
-        iterations=iters,
-        status=status,
-    )
-    return X, info
+    return X, rel, status, iters
+
+
+@_care_reduced.defjvp
+def _care_reduced_jvp(max_iter, n_refine, tol, balance, primals, tangents):
+    """Implicit-function tangent of the stabilizing solution (Kučera 1973; Kenney & Hewer,
+    *The sensitivity of the algebraic and differential Riccati equations*, SIAM J. Control
+    Optim. 28, 1990): differentiating ``Ã'X + XÃ - XGX + Q̃ = 0`` gives the Lyapunov equation
+
+        Ac' Ẋ + Ẋ Ac + (dÃ' X + X dÃ - X dG X + dQ̃) = 0,    Ac = Ã - G X (Hurwitz),
+
+    one n × n solve per tangent, whatever the iterations the primal took. Tracing tangents
+    through the balancing, the Newton sign iteration on the 2n × 2n Hamiltonian and the
+    Kleinman steps gives the same numbers (to the solver's rounding) from a program three
+    loops larger: the surrogate Jacobian of ``jaxmode refine`` compiles in less time this way
+    (tests/lti/test_riccati.py checks the tangent against central differences). Where X is
+    not usable (zeros) or Ac is not Hurwitz, the tangent is zero: failures stay data."""
+    At, G, Qt = primals
+    dAt, dG, dQt = tangents
+    X, rel, status, iters = _care_reduced(At, G, Qt, max_iter, n_refine, tol, balance)
+    XdA = X @ dAt
+    rhs = XdA + XdA.T - X @ dG @ X + dQt
+    dX, hurwitz = lyap_sign(At - G @ X, rhs, max_iter)
+    usable = (status == CareStatus.OK) | (status == CareStatus.INACCURATE)
+    keep = usable & hurwitz & jnp.all(jnp.isfinite(dX))
+    dX = jnp.where(keep, dX, 0.0)
+    zero = np.zeros((), dtype=jax.dtypes.float0)
+    return (X, rel, status, iters), (dX, jnp.zeros_like(rel), zero, zero)

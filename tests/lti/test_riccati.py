@@ -138,6 +138,43 @@ def test_failures_are_flags_not_nan(solved):
     assert np.all(np.isfinite(X)) and not np.any(np.isnan(info.residual))
 
 
+def test_tangent_is_the_derivative_of_scipys_solution(solved):
+    """care's implicit-function JVP (_riccati._care_reduced_jvp) against fourth-order central
+    differences of scipy's solve_continuous_are, the independent reference, along random
+    directions of every input (A, B, Q, R and the cross term S). Order 2 (the formula does not
+    depend on the order; its JVP program compiles in a fraction of order 8's time); the
+    refinement's Jacobian through two UUV-sized CAREs is checked against differences in
+    tests/pipeline/test_refine.py."""
+    (A, B, Q, R, S), _, _ = solved[0]
+    rng = np.random.default_rng(11)
+    ks = (1, 2, 4, 5)  # with and without the cross term (every third system has none)
+
+    def sym(M):
+        return 0.5 * (M + np.swapaxes(M, -1, -2))
+
+    dirs = [rng.standard_normal(x[list(ks)].shape) for x in (A, B, Q, R, S)]
+    dirs[2], dirs[3] = sym(dirs[2]), sym(dirs[3])
+    prim = [jnp.asarray(x[list(ks)]) for x in (A, B, Q, R, S)]
+    tang = [jnp.asarray(d) for d in dirs]
+    (X, info), (dX, dinfo) = jax.jit(jax.vmap(lambda *a: jax.jvp(care, a[:5], a[5:])))(
+        *prim, *tang
+    )
+    assert np.all(np.asarray(info.converged))
+    assert np.all(np.asarray(dinfo.residual) == 0.0)
+    for j, k in enumerate(ks):
+        args = [x[k] for x in (A, B, Q, R, S)]
+        d = [x[j] for x in dirs]
+        h = 1e-4
+
+        def f(t, args=args, d=d):
+            a, b, q, r, c = (x + t * dx for x, dx in zip(args, d, strict=True))
+            return sl.solve_continuous_are(a, b, q, r, s=c)
+
+        fd = (-f(2 * h) + 8 * f(h) - 8 * f(-h) + f(-2 * h)) / (12 * h)
+        err = np.linalg.norm(np.asarray(dX[j]) - fd) / np.linalg.norm(fd)
+        assert err < 1e-6, (k, err)
+
+
 def test_sign_lyapunov_and_hurwitz_against_scipy():
     rng = np.random.default_rng(7)
     M = rng.standard_normal((6, 6)) + np.diag([3.0, -2.0, 1.0, -4.0, 0.5, -1.0])
