@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-BENCHMARKS = ("generation", "scaling", "roofline", "synthesis", "nugap", "simulate", "engine", "mu")
+BENCHMARKS = ("generation", "scaling", "roofline", "synthesis", "nugap", "simulate", "engine", "mu", "refine")
 HEADLINE = ("speedup", "ms_per_generation", "compile", "fraction", "exponent", "_s_per_")
 
 

@@ -51,10 +51,12 @@ How it is differentiated
 The Riccati solver, the stability test and the margin search run ``lax.while_loop`` /
 ``fori_loop`` iterations, through which reverse mode does not go. Forward mode does:
 :func:`make_value_and_jacobian` is ``jax.jacfwd`` of :func:`surrogates` (12 tangents, one per
-parameter, pushed through the converged Newton sign iterations of the Riccati solver; their
-tangents converge with them and agree with central finite differences to ~1e-7,
-tests/test_refine.py, so no implicit-function ``custom_jvp`` was needed there). One kernel
-needed help: the closed-form 3×3 eigenvalue of :func:`jaxmode.chordal_distance` has NaN
+parameter). Two kernels supply their own tangent instead of having it traced through their
+iterations: the Riccati solver differentiates its solution implicitly (one Lyapunov solve per
+tangent with the converged closed-loop matrix, :func:`jaxmode.lti._riccati.care`), the margin by
+the envelope theorem (above); the Jacobian agrees with central finite differences to ~1e-7
+(tests/pipeline/test_refine.py; the Riccati tangent alone: tests/lti/test_riccati.py). A third
+kernel needed help: the closed-form 3×3 eigenvalue of :func:`jaxmode.chordal_distance` has NaN
 tangents where its two smaller eigenvalues coincide (the shaped UUV plants at low frequency),
 so the ν-gap peak is re-evaluated with a first-order eigenvalue perturbation formula
 (:func:`_chordal_smooth`) at the three grid points around each plant's peak.
@@ -370,7 +372,7 @@ def _clean(M: Array, ok: Array) -> Array:
 def make_value_and_jacobian(problem: Problem, settings: SurrogateSettings | None = None):
     """A jitted ``theta [pop, n] -> SurrogateJacobian`` (values and ∂/∂θ in one pass).
 
-    ``jax.jacfwd`` (forward mode: 12 tangents pushed through the synthesis's while-loops)
+    ``jax.jacfwd`` (forward mode: 12 tangents pushed through the synthesis and simulation)
     with the value as an auxiliary output, vmapped over the batch. Call it on batches of at
     a few candidates (the XLA CPU runtime of jaxlib 0.10.2 hung here on 8 at once); use
     :func:`chunked`. Cached per ``(problem, settings)``: one compilation per problem, however

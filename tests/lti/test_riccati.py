@@ -156,9 +156,7 @@ def test_tangent_is_the_derivative_of_scipys_solution(solved):
     dirs[2], dirs[3] = sym(dirs[2]), sym(dirs[3])
     prim = [jnp.asarray(x[list(ks)]) for x in (A, B, Q, R, S)]
     tang = [jnp.asarray(d) for d in dirs]
-    (X, info), (dX, dinfo) = jax.jit(jax.vmap(lambda *a: jax.jvp(care, a[:5], a[5:])))(
-        *prim, *tang
-    )
+    (X, info), (dX, dinfo) = jax.jit(jax.vmap(lambda *a: jax.jvp(care, a[:5], a[5:])))(*prim, *tang)
     assert np.all(np.asarray(info.converged))
     assert np.all(np.asarray(dinfo.residual) == 0.0)
     for j, k in enumerate(ks):
