@@ -4,8 +4,9 @@ Run ``python -m benchmarks.refine [--traced] [--json OUT]``.
 
 * ``jaxmode.pipeline._surrogates.make_value_and_jacobian`` of the UUV problem with 8 perturbed
   plants (the problem ``tests/pipeline/test_refine.py`` uses), on 8 candidates: the paper's K2
-  and K4 and six scalings of K4 by 0.9 … 1.1. Trace and lowering (``lower``) and XLA's compile (``compile``)
-  are timed apart, then the median of 5 calls after a warm-up, with ``block_until_ready``.
+  and K4 and six scalings of K4 by 0.9 … 1.1. Trace and lowering (``lower``) and XLA's
+  compile (``compile``) are timed apart, then the median of 5 calls after a warm-up, with
+  ``block_until_ready``.
 * ``--traced``: the same with the Riccati tangent traced through the solver's iterations (the
   balancing, the Newton sign iteration, the Kleinman steps) instead of its implicit-function
   JVP (``jaxmode.lti._riccati._care_reduced_jvp``): the way it was before 2026-12-17. Run the

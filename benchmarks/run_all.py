@@ -20,7 +20,17 @@ import tempfile
 import time
 from pathlib import Path
 
-BENCHMARKS = ("generation", "scaling", "roofline", "synthesis", "nugap", "simulate", "engine", "mu", "refine")
+BENCHMARKS = (
+    "generation",
+    "scaling",
+    "roofline",
+    "synthesis",
+    "nugap",
+    "simulate",
+    "engine",
+    "mu",
+    "refine",
+)
 HEADLINE = ("speedup", "ms_per_generation", "compile", "fraction", "exponent", "_s_per_")
 
 
