@@ -5,7 +5,8 @@
   contribution computed by moocore as HV(S) − HV(S \\ {i}) at a far reference point (where the
   extremes' contributions are huge, matching the kernel's +inf).
 - reference-direction niching: a plain loop over NSGA-III's Algorithm 4 (Deb & Jain 2014)
-  written here, with the nearest member taken from the least crowded niche.
+  written here: the least crowded niche takes its member nearest to the reference line when
+  it is empty, else its member farthest from every point selected so far.
 - fronts: pymoo's NonDominatedSorting; whole fronts survive before the cut front.
 """
 
@@ -69,13 +70,20 @@ def _alg4_loop(F, feas, rank, sel, last, need, W):
     niche, dist = d.argmin(1), d.min(1)
     rho = np.bincount(niche[sel], minlength=len(W))
     free = last & feas
+    dmin = np.full(len(F), np.inf)
+    for s_ in np.flatnonzero(sel):
+        dmin = np.minimum(dmin, ((Fn - Fn[s_]) ** 2).sum(1))
     chosen = np.zeros(len(F), bool)
     for _ in range(need):
         has = np.zeros(len(W), bool)
         has[niche[free]] = True
         j = np.flatnonzero(has)[np.argmin(rho[has])]
         cand = np.flatnonzero(free & (niche == j))
-        i = cand[np.argmin(dist[cand])]
+        if rho[j] == 0:
+            i = cand[np.argmin(dist[cand])]
+        else:  # the farthest from every point selected so far
+            i = cand[np.argmax(dmin[cand])]
+        dmin = np.minimum(dmin, ((Fn - Fn[i]) ** 2).sum(1))
         rho[j] += 1
         free[i] = False
         chosen[i] = True
