@@ -15,12 +15,13 @@ taken while they fit; the front that does not fit is cut by a niching rule:
   nadir of the first front, each point associated with the reference line of least
   perpendicular distance, then the least crowded niche repeatedly receives a point: its
   nearest to the reference line while the niche is empty, afterwards (where Algorithm 4 draws
-  at random) its point whose direction is farthest from those of all points selected so far
-  (max–min distance between unit vectors of the normalized objectives). On degenerate fronts,
-  where many points share the few niches near the front, this spreads them along the front;
-  measured on the issue-16 suite (`python -m benchmarks.suite`, 5 seeds, README): DTLZ5 with 3
-  objectives 0.952 → 0.997 of the best peer, with 5 objectives 0.676 → 0.825, and the worst
-  DTLZ3 seed (3 objectives) 0.0 → 0.727 of NSGA-III's median.
+  at random) its point whose direction is farthest from those of all points selected before
+  (max–min distance between unit vectors of the normalized objectives), one crowding level per
+  vectorized round. On degenerate fronts, where many points share the few niches near the
+  front, this spreads them along it; measured on the issue-16 suite (``python -m
+  benchmarks.suite``, 5 seeds, README): DTLZ5 with 3 objectives 0.952 → 0.996 of the best
+  peer, with 5 objectives 0.676 → 0.836, the worst DTLZ3 seed (3 objectives) HV 0.0 → 0.715
+  (NSGA-III's median 0.728); DTLZ3 with 5 objectives 0.882 → 0.815.
 
 Everything is a jittable kernel on fixed shapes (masks, ``while_loop``), so it vmaps over runs
 and runs inside ``lax.scan``.
@@ -156,46 +157,61 @@ def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, 
     dist = jnp.take_along_axis(d, niche[:, None], axis=1)[:, 0]
     n_dirs = W.shape[0]
     rho = jnp.zeros(n_dirs, jnp.int32).at[niche].add(sel.astype(jnp.int32))
-    # Alg. 4 as a loop: the least crowded niche that still has free candidates (ties: the
-    # lowest index) receives one, the member nearest to its reference line when the niche is
-    # empty (rho_j = 0); otherwise Alg. 4 draws a random member, and here the member farthest
-    # (in the normalized objectives) from every point selected so far is taken instead, which
-    # is deterministic and spreads the members a niche receives. That matters where many
-    # candidates share few niches: a degenerate front (a curve, as DTLZ5's and WFG3's) meets
-    # only the reference lines near it, and nearest-to-the-line stacked each niche's members
-    # on the point closest to its line.
+    # Alg. 4 repeatedly gives the least crowded niche that still has free candidates (ties:
+    # the lowest index) one of them: the member nearest to its reference line when the niche
+    # is empty (rho_j = 0), a random member otherwise. Here "otherwise" takes the member whose
+    # direction is farthest from those of all points selected so far, which is deterministic
+    # and spreads the members a niche receives. That matters where many candidates share few
+    # niches: a degenerate front (a curve, as DTLZ5's and WFG3's) meets only the reference
+    # lines near it, and nearest-to-the-line stacked each niche's members on one point.
+    # Directions (unit vectors of the normalized objectives), not points: a candidate far out
+    # along a selected point's direction is not diverse (with point distances, DTLZ3 with 5
+    # objectives collapsed). Alg. 4's picks come in rounds, one per crowding level: every
+    # niche at the lowest level takes one member, in index order (the last round only as many
+    # as are still needed), so a round is one vectorized step; the distances a round uses are
+    # to the points selected before it (a pick in another niche of the same round, in another
+    # part of the simplex, does not move them).
     cand = last & feas
     big = jnp.asarray(jnp.inf, Fn.dtype)
-    # distances between DIRECTIONS (unit vectors of the normalized objectives), so that a point
-    # far out along the same direction as a selected one does not count as diverse
     nrm = jnp.linalg.norm(Fn, axis=1, keepdims=True)
     U = Fn / jnp.where(nrm > 0, nrm, 1.0)
+    # niche membership as a one-hot [n, H] mask: the per-niche maxima and minima below are
+    # masked reductions over it (no scatters)
+    M = niche[:, None] == jnp.arange(n_dirs)[None, :]
+    idx = jnp.arange(n)
+    imax = jnp.iinfo(jnp.int32).max
 
-    def sqdist_to(i):
-        return jnp.sum((U - U[i]) ** 2, axis=1)
+    uu = jnp.sum(U * U, axis=1)
 
-    d_sel = jnp.min(
-        jnp.where(sel[None, :], jnp.sum((U[:, None, :] - U[None, :, :]) ** 2, axis=2), big),
-        axis=1,
-    )
+    def sqdist(P, valid):
+        """Squared distances [n] from every direction to the nearest of the rows of ``P``
+        [k, m] marked ``valid`` (``|u|² + |p|² − 2 u·p``: one matrix product)."""
+        d = jnp.maximum(uu[:, None] + jnp.sum(P * P, axis=1)[None, :] - 2.0 * (U @ P.T), 0.0)
+        return jnp.min(jnp.where(valid[None, :], d, big), axis=1)
 
-    def body(t, c):
-        free, chosen, rho, dmin = c
-        active = t < need
-        has = jnp.zeros(n_dirs, bool).at[niche].max(free)
-        j = jnp.argmin(jnp.where(has, rho, jnp.iinfo(jnp.int32).max))
-        in_j = free & (niche == j)
-        near = jnp.argmin(jnp.where(in_j, dist, big))
-        far = jnp.argmax(jnp.where(in_j, dmin, -big))
-        i = jnp.where(rho[j] == 0, near, far)
-        ok = active & jnp.any(in_j)
-        free = jnp.where(ok, free.at[i].set(False), free)
-        chosen = jnp.where(ok, chosen.at[i].set(True), chosen)
-        rho = jnp.where(ok, rho.at[j].add(1), rho)
-        dmin = jnp.where(ok, jnp.minimum(dmin, sqdist_to(i)), dmin)
-        return free, chosen, rho, dmin
+    def cond(c):
+        free, _, _, _, left = c
+        return (left > 0) & jnp.any(free)
 
-    _, chosen, _, _ = jax.lax.fori_loop(0, n, body, (cand, jnp.zeros(n, bool), rho, d_sel))
+    def body(c):
+        free, chosen, rho, dmin, left = c
+        has = jnp.any(M & free[:, None], axis=0)
+        level = jnp.min(jnp.where(has, rho, imax))
+        elig = has & (rho == level)
+        take = elig & (jnp.cumsum(elig) <= left)  # the first `left` niches of the round
+        ok = free & jnp.any(M & take[None, :], axis=1)
+        score = jnp.where(ok, jnp.where(rho[niche] == 0, -dist, dmin), -big)
+        Mo = M & ok[:, None]
+        best = jnp.max(jnp.where(Mo, score[:, None], -big), axis=0)  # [H]
+        first = jnp.min(jnp.where(Mo & (score[:, None] == best[None, :]), idx[:, None], n), axis=0)
+        pick = ok & (idx == first[niche])
+        dmin = jnp.minimum(dmin, sqdist(U[jnp.minimum(first, n - 1)], first < n))
+        rho = rho + take.astype(rho.dtype)
+        return free & ~pick, chosen | pick, rho, dmin, left - jnp.sum(pick, dtype=left.dtype)
+
+    d_sel = sqdist(U, sel)
+    init = (cand, jnp.zeros(n, bool), rho, d_sel, jnp.asarray(need, jnp.int32))
+    _, chosen, _, _, _ = jax.lax.while_loop(cond, body, init)
     return chosen
 
 

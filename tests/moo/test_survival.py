@@ -70,23 +70,29 @@ def _alg4_loop(F, feas, rank, sel, last, need, W):
     niche, dist = d.argmin(1), d.min(1)
     rho = np.bincount(niche[sel], minlength=len(W))
     free = last & feas
+    U = Fn / np.maximum(np.linalg.norm(Fn, axis=1, keepdims=True), 1e-300)
     dmin = np.full(len(F), np.inf)
     for s_ in np.flatnonzero(sel):
-        dmin = np.minimum(dmin, ((Fn - Fn[s_]) ** 2).sum(1))
+        dmin = np.minimum(dmin, ((U - U[s_]) ** 2).sum(1))
     chosen = np.zeros(len(F), bool)
-    for _ in range(need):
+    left = need
+    while left > 0 and free.any():
+        # one crowding level: each niche at the lowest level takes one member, in index order
         has = np.zeros(len(W), bool)
         has[niche[free]] = True
-        j = np.flatnonzero(has)[np.argmin(rho[has])]
-        cand = np.flatnonzero(free & (niche == j))
-        if rho[j] == 0:
-            i = cand[np.argmin(dist[cand])]
-        else:  # the farthest from every point selected so far
-            i = cand[np.argmax(dmin[cand])]
-        dmin = np.minimum(dmin, ((Fn - Fn[i]) ** 2).sum(1))
-        rho[j] += 1
-        free[i] = False
-        chosen[i] = True
+        level = rho[has].min()
+        picks = []
+        for j in np.flatnonzero(has & (rho == level))[:left]:
+            cand = np.flatnonzero(free & (niche == j))
+            if rho[j] == 0:  # the nearest to the reference line
+                picks.append(cand[np.argmin(dist[cand])])
+            else:  # the farthest direction from every point selected before this level
+                picks.append(cand[np.argmax(dmin[cand])])
+            rho[j] += 1
+        for i in picks:
+            free[i], chosen[i] = False, True
+            dmin = np.minimum(dmin, ((U - U[i]) ** 2).sum(1))
+        left -= len(picks)
     return chosen
 
 
