@@ -438,9 +438,10 @@ def _care_reduced_jvp(max_iter, n_refine, tol, balance, primals, tangents):
 
     one n × n solve per tangent, whatever the iterations the primal took. Tracing tangents
     through the balancing, the Newton sign iteration on the 2n × 2n Hamiltonian and the
-    Kleinman steps gives the same numbers (to the solver's rounding) from a program three
-    loops larger: the surrogate Jacobian of ``jaxmode refine`` compiles in less time this way
-    (tests/lti/test_riccati.py checks the tangent against central differences). Where X is
+    Kleinman steps gives the same numbers (4.6e-9 relative) from a larger program: the
+    surrogate Jacobian of ``jaxmode refine`` traces in 28.7 instead of 36.5 s and compiles in
+    73.2 instead of 84.3 s (``python -m benchmarks.refine [--traced]``, one core, 2026-12-17).
+    tests/lti/test_riccati.py checks the tangent against central differences. Where X is
     not usable (zeros) or Ac is not Hurwitz, the tangent is zero: failures stay data."""
     At, G, Qt = primals
     dAt, dG, dQt = tangents
