@@ -9,9 +9,26 @@ It also selects XLA's faster-compiling CPU emitters, as the command line does
 (:func:`jaxmode.enable_fast_compile`; ``JAXMODE_XLA_DEFAULTS=1`` measures with XLA's defaults).
 """
 
+import time
+
+import jax
+import numpy as np
+
 from jaxmode.pipeline._cache import disabled_by_env, enable_cache
 from jaxmode.pipeline._xlaflags import enable_fast_compile
 
 enable_fast_compile()
 if not disabled_by_env():
     enable_cache()
+
+
+def median_time(fn, repeats: int) -> float:
+    """Median wall time [s] of ``repeats`` calls of a compiled ``fn`` after one warm-up call,
+    each awaited with ``block_until_ready``."""
+    jax.block_until_ready(fn())  # warm-up
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))

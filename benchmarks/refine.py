@@ -5,8 +5,8 @@ Run ``python -m benchmarks.refine [--traced] [--json OUT]``.
 * ``jaxmode.pipeline._surrogates.make_value_and_jacobian`` of the UUV problem with 8 perturbed
   plants (the problem ``tests/pipeline/test_refine.py`` uses), on 8 candidates: the paper's K2
   and K4 and six scalings of K4 by 0.9 … 1.1. Trace and lowering (``lower``) and XLA's
-  compile (``compile``) are timed apart, then the median of 5 calls after a warm-up, with
-  ``block_until_ready``.
+  compile (``compile``) are timed apart, then the median of 5 calls after a warm-up
+  (``benchmarks.median_time``).
 * ``--traced``: the same with the Riccati tangent traced through the solver's iterations (the
   balancing, the Newton sign iteration, the Kleinman steps) instead of its implicit-function
   JVP (``jaxmode.lti._riccati._care_reduced_jvp``): the way it was before 2026-12-17. Run the
@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from benchmarks import median_time
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import Problem
 from jaxmode.pipeline._surrogates import make_value_and_jacobian
@@ -53,16 +54,12 @@ def main(argv=None) -> int:
     compiled = lowered.compile()
     t2 = time.perf_counter()
     out = jax.block_until_ready(compiled(theta, prob.data))
-    calls = []
-    for _ in range(5):
-        t = time.perf_counter()
-        jax.block_until_ready(compiled(theta, prob.data))
-        calls.append(time.perf_counter() - t)
+    call_s = median_time(lambda: compiled(theta, prob.data), 5)
     res = {
         "care_tangent": "traced" if args.traced else "implicit",
         "trace_lower_s": t1 - t0,
         "compile_s": t2 - t1,
-        "call_s": float(np.median(calls)),
+        "call_s": call_s,
         "ok": int(np.asarray(out.ok).sum()),
         "xla_fast_compile": fast_compile_info(),
     }

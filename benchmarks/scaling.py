@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from benchmarks import median_time
 from benchmarks.generation import machine, problem_for
 
 CHUNK = 80
@@ -44,16 +45,6 @@ def _evaluate(stages, data, theta):
     n = jax.block_until_ready(nug(theta, data))
     o = jax.block_until_ready(obj(s.K2dof, data.plant))
     return merge(s, n, o, jax.block_until_ready(ess(s.K2dof, data)))
-
-
-def _median_time(fn, repeats):
-    jax.block_until_ready(fn())  # warm-up
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
 
 
 def growth_exponent(work, seconds) -> float:
@@ -81,7 +72,7 @@ def run(quick: bool, png: str | None) -> dict:
         def call(chunks=chunks):
             return [jax.block_until_ready(_evaluate(stages, prob.data, c).F) for c in chunks]
 
-        t = _median_time(call, s["repeats"] if pop <= s["chunk"] else 1)
+        t = median_time(call, s["repeats"] if pop <= s["chunk"] else 1)
         rows.append(
             {
                 "pop": pop,
@@ -105,7 +96,7 @@ def run(quick: bool, png: str | None) -> dict:
     theta = jnp.asarray(rng.uniform(lo, hi, size=(pop, len(lo))))
     for n in s["plants"]:
         data = problem_for(n, s["n_omega"]).data
-        t = _median_time(lambda data=data: _evaluate(stages, data, theta).F, s["repeats"])
+        t = median_time(lambda data=data: _evaluate(stages, data, theta).F, s["repeats"])
         prow.append({"n_plants": n, "pop": pop, "seconds": t, "pairs": n * pop})
         print(f"{n:4d} perturbed plants, pop {pop}: {t:8.4f} s per generation")
     out["plants"] = prow

@@ -70,6 +70,12 @@ class CareStatus(IntEnum):
     NON_FINITE = 4
 
 
+def _usable(status: Array) -> Array:
+    """Whether a solve with this :class:`CareStatus` returns its X (OK, or INACCURATE: a
+    solution above the residual tolerance); X is zeros otherwise, and so is its tangent."""
+    return (status == CareStatus.OK) | (status == CareStatus.INACCURATE)
+
+
 class CareInfo(NamedTuple):
     """Diagnostics of one CARE solve (all scalars; leading batch axes under vmap).
 
@@ -423,7 +429,7 @@ def _care_reduced(
         ],
         CareStatus.OK,
     ).astype(jnp.int32)
-    usable = (status == CareStatus.OK) | (status == CareStatus.INACCURATE)
+    usable = _usable(status)
     X = jnp.where(usable & finite, X, 0.0)
     return X, rel, status, iters
 
@@ -449,7 +455,7 @@ def _care_reduced_jvp(max_iter, n_refine, tol, balance, primals, tangents):
     XdA = X @ dAt
     rhs = XdA + XdA.T - X @ dG @ X + dQt
     dX, hurwitz = lyap_sign(At - G @ X, rhs, max_iter)
-    usable = (status == CareStatus.OK) | (status == CareStatus.INACCURATE)
+    usable = _usable(status)
     keep = usable & hurwitz & jnp.all(jnp.isfinite(dX))
     dX = jnp.where(keep, dX, 0.0)
     zero = np.zeros((), dtype=jax.dtypes.float0)
