@@ -181,6 +181,28 @@ def design(
     typer.echo(f"report: {out_dir / 'report.md'}")
 
 
+def _parse_target(text: str, cfg, problem) -> tuple[np.ndarray, str]:
+    """``--target``: objective values, or a paper candidate's objectives for the UUV."""
+    from .plants import uuv
+
+    name = text.strip()
+    if name.upper() in uuv.CANDIDATE_NAMES:
+        if cfg.name != "uuv":
+            _fail(f"--target {name}: paper candidates are defined for the UUV design only")
+        theta = uuv.paper_candidates()[uuv.CANDIDATE_NAMES.index(name.upper())]
+        F = np.asarray(problem.evaluate(theta[None]).F)[0]
+        if not np.all(np.isfinite(F)):
+            _fail(f"--target {name}: its objectives are not finite for this design's settings")
+        return F, f"{name.upper()} {np.array2string(F, precision=4)}"
+    try:
+        F = np.array([float(v) for v in name.split(",")])
+    except ValueError:
+        _fail(f"--target: expected {problem.n_obj} comma-separated numbers or K1..K5, got {text!r}")
+    if F.shape != (problem.n_obj,) or not np.all(np.isfinite(F)):
+        _fail(f"--target: expected {problem.n_obj} finite numbers, got {text!r}")
+    return F, np.array2string(F, precision=4)
+
+
 @app.command()
 def refine(
     results_dir: Path = typer.Argument(
@@ -189,7 +211,7 @@ def refine(
     starts: int = typer.Option(
         8, help="Front members to start from, picked spread out over the front (0: all)."
     ),
-    steps: int = typer.Option(12, help="Adam steps per trajectory."),
+    steps: int = typer.Option(12, help="Adam steps per trajectory (0: none, with --target)."),
     lr: float = typer.Option(0.05, "--lr", help="Adam step size in log θ (0.05 ≈ 5 % a step)."),
     scalarization: str = typer.Option(
         "chebyshev",
@@ -201,6 +223,20 @@ def refine(
         help="Scalarization weights, ';'-separated rows of 5 comma-separated numbers, e.g. "
         "'1,1,1,1,1;3,1,1,1,1'. Default: equal weights and each objective emphasized (6 rows). "
         "Every start runs with every row.",
+    ),
+    target: str | None = typer.Option(
+        None,
+        help="Aim at an aspiration point instead of polishing the spread-out front: 5 "
+        "comma-separated objective values (t_s θ, overshoot %, e_ss, max t_s, max |δT|), or, "
+        "for the UUV, a paper candidate K1..K5. The starts are then the front members nearest "
+        "to it, the Chebyshev scalarization is anchored at it, and the output says whether "
+        "an iterate weakly dominates it.",
+    ),
+    search_rounds: int | None = typer.Option(
+        None,
+        help="With --target: rounds of a derivative-free search on the true objectives after "
+        "the gradient steps (--starts parents × 10 evaluations a round; default 60). "
+        "--steps 0 skips the gradient steps.",
     ),
     best_only: bool = typer.Option(
         False,
@@ -256,9 +292,26 @@ def refine(
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
         _fail(f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape {theta.shape}")
+    target_F, target_name = None, None
+    if target is not None:
+        target_F, target_name = _parse_target(target, cfg, problem)
+        if scalarization != "chebyshev":
+            _fail("--target needs --scalarization chebyshev")
+    if search_rounds is None:
+        search_rounds = 60 if target is not None else 0
+    elif search_rounds > 0 and target is None:
+        _fail("--search-rounds needs --target (the search approaches it)")
 
     def progress(info: dict) -> None:
-        if not quiet:
+        if quiet:
+            return
+        if info.get("phase") == "search":
+            typer.echo(
+                f"  search round {info['step']:3d}/{info['steps']}  best achievement value "
+                f"{info['best']:+.5f} (≤ 0: target reached)  ({info['seconds']:.1f} s)",
+                err=True,
+            )
+        else:
             typer.echo(
                 f"  step {info['step']:3d}/{info['steps']}  mean best scalarization "
                 f"{info['best']:+.4f}  ({info['seconds']:.1f} s)",
@@ -278,6 +331,8 @@ def refine(
             steps=steps,
             learning_rate=lr,
             scalarization=scalarization,
+            target=target_F,
+            search_rounds=search_rounds,
             keep_path=not best_only,
             progress=progress,
         )
@@ -298,6 +353,22 @@ def refine(
         f"{res.n_entered} refined points entered the front ({len(res.front_x)} points), "
         f"dominating {res.n_dominated_originals} of the {len(res.original_x)} original points"
     )
+    if target_F is not None:
+        hits = int(res.reached_target.sum())
+        typer.echo(
+            f"target {target_name}: "
+            + (
+                f"reached by {hits} refined point(s)"
+                + (
+                    f", first after {res.target_reached_seconds:.1f} s (search round "
+                    f"{res.target_reached_round})"
+                    if res.target_reached_round is not None
+                    else ""
+                )
+                if hits
+                else "not reached (no feasible iterate is at least as good in every objective)"
+            )
+        )
     typer.echo(f"report: {results_dir / 'refine.md'}")
 
 

@@ -39,9 +39,11 @@ The file format (every table and key optional; omitted ones take the UUV default
 
     [mode]
     engine = "default"      # or "spmode": the paper's algorithm (rand/1/bin, CR 0.5, F 0.5)
-    search = "linear"       # or "log": the engine searches log(θ + s), s = 0.002·(upper − lower);
-                            # bounds and results stay in the user's units (log measured no
-                            # better on the UUV: issue 16, README "Search engine")
+    search = "auto"         # "log": the engine searches log(θ + s), s = 1e-5·(upper − lower),
+                            # from an initial population uniform in the user's box; "auto":
+                            # log for the parameters with lower ≥ 0, linear for the others;
+                            # "linear". Bounds and results stay in the user's units (README
+                            # "Search engine": higher UUV hypervolume than linear, 4 of 6 seeds)
     runs = 6
     generations = 10
     pop_size = 80
@@ -82,7 +84,7 @@ class ConfigError(ValueError):
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
 ENGINES = ("default", "spmode")
-SEARCH_SCALES = ("linear", "log")
+SEARCH_SCALES = ("auto", "linear", "log")
 # UUV defaults of [selection] limits: a pitch response still 27 % off at 20 s, or one with
 # 90-120 % overshoot, is no design an engineer would keep (issue 16); 10 s is half the horizon
 UUV_LIMITS = (("ts_theta", 10.0), ("overshoot", 30.0))
@@ -132,7 +134,7 @@ class SimulationConfig:
 @dataclass(frozen=True)
 class ModeConfig:
     engine: str = "default"
-    search: str = "linear"
+    search: str = "auto"
     runs: int = 6
     generations: int = 10
     pop_size: int = 80

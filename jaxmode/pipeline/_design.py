@@ -14,6 +14,7 @@ schedule of :func:`jaxmode.mode_run`, so one run here equals ``mode_run`` with `
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -114,17 +115,31 @@ def apply_limits(
 
 
 # log-scale search: the engine works in z = log(θ + s), s = LOG_SHIFT · (upper − lower), so
-# that the bound 0 of a weight maps to a finite z and values from 0.7 to 500 (Table III) are
-# equally easy to reach; for the UUV's [0, 500] bounds s = 1
-LOG_SHIFT = 2e-3
+# that the bound 0 of a weight maps to a finite z and a relative change of a corner frequency
+# or a gain is one step size wherever it lies. For the UUV's [0, 500] bounds s = 0.005. The
+# first version's 2e-3 (s = 1) squeezed every value below about 0.2 into the bottom 3 % of the
+# box, and one of the designs found that beat paper K2 has four corner frequencies of
+# 0.02–0.19 rad/s (README, "Search engine")
+LOG_SHIFT = 1e-5
 
 
 class SearchSpace(NamedTuple):
-    """Map between the engine's coordinates and the user's parameters (bounds in user units)."""
+    """Map between the engine's coordinates and the user's parameters (bounds in user units).
 
-    log: bool
+    ``log`` says which parameters the engine searches as ``z = log(θ + s)``: one bool for all,
+    or one per parameter (``[mode] search = "auto"``: those whose lower bound is ≥ 0)."""
+
+    log: Any  # bool or [n_params] bool
     lower: np.ndarray  # user units
     upper: np.ndarray
+
+    @property
+    def mask(self) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.log, bool), np.shape(self.lower))
+
+    @property
+    def any_log(self) -> bool:
+        return bool(self.mask.any())
 
     @property
     def shift(self) -> np.ndarray:
@@ -132,25 +147,46 @@ class SearchSpace(NamedTuple):
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The engine's box."""
-        if not self.log:
+        if not self.any_log:
             return self.lower, self.upper
-        s = self.shift
-        return np.log(self.lower + s), np.log(self.upper + s)
+        m, s = self.mask, self.shift
+        lo = np.where(m, np.log(np.where(m, self.lower, 0.0) + s), self.lower)
+        return lo, np.where(m, np.log(np.where(m, self.upper, 1.0) + s), self.upper)
+
+    def initial(self, z):
+        """The initial population: ``z`` drawn uniformly in the engine's box → the same draw
+        uniform in the USER's box, mapped to engine coordinates (jax arrays).
+
+        Log search thus starts from the designs a linear search starts from (for the same
+        seed, the same parameters). Uniform in log θ, 80 % of the UUV's box [0.005, 500] lies
+        below 50, where few weights are feasible (of 4 000 draws log-uniform in [0.001, 500],
+        1.7 % were feasible; uniform in [0, 500], 89 %), and such a start lost hypervolume
+        (README, "Search engine")."""
+        if not self.any_log:
+            return z
+        zl, zh = (jnp.asarray(b) for b in self.bounds())
+        lo, hi = jnp.asarray(self.lower), jnp.asarray(self.upper)
+        theta = lo + (z - zl) / (zh - zl) * (hi - lo)
+        m = jnp.asarray(self.mask)
+        return jnp.where(m, jnp.log(jnp.where(m, theta, 1.0) + jnp.asarray(self.shift)), z)
 
     def to_user(self, z):
         """Engine coordinates → parameters, clipped into the user's box (works on jax and
         numpy arrays)."""
-        if not self.log:
+        if not self.any_log:
             return z
         xp = jnp if isinstance(z, jax.Array) else np
-        return xp.clip(xp.exp(z) - self.shift, self.lower, self.upper)
+        m = xp.asarray(self.mask)
+        theta = xp.clip(xp.exp(xp.where(m, z, 0.0)) - self.shift, self.lower, self.upper)
+        return xp.where(m, theta, z)
 
 
 def search_space(cfg: DesignConfig, problem: Problem) -> SearchSpace:
     lo, hi = (np.asarray(b, float) for b in problem.bounds)
-    log = cfg.mode.search == "log"
-    if log and np.any(lo < 0):
-        raise ValueError("mode.search = 'log' needs weights.lower >= 0")
+    scale = cfg.mode.search
+    if scale == "log" and np.any(lo < 0):
+        raise ValueError("mode.search = 'log' needs weights.lower >= 0 (or use 'auto')")
+    log = lo >= 0 if scale == "auto" else np.full(lo.shape, scale == "log")
     return SearchSpace(log, lo, hi)
 
 
@@ -298,7 +334,12 @@ def design(
     k_init, k_loop = _keys(cfg.mode.seed, runs)
     space = search_space(cfg, problem)
     bounds = tuple(jnp.asarray(b) for b in space.bounds())
-    init = jax.jit(jax.vmap(lambda k: _mode.init(k, mcfg, bounds)))
+
+    def init_one(k):
+        st = _mode.init(k, mcfg, bounds)
+        return dataclasses.replace(st, x=space.initial(st.x)) if space.any_log else st
+
+    init = jax.jit(jax.vmap(init_one))
     state = DesignState(
         mode=init(k_init),
         hv=jnp.full((runs, n_gen + 1), jnp.nan),

@@ -76,6 +76,10 @@ class RefineResult(NamedTuple):
     surrogate_evaluations : int  # candidate-evaluations of value + Jacobian (12 tangents)
     true_evaluations : int  # candidates evaluated with problem.evaluate
     history : np.ndarray  # [steps + 1, n_members] scalarization value per step (inf: failed)
+    target : np.ndarray or None  # [n_obj] the aspiration point aimed at (None: each start)
+    target_reached_round : int or None  # first round of the search toward the target whose
+        best point weakly dominates it (None: not reached, or no search)
+    target_reached_seconds : float or None  # wall time from the start of refine until then
     """
 
     front_x: np.ndarray
@@ -103,6 +107,17 @@ class RefineResult(NamedTuple):
     surrogate_evaluations: int
     true_evaluations: int
     history: np.ndarray
+    target: np.ndarray | None = None
+    target_reached_round: int | None = None
+    target_reached_seconds: float | None = None
+
+    @property
+    def reached_target(self) -> np.ndarray:
+        """``[n_cand]`` bool: a feasible refined iterate that weakly dominates ``target``
+        (all False when no target was given)."""
+        if self.target is None:
+            return np.zeros(len(self.candidates_x), bool)
+        return self.candidates_feasible & np.all(self.candidates_F <= self.target, axis=1)
 
     @property
     def n_entered(self) -> int:
@@ -182,6 +197,83 @@ def _scalarize(
     return J, g
 
 
+def _achievement(F: np.ndarray, target: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """``max_k log((F_k + δ_k) / (target_k + δ_k))`` per row: ≤ 0 exactly where the row is at
+    least as good as the target in every objective (Wierzbicki's achievement function, on
+    the log scale of the scalarizations)."""
+    return np.max(np.log((F + delta) / (target + delta)), axis=-1)
+
+
+def _search_toward(
+    problem,
+    X,
+    F,
+    target,
+    delta,
+    to_v,
+    from_v,
+    v_lo,
+    v_hi,
+    *,
+    n_parents,
+    rounds,
+    offspring,
+    sigma,
+    seed,
+    progress,
+    t_start,
+):
+    """(1 + λ) evolution strategies with the success rule, one per parent, on the achievement
+    value of the TRUE objectives (infeasible: +inf); all offspring of a round are one batch.
+    Returns every evaluated offspring (x, F, G, ok) and the first round (and its time) whose
+    best point weakly dominates the target."""
+    a = _achievement(F, target, delta)
+    order = np.argsort(a, kind="stable")[: min(n_parents, len(a))]
+    V, A = to_v(X[order]), a[order]
+    n = len(V)
+    sig = np.full(n, sigma)
+    rng = np.random.default_rng(seed)
+    out_x, out_F, out_G, out_ok = [], [], [], []
+    reached_round = 0 if np.any(A <= 0) else None
+    reached_s = (time.perf_counter() - t_start) if reached_round is not None else None
+    for r in range(1, rounds + 1):
+        t_r = time.perf_counter()
+        Vc = V[:, None] + sig[:, None, None] * rng.standard_normal((n, offspring, V.shape[1]))
+        Vc = np.clip(Vc, v_lo, v_hi).reshape(n * offspring, -1)
+        Xc = from_v(Vc)
+        ev = jax.tree_util.tree_map(np.asarray, problem.evaluate(Xc))
+        feas = feasible_mask(ev.F, ev.G, ev.ok)
+        ac = np.where(feas, _achievement(np.where(feas[:, None], ev.F, 1.0), target, delta), np.inf)
+        ac = ac.reshape(n, offspring)
+        k = np.argmin(ac, axis=1)
+        a_best = ac[np.arange(n), k]
+        win = a_best < A
+        V[win] = Vc.reshape(n, offspring, -1)[np.arange(n), k][win]
+        A[win] = a_best[win]
+        sig = np.where(win, 1.5 * sig, 0.7 * sig)
+        out_x.append(Xc), out_F.append(ev.F), out_G.append(ev.G), out_ok.append(ev.ok)
+        if reached_round is None and np.any(A <= 0):
+            reached_round, reached_s = r, time.perf_counter() - t_start
+        if progress is not None:
+            progress(
+                {
+                    "step": r,
+                    "steps": rounds,
+                    "phase": "search",
+                    "best": float(np.min(A)),
+                    "seconds": time.perf_counter() - t_r,
+                }
+            )
+    return (
+        np.concatenate(out_x),
+        np.concatenate(out_F),
+        np.concatenate(out_G),
+        np.concatenate(out_ok),
+        reached_round,
+        reached_s,
+    )
+
+
 def refine(
     problem: Problem,
     theta0,
@@ -194,6 +286,11 @@ def refine(
     steps: int = 12,
     learning_rate: float = 0.05,
     scalarization: str = "chebyshev",
+    target=None,
+    search_rounds: int = 0,
+    search_offspring: int = 10,
+    search_sigma: float = 0.05,
+    seed: int = 0,
     tau: float = 0.05,
     barrier_weight: float = 0.01,
     keep_path: bool = True,
@@ -219,11 +316,37 @@ def refine(
         start is run with every weighting: ``n_members = n_starts · n_w`` trajectories,
         batched.
     steps : int
-        Adam steps per member (each costs one value + Jacobian evaluation per member).
+        Adam steps per member (each costs one value + Jacobian evaluation per member); 0
+        skips the gradient phase (then ``search_rounds`` must be > 0).
     learning_rate : float
         Adam step size in ``v = log θ``: 0.05 changes a parameter by about 5 % per step.
     scalarization : {"chebyshev", "sum"}
         See the module docstring.
+    target : array, optional  # [n_obj]
+        An aspiration point in objective units (a specification, or a design to beat). The
+        Chebyshev scalarization is then anchored at ``log(target + δ)`` instead of each
+        start, so it is negative exactly where every objective beats the target, and the
+        default starts are the ``n_starts`` front members nearest to it (smallest
+        achievement value ``max_k log((F_k + δ_k)/(target_k + δ_k))``, Wierzbicki 1980)
+        instead of members spread over the front. :attr:`RefineResult.reached_target`
+        marks the re-evaluated iterates that weakly dominate it. Chebyshev only.
+    search_rounds : int
+        With a target: rounds of a derivative-free search on the TRUE objectives after the
+        gradient steps (0: none). Its parents are the ``n_starts`` points nearest to the target
+        (achievement value) among the front and the refined iterates; each round every parent
+        draws ``search_offspring`` log-normal perturbations ``v + σ N(0, I)`` (``v = log θ``,
+        as the gradient phase), is replaced by its best feasible offspring if that is nearer
+        to the target, and its ``σ`` grows by 1.5 on success and shrinks by 0.7 otherwise
+        (Rechenberg's success rule, for a (1 + λ) evolution strategy; Beyer & Schwefel,
+        *Natural Computing* 1, 2002). The surrogates cannot resolve an objective far below
+        their smoothing (an overshoot of 1e-4 %), the true objectives can. Every evaluated
+        offspring is a candidate for the front (``candidates_member`` −1).
+    search_offspring : int
+        λ, offspring per parent and round (``n_starts · λ`` true evaluations a round).
+    search_sigma : float
+        Initial step ``σ`` in ``v`` (0.05: about 5 % per parameter).
+    seed : int
+        Seed of the search's perturbations.
     tau : float
         Temperature of the smoothed Chebyshev maximum.
     barrier_weight : float
@@ -266,8 +389,27 @@ def refine(
         raise ValueError("theta0 holds non-finite values")
     if scalarization not in ("chebyshev", "sum"):
         raise ValueError(f"scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
-    if int(steps) != steps or steps < 1:
-        raise ValueError(f"steps must be a positive integer, got {steps}")
+    delta = 1e-3 * hv_reference(problem)
+    if target is not None:
+        target = np.asarray(target, float).reshape(-1)
+        if target.shape != (n_obj,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"target must be {n_obj} finite objective values, got {target}")
+        if np.any(target + delta <= 0):
+            raise ValueError(f"target must be > -{delta.tolist()} (the log offsets δ)")
+        if scalarization != "chebyshev":
+            raise ValueError("a target needs scalarization='chebyshev'")
+    if int(steps) != steps or steps < 0:
+        raise ValueError(f"steps must be a non-negative integer, got {steps}")
+    if int(search_rounds) != search_rounds or search_rounds < 0:
+        raise ValueError(f"search_rounds must be a non-negative integer, got {search_rounds}")
+    if search_rounds > 0 and target is None:
+        raise ValueError(
+            "search_rounds > 0 needs a target (the search minimizes the distance to it)"
+        )
+    if steps == 0 and search_rounds == 0:
+        raise ValueError("nothing to do: steps = 0 and search_rounds = 0")
+    if int(search_offspring) != search_offspring or search_offspring < 1 or not search_sigma > 0:
+        raise ValueError("search_offspring must be a positive integer and search_sigma > 0")
     if not learning_rate > 0 or not tau > 0 or not barrier_weight >= 0:
         raise ValueError("learning_rate and tau must be > 0, barrier_weight >= 0")
     if int(chunk) != chunk or chunk < 1:
@@ -307,7 +449,12 @@ def refine(
         k = len(Xo) if n_starts is None else min(int(n_starts), len(Xo))
         if k < 1:
             raise ValueError(f"n_starts must be >= 1, got {n_starts}")
-        idx = np.asarray(reduce_front(Fo, k=k)[0])[:k] if k < len(Xo) else np.arange(len(Xo))
+        if k >= len(Xo):
+            idx = np.arange(len(Xo))
+        elif target is not None:  # the members nearest to the target (achievement value)
+            idx = np.argsort(_achievement(Fo, target, delta), kind="stable")[:k]
+        else:
+            idx = np.asarray(reduce_front(Fo, k=k)[0])[:k]
         start_x = Xo[idx]
     W = default_weightings(n_obj) if weightings is None else np.asarray(weightings, float)
     if W.ndim != 2 or W.shape[1] != n_obj or np.any(W < 0) or np.any(W.sum(axis=1) <= 0):
@@ -321,68 +468,70 @@ def refine(
     lower, upper = (np.asarray(b, float) for b in problem.bounds)
     to_v, from_v, dth_dv, v_lo, v_hi = _transform(lower, upper)
     v = np.clip(to_v(np.clip(start_x[member_start], lower, upper)), v_lo, v_hi)
-    delta = 1e-3 * hv_reference(problem)
-    vj = make_value_and_jacobian(problem, settings)
+    history = np.zeros((0, M))
+    best_v, path_x, path_member = v.copy(), [], []
+    surrogate_evals, compile_s = 0, 0.0
+    if steps > 0:  # the gradient phase (steps = 0: the search toward a target only)
+        vj = make_value_and_jacobian(problem, settings)
 
-    opt = optax.adam(learning_rate)
-    opt_state = opt.init(jnp.asarray(v))
-    best_v, best_J = v.copy(), np.full(M, np.inf)
-    scale = np.ones(M)
-    r0 = None
-    history = np.full((steps + 1, M), np.inf)
-    path_x, path_member = [], []
-    surrogate_evals = 0
-    compile_s = 0.0
-    for it in range(steps + 1):
-        t_it = time.perf_counter()
-        th = from_v(v)
-        sj = chunked(vj, th, problem.data, int(chunk))
-        surrogate_evals += M
-        if it == 0:
-            compile_s = time.perf_counter() - t_it
-        good = sj.ok & np.all(np.isfinite(sj.S), axis=1)
-        if r0 is None:
-            if not good.any():
-                raise ValueError("the surrogates are not finite at any starting point")
-            r0 = np.log(np.where(good[:, None], sj.S, 1.0) + delta)
-        J, g_th = _scalarize(
-            np.where(good[:, None], sj.S, 1.0),
-            np.where(good[:, None], sj.z, 1.0),
-            sj.dS,
-            sj.dz,
-            Wm,
-            r0,
-            delta,
-            scalarization,
-            tau,
-            barrier_weight,
-        )
-        good &= np.isfinite(J) & np.all(np.isfinite(g_th), axis=1)
-        J = np.where(good, J, np.inf)
-        history[it] = J
-        better = good & (J < best_J)
-        best_v[better], best_J[better] = v[better], J[better]
-        if it > 0 and keep_path:
-            path_x.append(th[good])
-            path_member.append(np.flatnonzero(good))
-        if progress is not None:
-            progress(
-                {
-                    "step": it,
-                    "steps": steps,
-                    "best": float(np.mean(best_J[np.isfinite(best_J)])),
-                    "seconds": time.perf_counter() - t_it,
-                }
+        opt = optax.adam(learning_rate)
+        opt_state = opt.init(jnp.asarray(v))
+        best_v, best_J = v.copy(), np.full(M, np.inf)
+        scale = np.ones(M)
+        r0 = None
+        history = np.full((steps + 1, M), np.inf)
+        for it in range(steps + 1):
+            t_it = time.perf_counter()
+            th = from_v(v)
+            sj = chunked(vj, th, problem.data, int(chunk))
+            surrogate_evals += M
+            if it == 0:
+                compile_s = time.perf_counter() - t_it
+            good = sj.ok & np.all(np.isfinite(sj.S), axis=1)
+            if r0 is None:
+                if not good.any():
+                    raise ValueError("the surrogates are not finite at any starting point")
+                r0 = np.log(np.where(good[:, None], sj.S, 1.0) + delta)
+                if target is not None:
+                    r0 = np.broadcast_to(np.log(target + delta), r0.shape)
+            J, g_th = _scalarize(
+                np.where(good[:, None], sj.S, 1.0),
+                np.where(good[:, None], sj.z, 1.0),
+                sj.dS,
+                sj.dz,
+                Wm,
+                r0,
+                delta,
+                scalarization,
+                tau,
+                barrier_weight,
             )
-        if it == steps:
-            break
-        g_v = np.where(good[:, None], g_th * dth_dv(th), 0.0)
-        upd, opt_state = opt.update(jnp.asarray(g_v), opt_state)
-        scale = np.where(good, scale, 0.5 * scale)
-        v_new = np.clip(
-            np.where(good[:, None], v, best_v) + scale[:, None] * np.asarray(upd), v_lo, v_hi
-        )
-        v = v_new
+            good &= np.isfinite(J) & np.all(np.isfinite(g_th), axis=1)
+            J = np.where(good, J, np.inf)
+            history[it] = J
+            better = good & (J < best_J)
+            best_v[better], best_J[better] = v[better], J[better]
+            if it > 0 and keep_path:
+                path_x.append(th[good])
+                path_member.append(np.flatnonzero(good))
+            if progress is not None:
+                progress(
+                    {
+                        "step": it,
+                        "steps": steps,
+                        "best": float(np.mean(best_J[np.isfinite(best_J)])),
+                        "seconds": time.perf_counter() - t_it,
+                    }
+                )
+            if it == steps:
+                break
+            g_v = np.where(good[:, None], g_th * dth_dv(th), 0.0)
+            upd, opt_state = opt.update(jnp.asarray(g_v), opt_state)
+            scale = np.where(good, scale, 0.5 * scale)
+            v_new = np.clip(
+                np.where(good[:, None], v, best_v) + scale[:, None] * np.asarray(upd), v_lo, v_hi
+            )
+            v = v_new
 
     # ---- true objectives of the refined iterates, merged into the front -------------------
     cand_x = [from_v(best_v)]
@@ -405,6 +554,31 @@ def refine(
     else:
         cF, cG, cok = np.zeros((0, n_obj)), np.zeros((0, n_con)), np.zeros(0, bool)
     cfeas = feasible_mask(cF, cG, cok)
+
+    reached_round, reached_s = None, None
+    if search_rounds > 0:  # derivative-free search on the TRUE objectives toward the target
+        ex, eF, eG, eok, reached_round, reached_s = _search_toward(
+            problem,
+            np.concatenate([Xo, cx[cfeas]]),
+            np.concatenate([Fo, cF[cfeas]]),
+            target,
+            delta,
+            to_v,
+            from_v,
+            v_lo,
+            v_hi,
+            n_parents=len(start_x),
+            rounds=int(search_rounds),
+            offspring=int(search_offspring),
+            sigma=float(search_sigma),
+            seed=int(seed),
+            progress=progress,
+            t_start=t_start,
+        )
+        true_evals += len(ex)
+        cx, cm = np.concatenate([cx, ex]), np.concatenate([cm, np.full(len(ex), -1)])
+        cF, cG = np.concatenate([cF, eF]), np.concatenate([cG, eG])
+        cfeas = np.concatenate([cfeas, feasible_mask(eF, eG, eok)])
 
     pool_F = np.concatenate([Fo, np.where(cfeas[:, None], cF, np.inf)])
     pool_valid = np.concatenate([np.ones(len(Fo), bool), cfeas])
@@ -442,6 +616,9 @@ def refine(
         surrogate_evaluations=surrogate_evals,
         true_evaluations=true_evals,
         history=history,
+        target=target,
+        target_reached_round=reached_round,
+        target_reached_seconds=reached_s,
     )
 
 
@@ -496,6 +673,14 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         ],
         "history": np.where(np.isfinite(res.history), res.history, None).tolist(),
     }
+    if res.target is not None:
+        hit = np.flatnonzero(res.reached_target)
+        data["target"] = res.target.tolist()
+        data["target_reached_round"] = res.target_reached_round
+        data["target_reached_seconds"] = res.target_reached_seconds
+        data["target_reached_by"] = [
+            {"theta": res.candidates_x[i].tolist(), "F": res.candidates_F[i].tolist()} for i in hit
+        ]
     if settings is not None:
         data["settings"] = settings
     (out / "refine.json").write_text(json.dumps(data, indent=1, default=float))
@@ -543,6 +728,22 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         "![front before/after](refine.png)",
         "",
     ]
+    if res.target is not None:
+        n_hit = int(res.reached_target.sum())
+        md[-3:-3] = [
+            f"- target {[float(f'{v:.4g}') for v in res.target]}: "
+            + (
+                f"**reached** by {n_hit} refined point(s) (refine.json, `target_reached_by`)"
+                + (
+                    f", first after {res.target_reached_seconds:.1f} s (search round "
+                    f"{res.target_reached_round})"
+                    if res.target_reached_round is not None
+                    else ""
+                )
+                if n_hit
+                else "**not reached** (no feasible iterate is at least as good in every objective)"
+            )
+        ]
     if ent.any():
         md += [
             "| refined point | " + " | ".join(names) + " | dominates originals |",

@@ -11,13 +11,13 @@ from jaxmode.pipeline._config import (
     default_config,
     with_overrides,
 )
-from jaxmode.pipeline._design import SearchSpace, apply_limits, mode_config
+from jaxmode.pipeline._design import SearchSpace, apply_limits, mode_config, search_space
 from jaxmode.pipeline._problem import Problem
 
 
 def test_defaults_and_overrides():
     cfg = default_config()
-    assert cfg.mode.engine == "default" and cfg.mode.search == "linear"
+    assert cfg.mode.engine == "default" and cfg.mode.search == "auto"
     assert cfg.selection.limits == UUV_LIMITS == (("ts_theta", 10.0), ("overshoot", 30.0))
     sp = with_overrides(cfg, mode={"engine": "spmode"})
     assert sp.mode.engine == "spmode" and sp.selection.limits == UUV_LIMITS
@@ -80,3 +80,24 @@ def test_log_search_space_round_trip_keeps_user_bounds():
     np.testing.assert_allclose(sp.to_user(np.log(theta + sp.shift)), theta, rtol=1e-12)
     lin = SearchSpace(False, lo, hi)
     assert lin.to_user(theta) is theta and lin.bounds() == (lo, hi)
+    # the initial population: a draw uniform in the engine's box becomes the same draw
+    # uniform in the user's box (log search starts where a linear search starts)
+    u = np.random.default_rng(0).uniform(size=(200, 3))
+    z = sp.initial(zl + u * (zh - zl))
+    np.testing.assert_allclose(sp.to_user(np.asarray(z)), lo + u * (hi - lo), rtol=1e-9, atol=1e-12)
+    assert lin.initial(u) is u
+    # "auto": log where the lower bound is >= 0, linear elsewhere (a negative lower bound)
+    lo2, hi2 = np.array([0.0, -2.0, 1.0]), np.array([500.0, 2.0, 10.0])
+    cfg = default_config()
+    prob = type("P", (), {"bounds": (lo2, hi2)})()
+    auto = search_space(with_overrides(cfg, mode={"search": "auto"}), prob)
+    assert auto.mask.tolist() == [True, False, True]
+    zl2, zh2 = auto.bounds()
+    assert zl2[1] == -2.0 and zh2[1] == 2.0 and np.isclose(zl2[2], np.log(1.0 + 9e-5))
+    th2 = np.array([[3.0, -1.5, 7.0]])
+    z2 = np.where(auto.mask, np.log(np.where(auto.mask, th2 + auto.shift, 1.0)), th2)
+    np.testing.assert_allclose(auto.to_user(z2), th2, rtol=1e-12)
+    z2u = np.asarray(auto.initial(zl2 + u * (zh2 - zl2)))
+    np.testing.assert_allclose(auto.to_user(z2u), lo2 + u * (hi2 - lo2), rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="needs weights.lower >= 0"):
+        search_space(with_overrides(cfg, mode={"search": "log"}), prob)

@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from jaxmode import RefineResult, refine
 from jaxmode.cli import app
 from jaxmode.pipeline._config import config_from_dict
+from jaxmode.pipeline._design import hv_reference
 from jaxmode.pipeline._problem import Problem
 from jaxmode.pipeline._refine import feasible_mask
 from jaxmode.pipeline._surrogates import chunked, make_value_and_jacobian
@@ -104,6 +105,81 @@ def test_refine_rejects_bad_input(prob):
         refine(prob, CANDIDATES, scalarization="max")
 
 
+def test_refine_toward_a_target(prob):
+    """A target anchors the Chebyshev scalarization and picks the starts nearest to it."""
+    F = np.asarray(prob.evaluate(CANDIDATES).F)
+    w = np.full((1, 5), 0.2)
+    # a target more than twice as bad as K4 in every objective (plus 5 % of the reference
+    # point: K4's overshoot is 0): the scalarization starts below zero (every log ratio below
+    # −log 2, plus the small barriers); half as good: above
+    easy_target = 2.0 * F[1] + 0.05 * hv_reference(prob)
+    easy = refine(prob, CANDIDATES, n_starts=1, weightings=w, steps=1, target=easy_target)
+    hard = refine(prob, CANDIDATES, n_starts=1, weightings=w, steps=1, target=0.5 * F[1])
+    assert easy.history[0, 0] < -0.5 and hard.history[0, 0] > 0.5
+    # reached: feasible re-evaluated iterates at least as good as the target everywhere
+    want = easy.candidates_feasible & np.all(easy.candidates_F <= easy_target, axis=1)
+    np.testing.assert_array_equal(easy.reached_target, want)
+    assert not hard.reached_target.any()  # one 5 % step cannot halve every objective
+    # the starts are the members nearest to the target: K2 (row 0) or K4 (row 1)
+    for row in (0, 1):
+        near = refine(prob, CANDIDATES, n_starts=1, weightings=w, steps=1, target=F[row] * 1.001)
+        np.testing.assert_array_equal(near.start_x[0], CANDIDATES[row])
+    with pytest.raises(ValueError, match="target must be 5 finite"):
+        refine(prob, CANDIDATES, target=[1.0, 2.0])
+    with pytest.raises(ValueError, match="target must be 5 finite"):
+        refine(prob, CANDIDATES, target=[1.0, np.nan, 1, 1, 1])
+    with pytest.raises(ValueError, match="needs scalarization='chebyshev'"):
+        refine(prob, CANDIDATES, target=F[1], scalarization="sum")
+
+
+def test_search_toward_a_target(prob):
+    """The derivative-free phase: true evaluations only, moves toward the target."""
+    F = np.asarray(prob.evaluate(CANDIDATES).F)
+    ref = hv_reference(prob)
+    delta = 1e-3 * ref
+
+    def achievement(X):
+        return np.max(np.log((X + delta) / (target + delta)), axis=-1)
+
+    target = 0.9 * F[0]  # 10 % better than K2 everywhere: not reached by any start
+    res = refine(
+        prob,
+        CANDIDATES,
+        F0=F,
+        G0=np.asarray(prob.evaluate(CANDIDATES).G),
+        n_starts=2,
+        steps=0,
+        target=target,
+        search_rounds=3,
+        search_offspring=4,
+    )
+    assert res.surrogate_evaluations == 0 and res.history.shape == (0, 2 * 6)
+    assert res.true_evaluations == 2 * 4 * 3 and len(res.candidates_x) == 24
+    assert np.all(res.candidates_member == -1)
+    assert res.hv_after >= res.hv_before and not np.any(res.entered & ~res.candidates_feasible)
+    # the best offspring is nearer to the target than the nearest start
+    a = np.where(res.candidates_feasible, achievement(res.candidates_F), np.inf)
+    assert a.min() < achievement(F).min()
+    assert (res.target_reached_round is None) == (not res.reached_target.any())
+    # a target a start already beats is reached at round 0
+    easy = refine(
+        prob,
+        CANDIDATES,
+        F0=F,
+        G0=np.asarray(prob.evaluate(CANDIDATES).G),
+        n_starts=1,
+        steps=0,
+        target=2.0 * F[1] + 0.05 * ref,
+        search_rounds=1,
+        search_offspring=2,
+    )
+    assert easy.target_reached_round == 0 and easy.target_reached_seconds >= 0
+    with pytest.raises(ValueError, match="needs a target"):
+        refine(prob, CANDIDATES, search_rounds=2)
+    with pytest.raises(ValueError, match="nothing to do"):
+        refine(prob, CANDIDATES, steps=0, target=F[0])
+
+
 def _results_json(tmp_path, prob_cfg_dict, theta):
     d = tmp_path / "design"
     d.mkdir()
@@ -134,6 +210,35 @@ def test_cli_refine(tmp_path, prob, monkeypatch):
     data = json.loads((d / "refine.json").read_text())
     assert data["hv_after"] >= data["hv_before"]
     assert data["surrogate_evaluations"] == 3
+    assert "target" not in data
+
+    # aimed at a paper candidate: its objectives are the target, the report says the outcome
+    out = runner.invoke(
+        app,
+        [
+            "refine",
+            str(d),
+            "--starts",
+            "1",
+            "--steps",
+            "0",
+            "--search-rounds",
+            "2",
+            "--quiet",
+            "--target",
+            "K4",
+        ],
+    )
+    assert out.exit_code == 0, out.output
+    assert "target K4" in out.output and ("reached by" in out.output or "not reached" in out.output)
+    data = json.loads((d / "refine.json").read_text())
+    assert data["target_reached_round"] == 0  # K4 is in the front: a parent already meets it
+    assert data["surrogate_evaluations"] == 0 and data["true_evaluations"] >= 20
+    np.testing.assert_allclose(data["target"], np.asarray(prob.evaluate(K[3:4]).F)[0])
+    assert "target" in (d / "refine.md").read_text()
+    for bad, message in (("1,2,3", "expected 5 finite numbers"), ("K9", "expected 5")):
+        out = runner.invoke(app, ["refine", str(d), "--target", bad])
+        assert out.exit_code == 2 and message in out.output, out.output
 
     help_ = runner.invoke(app, ["refine", "--help"])
     assert help_.exit_code == 0 and "--starts" in help_.output
