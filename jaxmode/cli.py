@@ -292,6 +292,8 @@ def refine(
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
         _fail(f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape {theta.shape}")
+    # the design's evaluation program (in the compilation cache) serves every evaluation here
+    problem.reuse_chunk_of(cfg.mode.runs * cfg.mode.pop_size)
     target_F, target_name = None, None
     if target is not None:
         target_F, target_name = _parse_target(target, cfg, problem)
@@ -354,21 +356,9 @@ def refine(
         f"dominating {res.n_dominated_originals} of the {len(res.original_x)} original points"
     )
     if target_F is not None:
-        hits = int(res.reached_target.sum())
-        typer.echo(
-            f"target {target_name}: "
-            + (
-                f"reached by {hits} refined point(s)"
-                + (
-                    f", first after {res.target_reached_seconds:.1f} s (search round "
-                    f"{res.target_reached_round})"
-                    if res.target_reached_round is not None
-                    else ""
-                )
-                if hits
-                else "not reached (no feasible iterate is at least as good in every objective)"
-            )
-        )
+        from .pipeline._refine import target_outcome
+
+        typer.echo(f"target {target_name}: {target_outcome(res)}")
     typer.echo(f"report: {results_dir / 'refine.md'}")
 
 

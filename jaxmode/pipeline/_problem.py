@@ -59,6 +59,14 @@ REUSE_CHUNKS = 4
 REUSE_ROWS = CHUNK
 
 
+def _new_chunk_size(pop: int) -> tuple[int, int]:
+    """``(rows per chunk, that rounded up to a multiple of 8)`` for ``ceil(pop / CHUNK)``
+    equal chunks."""
+    n_chunks = -(-pop // CHUNK)
+    need = -(-pop // n_chunks)
+    return need, -(-need // 8) * 8
+
+
 class EvalReason(IntEnum):
     """Why a candidate is infeasible (0 = evaluated). Synthesis codes are :class:`Reason`'s;
     simulation failures are offset by 100."""
@@ -259,6 +267,18 @@ class Problem:
             raise ValueError("theta must hold at least one candidate")
         return theta
 
+    def reuse_chunk_of(self, pop: int) -> int:
+        """Evaluate later populations in the chunk size a population of ``pop`` gets (e.g. a
+        design's ``runs · pop_size`` trials), as if one had been evaluated; returns the size.
+
+        A new process (``jaxmode refine`` after ``jaxmode design``) then evaluates a single
+        target, a front of any length and the search's batches with the design's program,
+        which the persistent compilation cache holds, instead of compiling one size for each
+        (15–60 s apiece)."""
+        size = _new_chunk_size(int(pop))[1]
+        self._compiled_sizes.add(size)
+        return size
+
     @cached_property
     def _compiled_sizes(self) -> set[int]:
         """Chunk sizes the stages have been compiled for (grows as populations arrive)."""
@@ -278,9 +298,7 @@ class Problem:
         synthesis stage for a new size takes 15–25 s on 2 cores).
         """
         pop = theta.shape[0]
-        n_chunks = -(-pop // CHUNK)
-        need = -(-pop // n_chunks)
-        default = -(-need // 8) * 8
+        need, default = _new_chunk_size(pop)
         fits = [s for s in self._compiled_sizes if s >= need]
         largest = max(self._compiled_sizes, default=0)
         if fits:

@@ -22,6 +22,12 @@ stay well conditioned):
 
 Both add ``μ Σ_j barrier(z_j)`` for the two constraints
 (:func:`jaxmode.pipeline._surrogates.barrier`).
+
+With a ``target`` (an aspiration point: a specification, or a design to beat) the Chebyshev
+scalarization is anchored at the target instead of each start, the starts are the members
+nearest to it, and ``search_rounds`` adds a derivative-free (1 + λ) evolution strategy on the
+TRUE objectives' achievement value (:func:`refine`): the surrogates smooth small objective
+values (an overshoot of 1e-4 %) that the true objectives resolve.
 The iteration works on ``v = log θ`` (gains and corner frequencies are scale parameters;
 Adam's steps are then relative changes) for coordinates whose lower bound is ≥ 0, linearly
 scaled ``θ/(upper − lower)`` otherwise, and projects onto the bounds after each step (lower
@@ -622,6 +628,23 @@ def refine(
     )
 
 
+def target_outcome(res: RefineResult) -> str:
+    """One line on the target: met by the front already, reached (when), or not reached."""
+    hits = int(res.reached_target.sum())
+    if res.target_reached_round == 0:
+        text = "already met by a member of the front"
+        return text + (f"; {hits} refined point(s) meet it too" if hits else "")
+    if not hits:
+        return "not reached (no feasible point is at least as good in every objective)"
+    text = f"reached by {hits} refined point(s)"
+    if res.target_reached_round is not None:
+        text += (
+            f", first after {res.target_reached_seconds:.1f} s (search round "
+            f"{res.target_reached_round})"
+        )
+    return text
+
+
 def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None) -> dict:
     """Write ``refine.json``, ``refine.md`` and ``refine.png`` (front before/after) into
     ``out_dir``; returns the JSON dictionary. Keys are documented in README.md."""
@@ -693,6 +716,8 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         if ent.any():
             Fe = res.candidates_F[ent]
             ax.scatter(Fe[:, a], Fe[:, b], s=14, c="C3", marker="^", label="refined (entered)")
+        if res.target is not None:
+            ax.scatter(res.target[a], res.target[b], s=140, c="k", marker="*", label="target")
         ax.set_xlabel(OBJECTIVE_LABELS[a])
         ax.set_ylabel(OBJECTIVE_LABELS[b])
         if b == 4:
@@ -729,20 +754,9 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         "",
     ]
     if res.target is not None:
-        n_hit = int(res.reached_target.sum())
         md[-3:-3] = [
-            f"- target {[float(f'{v:.4g}') for v in res.target]}: "
-            + (
-                f"**reached** by {n_hit} refined point(s) (refine.json, `target_reached_by`)"
-                + (
-                    f", first after {res.target_reached_seconds:.1f} s (search round "
-                    f"{res.target_reached_round})"
-                    if res.target_reached_round is not None
-                    else ""
-                )
-                if n_hit
-                else "**not reached** (no feasible iterate is at least as good in every objective)"
-            )
+            f"- target {[float(f'{v:.4g}') for v in res.target]}: {target_outcome(res)} "
+            "(refine.json: `target_reached_by`)"
         ]
     if ent.any():
         md += [
@@ -759,4 +773,11 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
     return data
 
 
-__all__ = ["RefineResult", "default_weightings", "feasible_mask", "refine", "write_refine_report"]
+__all__ = [
+    "RefineResult",
+    "default_weightings",
+    "feasible_mask",
+    "refine",
+    "target_outcome",
+    "write_refine_report",
+]

@@ -101,3 +101,18 @@ def test_log_search_space_round_trip_keeps_user_bounds():
     np.testing.assert_allclose(auto.to_user(z2u), lo2 + u * (hi2 - lo2), rtol=1e-9, atol=1e-12)
     with pytest.raises(ValueError, match="needs weights.lower >= 0"):
         search_space(with_overrides(cfg, mode={"search": "log"}), prob)
+
+
+def test_reuse_chunk_of_a_design_serves_other_sizes():
+    """`jaxmode refine` registers the design's chunk (6 × 80 trials: 240 rows) so that a
+    single target, a front of 547 and the search's batches of 80 all run that one program
+    (from the persistent cache) instead of compiling sizes 8, 184 and 80."""
+    import jax.numpy as jnp
+
+    prob = Problem.from_config(default_config())
+    assert prob.reuse_chunk_of(6 * 80) == 240
+    for pop, n_chunks in ((1, 1), (80, 1), (547, 3)):
+        chunks, n = prob._chunks(jnp.zeros((pop, 12)))
+        assert n == pop and len(chunks) == n_chunks
+        assert {c.shape[0] for c in chunks} == {240}
+    assert prob._compiled_sizes == {240}

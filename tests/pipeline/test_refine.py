@@ -190,7 +190,9 @@ def _results_json(tmp_path, prob_cfg_dict, theta):
 
 
 def test_cli_refine(tmp_path, prob, monkeypatch):
-    cfg = config_from_dict({"uncertainty": {"n_plants": 8}})
+    # a design of 1 × 8: the CLI then evaluates in chunks of 8, the size this module's problem
+    # has compiled (a design's 6 × 80 would make it compile a chunk of 240 for the search)
+    cfg = config_from_dict({"uncertainty": {"n_plants": 8}, "mode": {"runs": 1, "pop_size": 8}})
     # reuse the compiled problem of this module (the CLI would otherwise rebuild it)
     monkeypatch.setattr(Problem, "from_config", staticmethod(lambda c=None, omega=None: prob))
     # and the suite's cache as it is: the CLI would turn the stage store on, and this problem's
@@ -230,7 +232,7 @@ def test_cli_refine(tmp_path, prob, monkeypatch):
         ],
     )
     assert out.exit_code == 0, out.output
-    assert "target K4" in out.output and ("reached by" in out.output or "not reached" in out.output)
+    assert "target K4" in out.output and "already met by a member of the front" in out.output
     data = json.loads((d / "refine.json").read_text())
     assert data["target_reached_round"] == 0  # K4 is in the front: a parent already meets it
     assert data["surrogate_evaluations"] == 0 and data["true_evaluations"] >= 20
