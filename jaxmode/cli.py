@@ -235,8 +235,11 @@ def refine(
     search_rounds: int | None = typer.Option(
         None,
         help="With --target: rounds of a derivative-free search on the true objectives after "
-        "the gradient steps (--starts parents × 10 evaluations a round; default 60). "
+        "the gradient steps (--starts × --search-offspring evaluations a round; default 60). "
         "--steps 0 skips the gradient steps.",
+    ),
+    search_offspring: int = typer.Option(
+        10, help="With --target: offspring of each start per search round (λ)."
     ),
     best_only: bool = typer.Option(
         False,
@@ -335,6 +338,7 @@ def refine(
             scalarization=scalarization,
             target=target_F,
             search_rounds=search_rounds,
+            search_offspring=search_offspring,
             keep_path=not best_only,
             progress=progress,
         )
@@ -347,8 +351,14 @@ def refine(
         f"{[float(v) for v in res.hv_ref]}"
     )
     typer.echo(
-        f"extra cost {res.seconds:.1f} s ({res.compile_seconds:.1f} s compiling), "
-        f"{res.surrogate_evaluations} surrogate value+Jacobian and {res.true_evaluations} true "
+        f"extra cost {res.seconds:.1f} s"
+        + (
+            f" ({res.compile_seconds:.1f} s of it the first surrogate-Jacobian call, compile "
+            "included), "
+            if res.surrogate_evaluations
+            else ", "
+        )
+        + f"{res.surrogate_evaluations} surrogate value+Jacobian and {res.true_evaluations} true "
         "evaluations"
     )
     typer.echo(

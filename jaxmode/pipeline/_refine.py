@@ -237,6 +237,10 @@ def _search_toward(
     order = np.argsort(a, kind="stable")[: min(n_parents, len(a))]
     V, A = to_v(X[order]), a[order]
     n = len(V)
+    # the rounds get a program of their own batch size: padded into a design's larger chunk
+    # (240 rows for 80), each round would cost three times as much (60 rounds: ~180 s more
+    # than one compile, on the 2-core machine)
+    problem.reuse_chunk_of(n * offspring)
     sig = np.full(n, sigma)
     rng = np.random.default_rng(seed)
     out_x, out_F, out_G, out_ok = [], [], [], []

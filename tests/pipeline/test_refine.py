@@ -226,6 +226,8 @@ def test_cli_refine(tmp_path, prob, monkeypatch):
             "0",
             "--search-rounds",
             "2",
+            "--search-offspring",
+            "8",  # a batch of 8: the size this module compiled (a new size would compile)
             "--quiet",
             "--target",
             "K4",
@@ -235,7 +237,7 @@ def test_cli_refine(tmp_path, prob, monkeypatch):
     assert "target K4" in out.output and "already met by a member of the front" in out.output
     data = json.loads((d / "refine.json").read_text())
     assert data["target_reached_round"] == 0  # K4 is in the front: a parent already meets it
-    assert data["surrogate_evaluations"] == 0 and data["true_evaluations"] >= 20
+    assert data["surrogate_evaluations"] == 0 and data["true_evaluations"] >= 16
     np.testing.assert_allclose(data["target"], np.asarray(prob.evaluate(K[3:4]).F)[0])
     assert "target" in (d / "refine.md").read_text()
     for bad, message in (("1,2,3", "expected 5 finite numbers"), ("K9", "expected 5")):
