@@ -744,12 +744,21 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         "",
         f"- hypervolume (normalized, reference point {[float(v) for v in res.hv_ref]}): "
         f"**{res.hv_before:.6f} → {res.hv_after:.6f}** ({data['hv_gain_percent']:+.3f} %)",
-        f"- extra cost: {res.seconds:.1f} s ({res.compile_seconds:.1f} s of it compiling), "
-        f"{res.surrogate_evaluations} surrogate value+Jacobian evaluations, "
+        f"- extra cost: {res.seconds:.1f} s"
+        + (
+            f" ({res.compile_seconds:.1f} s of it the first surrogate-Jacobian call), "
+            if res.surrogate_evaluations
+            else ", "
+        )
+        + f"{res.surrogate_evaluations} surrogate value+Jacobian evaluations, "
         f"{res.true_evaluations} true evaluations",
-        f"- {len(res.weights)} trajectories ({len(res.start_x)} starts × "
-        f"{len(res.weights) // max(len(res.start_x), 1)} weightings), "
-        f"{len(res.candidates_x)} refined iterates re-evaluated, "
+        (
+            f"- {len(res.weights)} gradient trajectories ({len(res.start_x)} starts × "
+            f"{len(res.weights) // max(len(res.start_x), 1)} weightings), "
+            if res.surrogate_evaluations
+            else f"- no gradient steps, a search from {len(res.start_x)} starts, "
+        )
+        + f"{len(res.candidates_x)} refined iterates re-evaluated, "
         f"{int(res.candidates_feasible.sum())} feasible",
         f"- {res.n_entered} entered the front ({len(res.front_x)} points now); they dominate "
         f"{res.n_dominated_originals} of the {len(res.original_x)} original points",
