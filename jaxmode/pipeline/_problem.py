@@ -272,9 +272,8 @@ class Problem:
         design's ``runs · pop_size`` trials), as if one had been evaluated; returns the size.
 
         A new process (``jaxmode refine`` after ``jaxmode design``) then evaluates a single
-        target, a front of any length and the search's batches with the design's program,
-        which the persistent compilation cache holds, instead of compiling one size for each
-        (15–60 s apiece)."""
+        target and a front of any length with the design's program, which the persistent
+        compilation cache holds, instead of compiling one size for each (15–60 s apiece)."""
         size = _new_chunk_size(int(pop))[1]
         self._compiled_sizes.add(size)
         return size

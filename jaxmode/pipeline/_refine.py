@@ -261,7 +261,10 @@ def _search_toward(
         V[win] = Vc.reshape(n, offspring, -1)[np.arange(n), k][win]
         A[win] = a_best[win]
         sig = np.where(win, 1.5 * sig, 0.7 * sig)
-        out_x.append(Xc), out_F.append(ev.F), out_G.append(ev.G), out_ok.append(ev.ok)
+        out_x.append(Xc)
+        out_F.append(ev.F)
+        out_G.append(ev.G)
+        out_ok.append(ev.ok)
         if reached_round is None and np.any(A <= 0):
             reached_round, reached_s = r, time.perf_counter() - t_start
         if progress is not None:
@@ -486,7 +489,7 @@ def refine(
 
         opt = optax.adam(learning_rate)
         opt_state = opt.init(jnp.asarray(v))
-        best_v, best_J = v.copy(), np.full(M, np.inf)
+        best_J = np.full(M, np.inf)
         scale = np.ones(M)
         r0 = None
         history = np.full((steps + 1, M), np.inf)
@@ -501,9 +504,10 @@ def refine(
             if r0 is None:
                 if not good.any():
                     raise ValueError("the surrogates are not finite at any starting point")
-                r0 = np.log(np.where(good[:, None], sj.S, 1.0) + delta)
-                if target is not None:
-                    r0 = np.broadcast_to(np.log(target + delta), r0.shape)
+                if target is None:  # each member anchored at its own start
+                    r0 = np.log(np.where(good[:, None], sj.S, 1.0) + delta)
+                else:
+                    r0 = np.broadcast_to(np.log(target + delta), sj.S.shape)
             J, g_th = _scalarize(
                 np.where(good[:, None], sj.S, 1.0),
                 np.where(good[:, None], sj.z, 1.0),

@@ -134,7 +134,8 @@ def test_refine_toward_a_target(prob):
 
 def test_search_toward_a_target(prob):
     """The derivative-free phase: true evaluations only, moves toward the target."""
-    F = np.asarray(prob.evaluate(CANDIDATES).F)
+    ev = prob.evaluate(CANDIDATES)
+    F, G = np.asarray(ev.F), np.asarray(ev.G)
     ref = hv_reference(prob)
     delta = 1e-3 * ref
 
@@ -146,7 +147,7 @@ def test_search_toward_a_target(prob):
         prob,
         CANDIDATES,
         F0=F,
-        G0=np.asarray(prob.evaluate(CANDIDATES).G),
+        G0=G,
         n_starts=2,
         steps=0,
         target=target,
@@ -166,7 +167,7 @@ def test_search_toward_a_target(prob):
         prob,
         CANDIDATES,
         F0=F,
-        G0=np.asarray(prob.evaluate(CANDIDATES).G),
+        G0=G,
         n_starts=1,
         steps=0,
         target=2.0 * F[1] + 0.05 * ref,
