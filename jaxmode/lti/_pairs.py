@@ -169,11 +169,60 @@ def matmul_h(W: CxMat) -> CxMat:
     return H
 
 
+#: Chebyshev coefficients of ``y(x) = cos((2/3)·arccos(u))``, ``u = (x + 1)/2``, on
+#: ``x ∈ [−1, 1]``, degree 19: the largest root ``cos(φ/3)`` of ``4y³ − 3y = cos φ`` as a
+#: function of ``u = cos(φ/2)``. ``y(u)`` is analytic on ``[0, 1]`` (its nearest singularity is
+#: at ``u = −1``, i.e. ``x = −3``), so the series converges like ``(3 + √8)^−k``; the last
+#: coefficient is 2e-17 and the sum is within 2e-16 of ``y`` (tests/lti/test_pairs.py
+#: recomputes the coefficients and the error with mpmath at 50 digits, from the Chebyshev
+#: interpolant at 20 first-kind nodes).
+_COS_THIRD = (
+    0.7580911654351291,
+    0.24933602102708852,
+    -0.008021174548795317,
+    0.000655646818891165,
+    -6.89243563279823e-05,
+    8.188877173129078e-06,
+    -1.0466055460825932e-06,
+    1.4043322846141953e-07,
+    -1.9510326190769272e-08,
+    2.782320375264605e-09,
+    -4.049391221915354e-10,
+    5.990386523100135e-11,
+    -8.980957670146699e-12,
+    1.3615450721699085e-12,
+    -2.0837359673968565e-13,
+    3.214935668831495e-14,
+    -4.995215649512274e-15,
+    7.809131264245582e-16,
+    -1.226728299754753e-16,
+    1.8898539567912564e-17,
+)
+
+
+def cos_third_of_arccos(c: Array) -> Array:
+    """``cos(arccos(c)/3)`` for ``c ∈ [−1, 1]`` without ``arccos`` or ``cos`` (abs. error ≤ 3e-16).
+
+    The trigonometric solution of a cubic needs this one value per point. XLA's CPU
+    ``arccos`` and ``cos`` cost about 25 ns an element together (one core, 1.3 M elements), as
+    much as the rest of the ν-gap's 3×3 algebra at that point; here it is one square root
+    (``u = cos(φ/2) = √((1 + c)/2)``) and a Clenshaw sum of :data:`_COS_THIRD` (about 2 ns). The
+    square root carries the same conditioning as ``arccos`` near ``c = −1``, where the cubic's
+    two largest roots meet.
+    """
+    x = 2.0 * jnp.sqrt(0.5 * (1.0 + c)) - 1.0
+    b1, b2 = jnp.zeros_like(x), jnp.zeros_like(x)
+    for a in _COS_THIRD[:0:-1]:  # Clenshaw: b_k = a_k + 2x b_(k+1) − b_(k+2)
+        b1, b2 = a + 2.0 * x * b1 - b2, b1
+    return _COS_THIRD[0] + x * b1 - b2
+
+
 def lam_max_herm(H: CxMat) -> Array:
     """Largest eigenvalue of a Hermitian ``H`` (n ≤ 3, closed form; real array).
 
     n = 3 uses the trigonometric solution of the characteristic cubic of ``H − qI``
-    (O. K. Smith, "Eigenvalues of a symmetric 3 × 3 matrix", CACM 4(4), 1961).
+    (O. K. Smith, "Eigenvalues of a symmetric 3 × 3 matrix", CACM 4(4), 1961), with
+    ``cos(arccos(·)/3)`` by :func:`cos_third_of_arccos`.
     """
     n = len(H)
     if n == 1:
@@ -194,7 +243,7 @@ def lam_max_herm(H: CxMat) -> Array:
     pos = r2 > 0.0
     r = jnp.sqrt(jnp.where(pos, r2, 1.0))
     cphi = jnp.clip(jnp.where(pos, detb / (2.0 * r * r * r), 1.0), -1.0, 1.0)
-    return jnp.where(pos, q + 2.0 * r * jnp.cos(jnp.arccos(cphi) / 3.0), q)
+    return jnp.where(pos, q + 2.0 * r * cos_third_of_arccos(cphi), q)
 
 
 def det(M: CxMat) -> Cx:
@@ -290,6 +339,7 @@ def solve(A: CxMat, B: CxMat) -> CxMat:
 __all__ = [
     "Cx",
     "chordal_sq",
+    "cos_third_of_arccos",
     "ctranspose",
     "det",
     "eye_plus_a_bh",

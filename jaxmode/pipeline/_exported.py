@@ -161,10 +161,21 @@ class StoredStage:
     fingerprint : str or None
         :func:`static_fingerprint` of the values ``jitted`` closes over; None disables the
         store for this stage.
+    compiler_options : dict, optional
+        The XLA options ``jitted`` was made with (``jax.jit(..., compiler_options=...)``); a
+        loaded program is compiled with the same ones. They are not part of the file's key:
+        the stored StableHLO does not depend on them (the compilation cache's key does).
     """
 
-    def __init__(self, name: str, jitted: Callable, fingerprint: str | None):
+    def __init__(
+        self,
+        name: str,
+        jitted: Callable,
+        fingerprint: str | None,
+        compiler_options: dict | None = None,
+    ):
         self.name, self.jitted, self.fingerprint = name, jitted, fingerprint
+        self.compiler_options = compiler_options or None
 
     def __call__(self, *args):
         info = cache_info()
@@ -221,7 +232,7 @@ class StoredStage:
         _register_namedtuples()
         path = folder / f"{self.name}-{key}.bin"
         try:
-            call = _compiled(path.read_bytes(), args)
+            call = _compiled(path.read_bytes(), args, self.compiler_options)
             _counts["loaded"] += 1
             os.utime(path)  # recently used: the eviction keeps it
             return call
@@ -233,21 +244,22 @@ class StoredStage:
             blob = jax.export.export(self.jitted)(*args).serialize()
             # the program every later process will run, bit for bit (and the same compilation
             # cache key: an in-process Exported lowers with other metadata than a loaded one)
-            call = _compiled(blob, args)
+            call = _compiled(blob, args, self.compiler_options)
         except Exception:  # noqa: BLE001 - not exportable: run the jitted stage from now on
             return self.jitted
         _write(path, blob)
         return call
 
 
-def _compiled(blob: bytes, args) -> Callable:
+def _compiled(blob: bytes, args, compiler_options: dict | None = None) -> Callable:
     """The compiled call of a serialized :class:`jax.export.Exported` for ``args``' shapes.
 
     Compiled here, not at the first call, so that a file which deserializes but whose program
     does not lower or compile (damaged bytes, another platform) fails inside the loader's
     ``try`` and is replaced, instead of raising from the user's evaluation.
     """
-    return jax.jit(jax.export.deserialize(bytearray(blob)).call).lower(*args).compile()
+    call = jax.export.deserialize(bytearray(blob)).call
+    return jax.jit(call, compiler_options=compiler_options).lower(*args).compile()
 
 
 def _write(path: Path, blob: bytes) -> None:

@@ -36,13 +36,20 @@ import numpy as np
 from ..lti import _smallla
 from ..lti._ss import SS, freqresp, ss
 from ..robust._lsdp import Reason, Synthesis, synthesize
-from ..robust._nugap import PoleCounts, pole_counts, shaped_nugap_max
+from ..robust._nugap import (
+    PoleCounts,
+    planar,
+    pole_counts,
+    shaped_nugap_max,
+    shaped_nugap_max_planar,
+)
 from ..robust._perturb import ParametricSet
 from ..robust._weights import LeadLagWeights, PaperWeights, WeightStructure
 from ..timedomain._objectives import SimSettings, step_objectives
 from ..timedomain._simulate import closed_loop
 from ._config import DesignConfig, default_config
 from ._exported import StoredStage, static_fingerprint
+from ._xlaflags import fusion_emitter_options
 
 Array = jax.Array
 
@@ -85,6 +92,7 @@ class ProblemData(NamedTuple):
     omega : Array  # [n_ω] ν-gap grid
     P_jw : Array  # [n_ω, p, m] nominal frequency response
     Pi_jw : Array  # [n_pert, n_ω, p, m] perturbed frequency responses
+    P_pl, Pi_pl : Array  # the same, planar: [2, p, m, (n_pert,) n_ω] (robust._nugap.planar)
     counts_nom : PoleCounts  # pole counts of P
     counts_pert : PoleCounts  # [n_pert] of each P_i
     pert_A : Array  # [n_pert, n, n] perturbed state matrices (for the steady-state error)
@@ -98,6 +106,8 @@ class ProblemData(NamedTuple):
     omega: Array
     P_jw: Array
     Pi_jw: Array
+    P_pl: Array
+    Pi_pl: Array
     counts_nom: PoleCounts
     counts_pert: PoleCounts
     pert_A: Array
@@ -228,7 +238,11 @@ class Problem:
         syn = jax.jit(
             jax.vmap(lambda th, P: synthesize(P, weights, th, factor, track), in_axes=(0, None))
         )
-        nug = jax.jit(jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None)))
+        # the ν-gap alone runs a third faster with XLA's fusion emitters (_xlaflags)
+        nug = jax.jit(
+            jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None)),
+            compiler_options=fusion_emitter_options() or None,
+        )
         obj = jax.jit(jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None)))
         ess_fn = robust_ess if self.data.dc_ok else robust_ess_closed_loop
         ess = jax.jit(jax.vmap(lambda K, data: ess_fn(K, data, sim), in_axes=(0, None)))
@@ -244,7 +258,10 @@ class Problem:
             self.weights, self.factor, self.track, self.sim, self.gamma_max, self.data.dc_ok
         )
         names = ("synthesis", "nugap", "simulation", "ess", "merge")
-        return tuple(StoredStage(n, f, fp) for n, f in zip(names, self._stages, strict=True))
+        opts = {"nugap": fusion_emitter_options()}
+        return tuple(
+            StoredStage(n, f, fp, opts.get(n)) for n, f in zip(names, self._stages, strict=True)
+        )
 
     def evaluate(self, theta) -> Evaluation:
         """Evaluate a population ``theta [pop, n_params]`` (batched, jitted stages).
@@ -397,6 +414,8 @@ def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> Probl
         omega=jnp.asarray(omega),
         P_jw=P_jw,
         Pi_jw=Pi_jw,
+        P_pl=planar(P_jw),
+        Pi_pl=planar(Pi_jw),
         counts_nom=pole_counts(P),
         counts_pert=counts_pert,
         pert_A=jnp.asarray(Ai),
@@ -423,6 +442,10 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
         W1_jw, W2_jw = weights.freqresp_diag(theta, data.omega)
     else:
         W1_jw, W2_jw = weights.freqresp(theta, data.omega)
+    if max(data.P_jw.shape[-2:]) <= 3:  # responses split once, on the host (_nugap notes)
+        return shaped_nugap_max_planar(
+            data.P_pl, data.Pi_pl, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
+        )
     return shaped_nugap_max(
         data.P_jw, data.Pi_jw, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
     )

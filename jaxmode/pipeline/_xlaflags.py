@@ -131,4 +131,29 @@ def enable_fast_compile() -> bool:
     return True
 
 
-__all__ = ["enable_fast_compile", "fast_compile_info", "fast_compile_reason"]
+#: Per-program override that brings back XLA's fusion emitters (a ``jax.jit`` compiler option).
+FUSION_EMITTERS = {"xla_cpu_use_fusion_emitters": True}
+
+
+def fusion_emitter_options() -> dict:
+    """``jax.jit`` compiler options for a program that runs faster with the fusion emitters.
+
+    The ν-gap stage is one wide element-wise computation (the 3×3 chordal distance and
+    ``det(I + Ps_i* Ps)`` at every perturbed plant and frequency); XLA's MLIR fusion emitters
+    run it a third faster than the elemental ones, for 0.8 s more compile. Measured for 80
+    UUV candidates, one core each, side by side (2026-12-20): ν-gap stage 300 → 205 ms, compile
+    1.9 → 2.7 s; the other stages are not worth it (synthesis 72 → 64 ms for 12.9 → 18.2 s of
+    compile; the step simulation 45 → 62 ms). So the elemental emitters stay the process's
+    choice and this stage alone overrides them. Empty (nothing to override) unless the
+    elemental emitters are in effect here (:func:`fast_compile_reason`), which implies a
+    jaxlib series in which the option was checked to exist.
+    """
+    return dict(FUSION_EMITTERS) if fast_compile_reason()[0] else {}
+
+
+__all__ = [
+    "enable_fast_compile",
+    "fast_compile_info",
+    "fast_compile_reason",
+    "fusion_emitter_options",
+]

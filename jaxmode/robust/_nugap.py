@@ -287,9 +287,21 @@ def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts)
         re, im = jnp.real(f), jnp.imag(f)
     good = jnp.isfinite(re) & jnp.isfinite(im) & ((re != 0) | (im != 0))
     finite = jnp.all(good)
-    re, im = jnp.where(good, re, 1.0), jnp.where(good, im, 0.0)
-    # principal phase steps arg(f[k+1] conj f[k]), each in (−π, π]
-    inc = jnp.arctan2(im[1:] * re[:-1] - re[1:] * im[:-1], re[1:] * re[:-1] + im[1:] * im[:-1])
+    # + 0.0 turns −0.0 into +0.0: the principal argument of a point on the negative real axis
+    # is then π, the side that ``upper`` below gives it
+    re, im = jnp.where(good, re, 1.0), jnp.where(good, im, 0.0) + 0.0
+    # The sum of the principal phase steps arg(f[k+1] conj f[k]) ∈ (−π, π] without one arctan2
+    # per step (XLA's CPU arctan2 costs ~24 ns an element, a seventh of the whole ν-gap):
+    # Σ steps = arg f[-1] − arg f[0] + 2π·(signed count of steps that cross the negative real
+    # axis). A step from the closed upper half plane (im ≥ 0, arg ∈ [0, π]) to the open lower
+    # one crosses it when it turns counterclockwise (cross product ≥ 0; clockwise it crosses the
+    # positive real axis), and the reverse step when it turns clockwise. Equal to the arctan2
+    # sum except for a step of exactly ±π, which no resolved grid has.
+    upper = im >= 0.0
+    cross = re[:-1] * im[1:] - im[:-1] * re[1:]
+    ccw = upper[:-1] & ~upper[1:] & (cross >= 0.0)
+    cw = ~upper[:-1] & upper[1:] & (cross < 0.0)
+    n_cut = jnp.sum(ccw.astype(jnp.float64)) - jnp.sum(cw.astype(jnp.float64))
     k0 = (c1.n_axis + c2.n_axis).astype(jnp.float64)
     phi_lo, phi_hi = jnp.arctan2(im[0], re[0]), jnp.arctan2(im[-1], re[-1])
     # ω → ∞: f → det(I + D2ᵀ D1) is real, so the remaining phase change takes φ to a multiple of π
@@ -297,7 +309,7 @@ def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts)
     # ω → 0⁺: f ≈ c (jω)^(−k0), c real, so φ(0⁺) ≡ −k0 π/2 (mod π)
     e_lo = phi_lo + k0 * jnp.pi / 2.0
     d_lo = e_lo - jnp.pi * jnp.round(e_lo / jnp.pi)  # φ(ω_1) − φ(0⁺)
-    delta_plus = jnp.sum(inc) + d_hi + d_lo
+    delta_plus = (phi_hi - phi_lo) + 2.0 * jnp.pi * n_cut + d_hi + d_lo
     cond = (
         -delta_plus / jnp.pi
         + 0.5 * (c1.n_axis - c2.n_axis).astype(jnp.float64)
@@ -410,18 +422,49 @@ def shaped_nugap_max(
     >>> w1, w2 = PaperWeights().freqresp_diag(uuv.paper_candidates()[1], w)
     >>> value, index = shaped_nugap_max(P_jw, Pi_jw, w, c0, ci, w1, w2)
     """
-    Ps = _shape_plant(P_jw, W1_jw, W2_jw)
-    Psi = _shape_plant(Pi_jw, W1_jw, W2_jw)
-    p, m = Ps.shape[-2:]
+    p, m = P_jw.shape[-2:]
     if max(p, m) > 3:
+        Ps = _shape_plant(P_jw, W1_jw, W2_jw)
+        Psi = _shape_plant(Pi_jw, W1_jw, W2_jw)
         per = jax.vmap(lambda G2, c2: nugap_frd(Ps, G2, omega, counts_nom, c2))(Psi, counts_pert)
         idx = jnp.argmax(per.value)
         return per.value[idx], idx
-    # Pair arithmetic over all (plant, frequency) points at once (jaxmode/lti/_pairs.py). The plant
-    # responses are split into entries before shaping: under vmap over θ that split does not
-    # depend on θ and is computed once per batch; the nominal graph factor is computed once
-    # per frequency and shared by every perturbed plant.
-    E1, E2 = _shape_pairs(P_jw, W1_jw, W2_jw), _shape_pairs(Pi_jw, W1_jw, W2_jw)
+    return shaped_nugap_max_planar(
+        planar(P_jw), planar(Pi_jw), omega, counts_nom, counts_pert, W1_jw, W2_jw
+    )
+
+
+def planar(X: Array) -> Array:
+    """``[..., p, m]`` complex → ``[2, p, m, ...]`` real: each entry's real and imaginary
+    parts as contiguous arrays (the input of :func:`shaped_nugap_max_planar`)."""
+    X = jnp.asarray(X)
+    return jnp.stack(
+        [jnp.moveaxis(jnp.real(X), (-2, -1), (0, 1)), jnp.moveaxis(jnp.imag(X), (-2, -1), (0, 1))]
+    )
+
+
+def shaped_nugap_max_planar(
+    P_pl: Array,
+    Pi_pl: Array,
+    omega: Array,
+    counts_nom: PoleCounts,
+    counts_pert: PoleCounts,
+    W1_jw: Array,
+    W2_jw: Array,
+) -> tuple[Array, Array]:
+    """:func:`shaped_nugap_max` for plants of at most 3 inputs and outputs, their responses in
+    :func:`planar` layout (``P_pl [2, p, m, n_ω]``, ``Pi_pl [2, p, m, n_pert, n_ω]``).
+
+    The population stage passes responses split once on the host: read from a complex
+    ``[..., p, m]`` array, every fused loop of the kernel loads each entry with a stride of
+    ``2·p·m`` numbers, which XLA's CPU code does not vectorize (ν-gap stage for 80 UUV
+    candidates, one core: 230 → 190 ms with the planar layout, 2026-12-20).
+    """
+    p, m = P_pl.shape[1:3]
+    # Pair arithmetic over all (plant, frequency) points at once (jaxmode/lti/_pairs.py); the
+    # nominal graph factor is computed once per frequency and shared by every perturbed plant.
+    E1 = _shape_planar(P_pl, W1_jw, W2_jw)
+    E2 = _shape_planar(Pi_pl, W1_jw, W2_jw)
     L1 = _pairs.graph_factor(E1)
     kap = jnp.sqrt(jnp.clip(_pairs.chordal_sq(E1, E2, L1), 0.0, 1.0))  # [n_pert, n_ω]
     M = _pairs.eye_plus_ah_b(E2, E1) if m <= p else _pairs.eye_plus_a_bh(E1, E2)
@@ -438,11 +481,12 @@ def shaped_nugap_max(
     return values[idx], idx
 
 
-def _shape_pairs(P_jw: Array, W1_jw: Array, W2_jw: Array) -> _pairs.CxMat:
-    """:func:`_shape_plant` with the result as (re, im) pair entries."""
-    if W1_jw.ndim != 2 or W2_jw.ndim > 2:
-        return _pairs.split(_shape_plant(P_jw, W1_jw, W2_jw))
-    E = _pairs.split(P_jw)
+def _shape_planar(P_pl: Array, W1_jw: Array, W2_jw: Array) -> _pairs.CxMat:
+    """:func:`_shape_plant` of a :func:`planar` response, as (re, im) pair entries."""
+    p, m = P_pl.shape[1:3]
+    E = [[_pairs.Cx(P_pl[0, i, j], P_pl[1, i, j]) for j in range(m)] for i in range(p)]
+    if W1_jw.ndim != 2 or W2_jw.ndim > 2:  # full weight matrices: shape as complex arrays
+        return _pairs.split(_shape_plant(_pairs.join(E), W1_jw, W2_jw))
     w1 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(W1_jw, -1, 0)]
     w2 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(W2_jw, -1, 0)]
     if W2_jw.ndim == 1 and not jnp.iscomplexobj(W2_jw):

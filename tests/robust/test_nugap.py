@@ -383,3 +383,53 @@ def test_pair_arithmetic_chordal_matches_lapack_path(shape):
     # problem itself is only determined to ~ε·scale: 2e-8 at a gain of 1e8
     tol = 1e-12 + 1e-15 * scale[:, 0, 0]
     assert np.all(np.abs(fast - ref) <= tol), np.max(np.abs(fast - ref) / tol)
+
+
+def _winding_ok_by_arctan2(re, im, k0, d_axis, d_rhp):
+    """Reference of the winding verdict: the sum of the principal phase steps by numpy's
+    arctan2 (the form the kernel used before it counted crossings of the negative real axis),
+    the ends snapped to their exact limits as in the module notes."""
+    inc = np.arctan2(im[1:] * re[:-1] - re[1:] * im[:-1], re[1:] * re[:-1] + im[1:] * im[:-1])
+    lo, hi = np.arctan2(im[0], re[0]), np.arctan2(im[-1], re[-1])
+    d_hi = np.pi * np.round(hi / np.pi) - hi
+    e_lo = lo + k0 * np.pi / 2
+    d_lo = e_lo - np.pi * np.round(e_lo / np.pi)
+    cond = -(inc.sum() + d_hi + d_lo) / np.pi + 0.5 * d_axis + d_rhp
+    return abs(cond) < 0.5
+
+
+def test_winding_by_crossings_equals_the_arctan2_sum():
+    """Random phase walks of every winding from −3 to 3 turns, steps up to 0.95 π, moduli over
+    12 decades, some samples exactly on the real axes (with +0.0 and −0.0 imaginary parts),
+    and pole counts that shift the verdict: the crossing count gives the arctan2 sum's verdict."""
+    from jaxmode.robust._nugap import _winding_ok_from_phase
+
+    rng = np.random.default_rng(5)
+    fn = jax.jit(lambda re, im, c1, c2: _winding_ok_from_phase(jm.lti._pairs.Cx(re, im), c1, c2))
+    n, verdicts = 256, []
+    for trial in range(300):
+        turns = rng.integers(-3, 4) if trial % 2 else 0
+        steps = rng.uniform(-0.95, 0.95, n - 1) * np.pi
+        steps += (2 * np.pi * turns - steps.sum()) / (n - 1)
+        steps = np.clip(steps, -0.95 * np.pi, 0.95 * np.pi)
+        phi = rng.uniform(-np.pi, np.pi) + np.concatenate([[0.0], np.cumsum(steps)])
+        if trial % 3 == 0:  # snap some samples to a multiple of π/2 (on an axis)
+            k = rng.choice(n, 4, replace=False)
+            phi[k] = np.pi / 2 * np.round(phi[k] / (np.pi / 2))
+            if np.max(np.abs(np.diff(phi))) > 0.97 * np.pi:  # a step of ~π: grid unresolved,
+                continue  # where the two sums may differ by 2π (documented)
+        r = 10.0 ** rng.uniform(-6, 6, n)
+        re, im = r * np.cos(phi), r * np.sin(phi)
+        on_axis = np.abs(im) < 1e-9 * r
+        im[on_axis] = np.where(rng.random(on_axis.sum()) < 0.5, 0.0, -0.0)
+        re[np.abs(re) < 1e-9 * r] = 0.0
+        (rhp1, rhp2), (axis1, axis2) = rng.integers(0, 3, 2), rng.integers(0, 2, 2)
+        if trial % 2 == 0:  # equal counts: no net winding is the verdict's pass case
+            rhp2, axis2 = rhp1, axis1
+        c1 = PoleCounts(n_rhp=jnp.asarray(rhp1), n_axis=jnp.asarray(axis1))
+        c2 = PoleCounts(n_rhp=jnp.asarray(rhp2), n_axis=jnp.asarray(axis2))
+        want = _winding_ok_by_arctan2(re, im, axis1 + axis2, axis1 - axis2, rhp1 - rhp2)
+        got = bool(fn(jnp.asarray(re), jnp.asarray(im), c1, c2))
+        verdicts.append(want)
+        assert got == want, (trial, turns)
+    assert len(verdicts) > 250 and 0.2 < np.mean(verdicts) < 0.8  # both verdicts occur
