@@ -37,6 +37,7 @@ from ..lti import _smallla
 from ..lti._ss import SS, freqresp, ss
 from ..robust._lsdp import Reason, Synthesis, synthesize
 from ..robust._nugap import (
+    _UNROLL_MAX,
     PoleCounts,
     planar,
     pole_counts,
@@ -336,14 +337,31 @@ class Problem:
         """
         syn, nug, obj, ess, merge = self._stored_stages
         chunks, pop = self._chunks(theta)
+        wait = (lambda x: x) if self._stages_may_overlap else jax.block_until_ready
         parts = []
         for th in chunks:
-            s = jax.block_until_ready(syn(th, self.data.plant))
-            n = jax.block_until_ready(nug(th, self.data))
-            o = jax.block_until_ready(obj(s.K2dof, self.data.plant))
-            e = jax.block_until_ready(ess(s.K2dof, self.data))
+            s = wait(syn(th, self.data.plant))
+            n = wait(nug(th, self.data))
+            o = wait(obj(s.K2dof, self.data.plant))
+            e = wait(ess(s.K2dof, self.data))
             parts.append(jax.block_until_ready(merge(s, n, o, e)))
         return _concat(parts, pop)
+
+    @cached_property
+    def _stages_may_overlap(self) -> bool:
+        """Whether a chunk's stages may be dispatched without waiting for each other.
+
+        The ν-gap needs only θ, so it can run beside the synthesis, whose loops use one thread
+        of XLA's CPU pool while the ν-gap's element-wise loops take the others (a generation of
+        80 on 2 cores: 240 → 207 ms, 2026-12-20). That is safe when no stage calls LAPACK:
+        batched LAPACK custom calls running concurrently deadlocked XLA's CPU pool (jaxlib
+        0.10.2, :mod:`jaxmode.lti._smallla`). jaxmode's own kernels call none for plants of up
+        to ``_nugap._UNROLL_MAX`` inputs and outputs (tests/pipeline/test_pipeline.py lowers
+        the stages and looks); a user's :class:`CustomWeights` might, so its stages are awaited
+        one by one as before.
+        """
+        p, m = self.data.P_jw.shape[-2:]
+        return isinstance(self.weights, LeadLagWeights) and max(p, m) <= _UNROLL_MAX
 
     def synthesize(self, theta) -> Synthesis:
         """The synthesis stage alone for ``theta [pop, n_params]`` (controllers, γ_min, margin).

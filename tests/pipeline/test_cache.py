@@ -165,6 +165,31 @@ def test_stored_stage_writes_loads_and_survives_a_damaged_file(tmp_path, restore
     assert same(out) and (written, loaded) == (0, 0)
 
 
+def test_stored_stage_compiles_with_its_compiler_options(tmp_path, restore_cache):
+    """A stage made with XLA options (the ν-gap's fusion emitters) is exported, loaded and
+    compiled with the same ones. An option XLA does not know fails that compile, so the store
+    keeps nothing and runs the jitted stage: the options do reach the loader's compile."""
+    from jaxmode.pipeline import _exported
+
+    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0, store_stages=True)
+    x = jnp.linspace(0.0, 1.0, 7)
+    jitted = jax.jit(lambda v: jnp.cos(v) * v)
+    want = jitted(x)
+
+    def run(name, opts):
+        _exported._LOADED.clear()  # a new process, as far as the store can tell
+        c0 = _exported.stored_counts()
+        out = _exported.StoredStage(name, jitted, "fp", opts)(x)
+        c1 = _exported.stored_counts()
+        assert jnp.array_equal(out, want)
+        return c1["written"] - c0["written"], c1["loaded"] - c0["loaded"]
+
+    ok = {"xla_cpu_use_fusion_emitters": True}
+    assert run("opt", ok) == (1, 0)
+    assert run("opt", ok) == (0, 1)
+    assert run("bad", {"xla_no_such_option_here": True}) == (0, 0)
+
+
 def test_static_fingerprints_refuse_what_pickles_by_name():
     """Plain settings give one hash per value; a user's function (pickled by its name only,
     so an edited body would keep the key) or a foreign object gives None (not stored)."""

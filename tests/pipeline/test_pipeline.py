@@ -112,7 +112,13 @@ def test_stages_of_a_four_channel_plant_contain_no_lapack_calls():
     A = -np.eye(4) + 0.3 * rng.standard_normal((4, 4))
     raw = {"plant": {"A": A.tolist(), "B": np.eye(4).tolist(), "C": np.eye(4).tolist()}}
     cfg = config_from_dict({**raw, "uncertainty": {"n_plants": 4}})
-    assert _lapack_calls(Problem.from_config(cfg)) == set()
+    prob = Problem.from_config(cfg)
+    assert _lapack_calls(prob) == set()
+    # so its stages may run concurrently; a user's weight function might call LAPACK, so a
+    # problem with CustomWeights awaits each stage (concurrent LAPACK calls deadlocked XLA)
+    assert prob._stages_may_overlap
+    custom = jm.CustomWeights(lambda th: prob.weights(th), prob.n_params, 4, 4)
+    assert not replace(prob, weights=custom)._stages_may_overlap
 
 
 def test_batched_equals_single_and_failures_are_data(problem):

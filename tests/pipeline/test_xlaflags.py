@@ -80,3 +80,23 @@ def test_a_configured_process_computes_with_the_flag():
     # and the real probe: this test process has computed, so its backends are up
     jax.numpy.ones(1).block_until_ready()
     assert _xlaflags._backends_initialized()
+
+
+def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatch):
+    """The ν-gap stage asks for XLA's fusion emitters back only in a process that selected
+    the elemental ones (else there is nothing to override), and the Problem passes the
+    option to that stage alone."""
+    monkeypatch.setattr(_xlaflags, "fast_compile_reason", lambda: (True, "XLA_FLAGS selects them"))
+    assert _xlaflags.fusion_emitter_options() == {"xla_cpu_use_fusion_emitters": True}
+    from jaxmode.pipeline._problem import Problem
+
+    names = [(s.name, s.compiler_options) for s in Problem.from_config()._stored_stages]
+    assert names == [
+        ("synthesis", None),
+        ("nugap", {"xla_cpu_use_fusion_emitters": True}),
+        ("simulation", None),
+        ("ess", None),
+        ("merge", None),
+    ]
+    monkeypatch.setattr(_xlaflags, "fast_compile_reason", lambda: (False, "$X is set"))
+    assert _xlaflags.fusion_emitter_options() == {}
