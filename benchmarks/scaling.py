@@ -4,10 +4,10 @@ Run ``python -m benchmarks.scaling [--quick] [--json OUT] [--png PLOT]``.
 
 * Population: 80, 320, 1 280, 5 120 and 10 000 candidates (``--quick``: 8, 16) of the default
   UUV problem (64 perturbed plants, 256 frequencies, graded 2 181-sample step grid), evaluated
-  by the jitted stages of :meth:`jaxmode.Problem.evaluate_traced`. Populations above
-  ``CHUNK`` = 80 run as consecutive calls of the compiled 80-candidate program, each
-  finished before the next (as ``Problem.evaluate_traced`` chunks: larger batches deadlock
-  XLA's CPU runtime, jaxlib 0.10.2; 10 000 = 125 chunks).
+  by the jitted stages of :meth:`jaxmode.Problem.evaluate_traced`, one chunk at a time as it
+  evaluates them (a chunk's independent stages side by side). Populations above ``CHUNK`` =
+  80 run as consecutive calls of the compiled 80-candidate program, each finished before
+  the next (10 000 = 125 chunks).
 * Perturbed-plant set: 16, 32, 64, 128, 256 plants at population 80 (``--quick``: 4, 8 at
   population 8). The synthesis and simulation stages do not depend on the set and keep their
   compiled programs; only the ν-gap and e_ss stages see the new data.
@@ -28,6 +28,7 @@ import numpy as np
 
 from benchmarks import median_time
 from benchmarks.generation import machine, problem_for
+from jaxmode.pipeline._problem import evaluate_chunk
 
 CHUNK = 80
 FULL = {"pops": (80, 320, 1280, 5120, 10000), "plants": (16, 32, 64, 128, 256), "pop_p": 80}
@@ -36,15 +37,10 @@ FULL = {"pops": (80, 320, 1280, 5120, 10000), "plants": (16, 32, 64, 128, 256), 
 QUICK = {"pops": (8, 16), "plants": (4, 8), "pop_p": 8, "n_omega": 256, "repeats": 2, "chunk": 8}
 
 
-def _evaluate(stages, data, theta):
-    """The stages of ``Problem.evaluate_traced`` with explicit data (shared compiled stages)."""
-    syn, nug, obj, ess, merge = stages
-    # each stage waited for before the next, as Problem.evaluate_traced does (XLA's CPU
-    # runtime can deadlock on overlapping programs, jaxlib 0.10.2)
-    s = jax.block_until_ready(syn(theta, data.plant))
-    n = jax.block_until_ready(nug(theta, data))
-    o = jax.block_until_ready(obj(s.K2dof, data.plant))
-    return merge(s, n, o, jax.block_until_ready(ess(s.K2dof, data)))
+def _evaluate(prob, data, theta):
+    """One chunk as :meth:`jaxmode.Problem.evaluate_traced` evaluates it (its stages, its
+    rule for dispatching them side by side), with explicit data (shared compiled stages)."""
+    return evaluate_chunk(prob._stages, data, theta, prob._stages_may_overlap)
 
 
 def growth_exponent(work, seconds) -> float:
@@ -55,7 +51,6 @@ def growth_exponent(work, seconds) -> float:
 def run(quick: bool, png: str | None) -> dict:
     s = QUICK if quick else {**FULL, "n_omega": 256, "repeats": 3, "chunk": CHUNK}
     prob = problem_for(s["plants"][0] if quick else 64, s["n_omega"])
-    stages = prob._stages
     lo, hi = prob.bounds
     rng = np.random.default_rng(0)
     out: dict = {"benchmark": "scaling", "quick": quick, "machine": machine(), "chunk": s["chunk"]}
@@ -66,11 +61,11 @@ def run(quick: bool, png: str | None) -> dict:
         n_chunks = -(-pop // b)
         chunks = [jnp.asarray(rng.uniform(lo, hi, size=(b, len(lo)))) for _ in range(n_chunks)]
         t0 = time.perf_counter()
-        jax.block_until_ready(_evaluate(stages, prob.data, chunks[0]).F)
+        jax.block_until_ready(_evaluate(prob, prob.data, chunks[0]).F)
         first = time.perf_counter() - t0
 
         def call(chunks=chunks):
-            return [jax.block_until_ready(_evaluate(stages, prob.data, c).F) for c in chunks]
+            return [jax.block_until_ready(_evaluate(prob, prob.data, c).F) for c in chunks]
 
         t = median_time(call, s["repeats"] if pop <= s["chunk"] else 1)
         rows.append(
@@ -96,7 +91,7 @@ def run(quick: bool, png: str | None) -> dict:
     theta = jnp.asarray(rng.uniform(lo, hi, size=(pop, len(lo))))
     for n in s["plants"]:
         data = problem_for(n, s["n_omega"]).data
-        t = median_time(lambda data=data: _evaluate(stages, data, theta).F, s["repeats"])
+        t = median_time(lambda data=data: _evaluate(prob, data, theta).F, s["repeats"])
         prow.append({"n_plants": n, "pop": pop, "seconds": t, "pairs": n * pop})
         print(f"{n:4d} perturbed plants, pop {pop}: {t:8.4f} s per generation")
     out["plants"] = prow

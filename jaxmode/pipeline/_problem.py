@@ -335,16 +335,9 @@ class Problem:
         The population is evaluated in chunks of at most :data:`CHUNK` candidates to bound
         memory (the ν-gap stage holds ``chunk × n_pert × n_ω`` points).
         """
-        syn, nug, obj, ess, merge = self._stored_stages
         chunks, pop = self._chunks(theta)
-        wait = (lambda x: x) if self._stages_may_overlap else jax.block_until_ready
-        parts = []
-        for th in chunks:
-            s = wait(syn(th, self.data.plant))
-            n = wait(nug(th, self.data))
-            o = wait(obj(s.K2dof, self.data.plant))
-            e = wait(ess(s.K2dof, self.data))
-            parts.append(jax.block_until_ready(merge(s, n, o, e)))
+        overlap = self._stages_may_overlap
+        parts = [evaluate_chunk(self._stored_stages, self.data, th, overlap) for th in chunks]
         return _concat(parts, pop)
 
     @cached_property
@@ -373,6 +366,20 @@ class Problem:
         chunks, pop = self._chunks(self._checked_theta(theta))
         parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
         return _concat(parts, pop)
+
+
+def evaluate_chunk(stages, data: ProblemData, theta: Array, overlap: bool) -> Evaluation:
+    """One chunk through the stages ``(synthesis, ν-gap, simulation, e_ss, merge)``, finished
+    on return. With ``overlap`` (:attr:`Problem._stages_may_overlap`) the stages are dispatched
+    at once and XLA runs the independent ones side by side; without, each is awaited before
+    the next is dispatched."""
+    syn, nug, obj, ess, merge = stages
+    wait = (lambda x: x) if overlap else jax.block_until_ready
+    s = wait(syn(theta, data.plant))
+    n = wait(nug(theta, data))
+    o = wait(obj(s.K2dof, data.plant))
+    e = wait(ess(s.K2dof, data))
+    return jax.block_until_ready(merge(s, n, o, e))
 
 
 def _concat(parts: list, pop: int):
