@@ -24,6 +24,8 @@ A candidate whose synthesis or simulation fails gets ``F = G = +inf`` and a reas
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from enum import IntEnum
 from functools import cached_property
@@ -67,10 +69,18 @@ REUSE_CHUNKS = 4
 REUSE_ROWS = CHUNK
 
 
+#: A population of at least this many rows is cut into two chunks or more, whatever
+#: :data:`CHUNK` allows: on a machine with two cores the chunks run side by side
+#: (:meth:`Problem.evaluate_traced`; a generation of 80 as 2 × 40 on 2 cores: 229 → 186 ms,
+#: 2026-12-20). The rule does not depend on the machine, so neither do the compiled sizes
+#: nor the results.
+SPLIT_ROWS = 32
+
+
 def _new_chunk_size(pop: int) -> tuple[int, int]:
     """``(rows per chunk, that rounded up to a multiple of 8)`` for ``ceil(pop / CHUNK)``
-    equal chunks."""
-    n_chunks = -(-pop // CHUNK)
+    equal chunks (two at least from :data:`SPLIT_ROWS` rows)."""
+    n_chunks = max(-(-pop // CHUNK), 2 if pop >= SPLIT_ROWS else 1)
     need = -(-pop // n_chunks)
     return need, -(-need // 8) * 8
 
@@ -337,8 +347,30 @@ class Problem:
         """
         chunks, pop = self._chunks(theta)
         overlap = self._stages_may_overlap
-        parts = [evaluate_chunk(self._stored_stages, self.data, th, overlap) for th in chunks]
+
+        def run(th):
+            return evaluate_chunk(self._stored_stages, self.data, th, overlap)
+
+        workers = min(len(chunks), _usable_cpus()) if overlap else 1
+        size = chunks[0].shape[0]
+        if workers <= 1:
+            parts = [run(th) for th in chunks]
+        else:
+            # Chunks side by side, one thread each: the synthesis and simulation loops use
+            # one core per program, and XLA's CPU client runs the programs of one thread one
+            # after the other (two syntheses of 80 dispatched together: 150 ms; from two
+            # threads: 102 ms; 2026-12-20). A size not run before is compiled by its first
+            # chunk alone, so two threads never compile the same program.
+            first = [] if size in self._run_sizes else [run(chunks[0])]
+            with ThreadPoolExecutor(workers) as pool:
+                parts = first + list(pool.map(run, chunks[len(first) :]))
+        self._run_sizes.add(size)
         return _concat(parts, pop)
+
+    @cached_property
+    def _run_sizes(self) -> set[int]:
+        """Chunk sizes evaluated in this process (their programs are compiled or loaded)."""
+        return set()
 
     @cached_property
     def _stages_may_overlap(self) -> bool:
@@ -366,6 +398,14 @@ class Problem:
         chunks, pop = self._chunks(self._checked_theta(theta))
         parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
         return _concat(parts, pop)
+
+
+def _usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # no affinity masks (macOS, Windows)
+        return os.cpu_count() or 1
 
 
 def evaluate_chunk(stages, data: ProblemData, theta: Array, overlap: bool) -> Evaluation:

@@ -268,7 +268,7 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     """Host-side chunking only (nothing is compiled): a population reuses a compiled chunk
     size that fits it, or the largest one when at most REUSE_CHUNKS chunks or REUSE_ROWS rows
     of it cover it."""
-    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS, REUSE_ROWS
+    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS, REUSE_ROWS, SPLIT_ROWS
 
     def fresh():
         prob = Problem(
@@ -285,6 +285,8 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     assert sizes(REUSE_ROWS + 1) == [136, 136]  # 17 chunks of 16: its own size (2 × 129 -> ×8)
     sizes = fresh()
     assert sizes(480) == [240, 240] and max(sizes(2 * CHUNK + 1)) <= CHUNK
+    # from SPLIT_ROWS rows on, two chunks at least (they run side by side on two cores)
+    assert fresh()(SPLIT_ROWS - 1) == [SPLIT_ROWS] and fresh()(80) == [40, 40]
 
 
 def test_a_new_problem_loads_the_stored_stages(problem, paper_eval, tmp_path):
