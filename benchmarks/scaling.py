@@ -4,10 +4,10 @@ Run ``python -m benchmarks.scaling [--quick] [--json OUT] [--png PLOT]``.
 
 * Population: 80, 320, 1 280, 5 120 and 10 000 candidates (``--quick``: 8, 16) of the default
   UUV problem (64 perturbed plants, 256 frequencies, graded 2 181-sample step grid), evaluated
-  by the jitted stages of :meth:`jaxmode.Problem.evaluate_traced`, one chunk at a time as it
-  evaluates them (a chunk's independent stages side by side). Populations above ``CHUNK`` =
-  80 run as consecutive calls of the compiled 80-candidate program, each finished before
-  the next (10 000 = 125 chunks).
+  by the jitted stages of :meth:`jaxmode.Problem.evaluate_traced`, run as it runs them (a
+  chunk's independent stages side by side, the chunks in one thread per usable CPU).
+  Populations above ``CHUNK`` = 80 are chunks of the one compiled 80-candidate program
+  (10 000 = 125 chunks).
 * Perturbed-plant set: 16, 32, 64, 128, 256 plants at population 80 (``--quick``: 4, 8 at
   population 8). The synthesis and simulation stages do not depend on the set and keep their
   compiled programs; only the ν-gap and e_ss stages see the new data.
@@ -65,7 +65,7 @@ def run(quick: bool, png: str | None) -> dict:
         first = time.perf_counter() - t0
 
         def call(chunks=chunks):
-            return [jax.block_until_ready(_evaluate(prob, prob.data, c).F) for c in chunks]
+            return [e.F for e in prob._evaluate_chunks(chunks)]  # as evaluate_traced runs them
 
         t = median_time(call, s["repeats"] if pop <= s["chunk"] else 1)
         rows.append(

@@ -346,6 +346,10 @@ class Problem:
         memory (the ν-gap stage holds ``chunk × n_pert × n_ω`` points).
         """
         chunks, pop = self._chunks(theta)
+        return _concat(self._evaluate_chunks(chunks), pop)
+
+    def _evaluate_chunks(self, chunks: list[Array]) -> list[Evaluation]:
+        """Equal-sized chunks through the stages, finished on return, in order."""
         overlap = self._stages_may_overlap
 
         def run(th):
@@ -365,7 +369,7 @@ class Problem:
             with ThreadPoolExecutor(workers) as pool:
                 parts = first + list(pool.map(run, chunks[len(first) :]))
         self._run_sizes.add(size)
-        return _concat(parts, pop)
+        return parts
 
     @cached_property
     def _run_sizes(self) -> set[int]:
