@@ -33,7 +33,8 @@ Two implementations of the winding test, one per use:
 
 * :func:`nugap_frd` / :func:`shaped_nugap_max` (jittable, from frequency responses only). The
   phase of ``f(jω) = det(I + G2(jω)* G1(jω))`` is accumulated over the positive grid (sum of
-  principal increments), the two ends are snapped to their exact limits (``f(j∞)`` is real;
+  principal increments, counted as the end-point difference plus 2π per crossing of the
+  negative real axis), the two ends are snapped to their exact limits (``f(j∞)`` is real;
   near ``s = 0``, ``f ≈ c s^(−k0)`` with ``c`` real and ``k0 = η0(G1) + η0(G2)``, because
   ``det(M2~ M1 + N2~ N1)`` is finite and nonzero there), and the contour is indented to the
   right of the imaginary-axis poles at ``s = 0`` (contribution ``−k0 π``). By conjugate
