@@ -6,8 +6,8 @@ Run ``python -m benchmarks.scaling [--quick] [--json OUT] [--png PLOT]``.
   UUV problem (64 perturbed plants, 256 frequencies, graded 2 181-sample step grid), evaluated
   by the jitted stages of :meth:`jaxmode.Problem.evaluate_traced`, run as it runs them (a
   chunk's independent stages side by side, the chunks in one thread per usable CPU).
-  Populations above ``CHUNK`` = 80 are chunks of the one compiled 80-candidate program
-  (10 000 = 125 chunks).
+  Every population is cut into chunks of the one compiled 16-candidate program
+  (``Problem``'s own chunk size; 10 000 = 625 chunks).
 * Perturbed-plant set: 16, 32, 64, 128, 256 plants at population 80 (``--quick``: 4, 8 at
   population 8). The synthesis and simulation stages do not depend on the set and keep their
   compiled programs; only the ν-gap and e_ss stages see the new data.
@@ -28,19 +28,12 @@ import numpy as np
 
 from benchmarks import median_time
 from benchmarks.generation import machine, problem_for
-from jaxmode.pipeline._problem import evaluate_chunk
 
-CHUNK = 80
+CHUNK = 16
 FULL = {"pops": (80, 320, 1280, 5120, 10000), "plants": (16, 32, 64, 128, 256), "pop_p": 80}
 # quick: chunks of 8, so population 16 reuses the compiled 8-candidate program (and the
 # problem is benchmarks.generation's quick one: one process running both compiles once)
 QUICK = {"pops": (8, 16), "plants": (4, 8), "pop_p": 8, "n_omega": 256, "repeats": 2, "chunk": 8}
-
-
-def _evaluate(prob, data, theta):
-    """One chunk as :meth:`jaxmode.Problem.evaluate_traced` evaluates it (its stages, its
-    rule for dispatching them side by side), with explicit data (shared compiled stages)."""
-    return evaluate_chunk(prob._stages, data, theta, prob._stages_may_overlap)
 
 
 def growth_exponent(work, seconds) -> float:
@@ -61,7 +54,7 @@ def run(quick: bool, png: str | None) -> dict:
         n_chunks = -(-pop // b)
         chunks = [jnp.asarray(rng.uniform(lo, hi, size=(b, len(lo)))) for _ in range(n_chunks)]
         t0 = time.perf_counter()
-        jax.block_until_ready(_evaluate(prob, prob.data, chunks[0]).F)
+        jax.block_until_ready(prob._evaluate_chunks(chunks[:1])[0].F)
         first = time.perf_counter() - t0
 
         def call(chunks=chunks):
@@ -88,10 +81,15 @@ def run(quick: bool, png: str | None) -> dict:
 
     prow = []
     pop = s["pop_p"]
-    theta = jnp.asarray(rng.uniform(lo, hi, size=(pop, len(lo))))
+    b = min(pop, s["chunk"])
+    chunks = [jnp.asarray(rng.uniform(lo, hi, size=(b, len(lo)))) for _ in range(-(-pop // b))]
     for n in s["plants"]:
         data = problem_for(n, s["n_omega"]).data
-        t = median_time(lambda data=data: _evaluate(prob, data, theta).F, s["repeats"])
+
+        def call(data=data):
+            return [e.F for e in prob._evaluate_chunks(chunks, data)]
+
+        t = median_time(call, s["repeats"])
         prow.append({"n_plants": n, "pop": pop, "seconds": t, "pairs": n * pop})
         print(f"{n:4d} perturbed plants, pop {pop}: {t:8.4f} s per generation")
     out["plants"] = prow

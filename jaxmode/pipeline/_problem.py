@@ -60,27 +60,25 @@ Array = jax.Array
 #: structure between 1e-3 and 1e4 rad/s; the peak is refined by parabolic interpolation).
 DEFAULT_NUGAP_OMEGA = np.logspace(-3.0, 4.0, 256)
 
-#: Largest batch one compiled stage evaluates at a time (memory bound, see evaluate_traced).
-CHUNK = 256
+#: Largest batch one compiled stage evaluates at a time. Small chunks are faster on the CPU:
+#: the ν-gap's element-wise loops pass ``chunk × 64 × 256`` arrays from one to the next, which
+#: stay in the caches for a chunk of 16 (2 MB each) and not for 240 (31 MB). The default
+#: design's 480 trials of a generation, one core: 2.06 s in chunks of 240, 1.47 s in chunks of
+#: 16; two cores (the chunks side by side, :meth:`Problem.evaluate_traced`): 1.20 s → 0.86 s
+#: (2026-12-20; 24, 32 and 40 rows were in between). The size does not depend on the machine,
+#: so neither do the compiled programs nor the results.
+CHUNK = 16
 #: A population larger than every compiled chunk size reuses the largest one if it needs at
 #: most this many chunks of it, or at most :data:`REUSE_ROWS` rows in all (instead of
 #: compiling its own size).
 REUSE_CHUNKS = 4
-REUSE_ROWS = CHUNK
-
-
-#: A population of at least this many rows is cut into two chunks or more, whatever
-#: :data:`CHUNK` allows: on a machine with two cores the chunks run side by side
-#: (:meth:`Problem.evaluate_traced`; a generation of 80 as 2 × 40 on 2 cores: 229 → 186 ms,
-#: 2026-12-20). The rule does not depend on the machine, so neither do the compiled sizes
-#: nor the results.
-SPLIT_ROWS = 32
+REUSE_ROWS = 256
 
 
 def _new_chunk_size(pop: int) -> tuple[int, int]:
     """``(rows per chunk, that rounded up to a multiple of 8)`` for ``ceil(pop / CHUNK)``
-    equal chunks (two at least from :data:`SPLIT_ROWS` rows)."""
-    n_chunks = max(-(-pop // CHUNK), 2 if pop >= SPLIT_ROWS else 1)
+    equal chunks."""
+    n_chunks = -(-pop // CHUNK)
     need = -(-pop // n_chunks)
     return need, -(-need // 8) * 8
 
@@ -315,14 +313,14 @@ class Problem:
         """``theta`` cut into equal chunks (the last padded with copies of the first row).
 
         A population of ``pop`` is cut into ``ceil(pop / CHUNK)`` equal chunks, each rounded up
-        to a multiple of 8 (the UUV design's 6 × 80 = 480 trials: two chunks of 240, no padding;
-        one generation of 80: one chunk of 80). A population that fits a chunk size compiled
+        to a multiple of 8 (the UUV design's 6 × 80 = 480 trials: 30 chunks of 16, no padding;
+        the paper's 5 candidates: one chunk of 8). A population that fits a chunk size compiled
         before reuses it instead, and so does a larger one that the largest compiled size
         covers in at most :data:`REUSE_CHUNKS` chunks, or in at most :data:`REUSE_ROWS` rows
         (a design of 2 × 8 that then validates its front of ~40: three chunks of 16; of 69:
         five): evaluating padding rows or a few more chunks costs far less than compiling a
-        new shape (a chunk of 256 runs in ~2 s, five chunks of 16 in ~0.5 s; compiling the
-        synthesis stage for a new size takes 15–25 s on 2 cores).
+        new shape (a chunk of 16 runs in ~50 ms; compiling the synthesis stage for a new size
+        takes 10–25 s on 2 cores).
         """
         pop = theta.shape[0]
         need, default = _new_chunk_size(pop)
@@ -348,32 +346,36 @@ class Problem:
         chunks, pop = self._chunks(theta)
         return _concat(self._evaluate_chunks(chunks), pop)
 
-    def _evaluate_chunks(self, chunks: list[Array]) -> list[Evaluation]:
-        """Equal-sized chunks through the stages, finished on return, in order."""
+    def _evaluate_chunks(
+        self, chunks: list[Array], data: ProblemData | None = None
+    ) -> list[Evaluation]:
+        """Equal-sized chunks through the stages, finished on return, in order (``data``:
+        another plant set of this problem's structure, as ``benchmarks.scaling`` sweeps)."""
+        data = self.data if data is None else data
         overlap = self._stages_may_overlap
 
         def run(th):
-            return evaluate_chunk(self._stored_stages, self.data, th, overlap)
+            return evaluate_chunk(self._stored_stages, data, th, overlap)
 
         workers = min(len(chunks), _usable_cpus()) if overlap else 1
-        size = chunks[0].shape[0]
+        key = (chunks[0].shape[0], data.Pi_jw.shape)  # what the compiled programs depend on
         if workers <= 1:
             parts = [run(th) for th in chunks]
         else:
             # Chunks side by side, one thread each: the synthesis and simulation loops use
             # one core per program, and XLA's CPU client runs the programs of one thread one
             # after the other (two syntheses of 80 dispatched together: 150 ms; from two
-            # threads: 102 ms; 2026-12-20). A size not run before is compiled by its first
+            # threads: 102 ms; 2026-12-20). Shapes not run before are compiled by their first
             # chunk alone, so two threads never compile the same program.
-            first = [] if size in self._run_sizes else [run(chunks[0])]
+            first = [] if key in self._run_shapes else [run(chunks[0])]
             with ThreadPoolExecutor(workers) as pool:
                 parts = first + list(pool.map(run, chunks[len(first) :]))
-        self._run_sizes.add(size)
+        self._run_shapes.add(key)
         return parts
 
     @cached_property
-    def _run_sizes(self) -> set[int]:
-        """Chunk sizes evaluated in this process (their programs are compiled or loaded)."""
+    def _run_shapes(self) -> set[tuple]:
+        """(chunk size, plant-set shape) pairs evaluated in this process (compiled or loaded)."""
         return set()
 
     @cached_property

@@ -237,9 +237,9 @@ def _search_toward(
     order = np.argsort(a, kind="stable")[: min(n_parents, len(a))]
     V, A = to_v(X[order]), a[order]
     n = len(V)
-    # the rounds get a program of their own batch size: padded into a design's larger chunk
-    # (240 rows for 80), each round would cost three times as much (60 rounds: ~180 s more
-    # than one compile, on the 2-core machine)
+    # the rounds' batches (8 × 10) are cut like any population (chunks of 16, the design's
+    # size); were a design's chunk larger than a round, padding each round into it would cost
+    # up to three times as much (chunks of 240 for 80: 60 rounds ~180 s more, 2026-12-17)
     problem.reuse_chunk_of(n * offspring)
     sig = np.full(n, sigma)
     rng = np.random.default_rng(seed)

@@ -104,15 +104,15 @@ def test_log_search_space_round_trip_keeps_user_bounds():
 
 
 def test_reuse_chunk_of_a_design_serves_other_sizes():
-    """`jaxmode refine` registers the design's chunk (6 × 80 trials: 240 rows) so that a
-    single target, a front of 547 and the search's batches of 80 all run that one program
-    (from the persistent cache) instead of compiling sizes 8, 184 and 80."""
+    """`jaxmode refine` registers the design's chunk (6 × 80 trials: 30 chunks of 16 rows)
+    so that a single target, a front of 547 and the search's batches of 80 all run that one
+    program (from the persistent cache) instead of compiling a size of 8 for the target."""
     import jax.numpy as jnp
 
     prob = Problem.from_config(default_config())
-    assert prob.reuse_chunk_of(6 * 80) == 240
-    for pop, n_chunks in ((1, 1), (80, 1), (547, 3)):
+    assert prob.reuse_chunk_of(6 * 80) == 16
+    for pop, n_chunks in ((1, 1), (80, 5), (547, 35)):
         chunks, n = prob._chunks(jnp.zeros((pop, 12)))
         assert n == pop and len(chunks) == n_chunks
-        assert {c.shape[0] for c in chunks} == {240}
-    assert prob._compiled_sizes == {240}
+        assert {c.shape[0] for c in chunks} == {16}
+    assert prob._compiled_sizes == {16}

@@ -268,7 +268,7 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     """Host-side chunking only (nothing is compiled): a population reuses a compiled chunk
     size that fits it, or the largest one when at most REUSE_CHUNKS chunks or REUSE_ROWS rows
     of it cover it."""
-    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS, REUSE_ROWS, SPLIT_ROWS
+    from jaxmode.pipeline._problem import CHUNK, REUSE_CHUNKS, REUSE_ROWS
 
     def fresh():
         prob = Problem(
@@ -282,11 +282,12 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     assert sizes(41) == [16, 16, 16]  # three chunks of the compiled 16
     assert sizes(69) == [16] * 5  # notebook 01's front: 80 rows <= REUSE_ROWS, 5 > REUSE_CHUNKS
     assert REUSE_ROWS < 17 * 16 and REUSE_CHUNKS < 17
-    assert sizes(REUSE_ROWS + 1) == [136, 136]  # 17 chunks of 16: its own size (2 × 129 -> ×8)
+    assert sizes(REUSE_ROWS + 1) == [CHUNK] * 17  # the compiled 16 is also the default
     sizes = fresh()
-    assert sizes(480) == [240, 240] and max(sizes(2 * CHUNK + 1)) <= CHUNK
-    # from SPLIT_ROWS rows on, two chunks at least (they run side by side on two cores)
-    assert fresh()(SPLIT_ROWS - 1) == [SPLIT_ROWS] and fresh()(80) == [40, 40]
+    assert sizes(5) == [8] and sizes(24) == [8, 8, 8]  # 3 chunks of the compiled 8, not 2 of 16
+    sizes = fresh()
+    assert sizes(480) == [CHUNK] * 30 and max(sizes(2 * CHUNK + 1)) <= CHUNK
+    assert fresh()(80) == [16] * 5
 
 
 def test_a_new_problem_loads_the_stored_stages(problem, paper_eval, tmp_path):

@@ -192,7 +192,7 @@ def _results_json(tmp_path, prob_cfg_dict, theta):
 
 def test_cli_refine(tmp_path, prob, monkeypatch):
     # a design of 1 × 8: the CLI then evaluates in chunks of 8, the size this module's problem
-    # has compiled (a design's 6 × 80 would make it compile a chunk of 240 for the search)
+    # has compiled (a design's 6 × 80 would make it compile the chunk of 16 for the search)
     cfg = config_from_dict({"uncertainty": {"n_plants": 8}, "mode": {"runs": 1, "pop_size": 8}})
     # reuse the compiled problem of this module (the CLI would otherwise rebuild it)
     monkeypatch.setattr(Problem, "from_config", staticmethod(lambda c=None, omega=None: prob))
