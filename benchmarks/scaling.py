@@ -28,8 +28,8 @@ import numpy as np
 
 from benchmarks import median_time
 from benchmarks.generation import machine, problem_for
+from jaxmode.pipeline._problem import CHUNK
 
-CHUNK = 16
 FULL = {"pops": (80, 320, 1280, 5120, 10000), "plants": (16, 32, 64, 128, 256), "pop_p": 80}
 # quick: chunks of 8, so population 16 reuses the compiled 8-candidate program (and the
 # problem is benchmarks.generation's quick one: one process running both compiles once)
@@ -60,7 +60,8 @@ def run(quick: bool, png: str | None) -> dict:
         def call(chunks=chunks):
             return [e.F for e in prob._evaluate_chunks(chunks)]  # as evaluate_traced runs them
 
-        t = median_time(call, s["repeats"] if pop <= s["chunk"] else 1)
+        # a median of repeats up to the populations of a few hundred; one timing above
+        t = median_time(call, s["repeats"] if pop <= 400 else 1)
         rows.append(
             {
                 "pop": pop,

@@ -145,7 +145,7 @@ SLOW_GROUPS = (
 #: kernel loads those compiled stages from the persistent cache instead of compiling them a
 #: second time beside it (its design cell alone on one core: 71 s cold, 37 s after
 #: test_pipeline; in the suite the notebook took 81 s, and 50 s once its front of 69 reused
-#: the compiled chunk of 16, jaxmode.pipeline._problem.REUSE_ROWS).
+#: the compiled chunk of 16, since 2026-12-20 also the default chunk size CHUNK).
 _SAME_GROUP = {
     "tests/test_notebooks.py::test_notebook_executes[01_uuv_pareto.ipynb]": (
         "tests.pipeline.test_pipeline"

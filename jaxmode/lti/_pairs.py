@@ -173,7 +173,7 @@ def matmul_h(W: CxMat) -> CxMat:
 #: ``x ∈ [−1, 1]``, degree 19: the largest root ``cos(φ/3)`` of ``4y³ − 3y = cos φ`` as a
 #: function of ``u = cos(φ/2)``. ``y(u)`` is analytic on ``[0, 1]`` (its nearest singularity is
 #: at ``u = −1``, i.e. ``x = −3``), so the series converges like ``(3 + √8)^−k``; the last
-#: coefficient is 2e-17 and the sum is within 2e-16 of ``y`` (tests/lti/test_pairs.py
+#: coefficient is 2e-17 and the sum is within 3e-16 of ``y`` (tests/lti/test_pairs.py
 #: recomputes the coefficients and the error with mpmath at 50 digits, from the Chebyshev
 #: interpolant at 20 first-kind nodes).
 _COS_THIRD = (

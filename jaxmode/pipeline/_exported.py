@@ -39,6 +39,7 @@ import os
 import pickle
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -58,6 +59,8 @@ MAX_FILES = 400
 _counts = {"loaded": 0, "written": 0}
 #: Calls loaded or exported in this process, by key (shared by every Problem).
 _LOADED: dict[str, Callable] = {}
+#: Held while a stage is loaded or exported (and its file written), one thread at a time.
+_LOCK = threading.Lock()
 
 
 @cache
@@ -195,7 +198,11 @@ class StoredStage:
         key = self._key(_signature(args))
         call = _LOADED.get(key)  # this stage (or another Problem's same one) seen before
         if call is None:
-            call = _LOADED[key] = self._load_or_export(Path(info.path) / SUBDIR, key, args)
+            with _LOCK:  # threads of one evaluation (Problem._evaluate_chunks): one loader
+                call = _LOADED.get(key)
+                if call is None:
+                    folder = Path(info.path) / SUBDIR
+                    call = _LOADED[key] = self._load_or_export(folder, key, args)
         return call(*args)
 
     def _key(self, sig: tuple) -> str:

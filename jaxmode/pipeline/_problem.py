@@ -228,14 +228,13 @@ class Problem:
         return self.weights.n_params
 
     @cached_property
-    def _stages(self):
-        """Jitted, vmapped stages (synthesis, ν-gap, simulation, robust e_ss) and their merge.
+    def _stage_functions(self):
+        """The vmapped stages (synthesis, ν-gap, simulation, robust e_ss, merge) before
+        ``jax.jit``, and the XLA compiler options each is to be compiled with (None or a dict).
 
-        Compiled as separate programs: each compiles faster than the fused whole, and the
-        intermediate arrays are small (controllers of order ~16). None contains a LAPACK
-        call (:mod:`jaxmode.lti._smallla` says why: batched LAPACK custom calls deadlocked XLA's
-        CPU thread pool on 2 cores, jaxlib 0.10.2); the ``cc`` check in
-        ``tests/test_pipeline.py`` keeps it that way.
+        ``jax.jit`` takes compiler options at the top level only, so a caller that wraps a
+        stage in a program of its own (``_sharding``'s ``shard_map``) takes the functions and
+        puts the options on its outer ``jax.jit``.
         """
         weights, factor, track, sim, gmax = (
             self.weights,
@@ -244,19 +243,28 @@ class Problem:
             self.sim,
             self.gamma_max,
         )
-        syn = jax.jit(
-            jax.vmap(lambda th, P: synthesize(P, weights, th, factor, track), in_axes=(0, None))
-        )
-        # the ν-gap alone runs a third faster with XLA's fusion emitters (_xlaflags)
-        nug = jax.jit(
-            jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None)),
-            compiler_options=fusion_emitter_options() or None,
-        )
-        obj = jax.jit(jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None)))
+        syn = jax.vmap(lambda th, P: synthesize(P, weights, th, factor, track), in_axes=(0, None))
+        nug = jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None))
+        obj = jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None))
         ess_fn = robust_ess if self.data.dc_ok else robust_ess_closed_loop
-        ess = jax.jit(jax.vmap(lambda K, data: ess_fn(K, data, sim), in_axes=(0, None)))
-        merge = jax.jit(jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax)))
-        return syn, nug, obj, ess, merge
+        ess = jax.vmap(lambda K, data: ess_fn(K, data, sim), in_axes=(0, None))
+        merge = jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax))
+        # the ν-gap alone runs a third faster with XLA's fusion emitters (_xlaflags)
+        opts = (None, fusion_emitter_options() or None, None, None, None)
+        return (syn, nug, obj, ess, merge), opts
+
+    @cached_property
+    def _stages(self):
+        """Jitted, vmapped stages (synthesis, ν-gap, simulation, robust e_ss) and their merge.
+
+        Compiled as separate programs: each compiles faster than the fused whole, and the
+        intermediate arrays are small (controllers of order ~16). None contains a LAPACK
+        call (:mod:`jaxmode.lti._smallla` says why: batched LAPACK custom calls deadlocked XLA's
+        CPU thread pool on 2 cores, jaxlib 0.10.2); the ``cc`` check in
+        ``tests/pipeline/test_pipeline.py`` keeps it that way.
+        """
+        fns, opts = self._stage_functions
+        return tuple(jax.jit(f, compiler_options=o) for f, o in zip(fns, opts, strict=True))
 
     @cached_property
     def _stored_stages(self):
@@ -267,9 +275,9 @@ class Problem:
             self.weights, self.factor, self.track, self.sim, self.gamma_max, self.data.dc_ok
         )
         names = ("synthesis", "nugap", "simulation", "ess", "merge")
-        opts = {"nugap": fusion_emitter_options()}
+        opts = self._stage_functions[1]
         return tuple(
-            StoredStage(n, f, fp, opts.get(n)) for n, f in zip(names, self._stages, strict=True)
+            StoredStage(n, f, fp, o) for n, f, o in zip(names, self._stages, opts, strict=True)
         )
 
     def evaluate(self, theta) -> Evaluation:
@@ -317,8 +325,8 @@ class Problem:
         the paper's 5 candidates: one chunk of 8). A population that fits a chunk size compiled
         before reuses it instead, and so does a larger one that the largest compiled size
         covers in at most :data:`REUSE_CHUNKS` chunks, or in at most :data:`REUSE_ROWS` rows
-        (a design of 2 × 8 that then validates its front of ~40: three chunks of 16; of 69:
-        five): evaluating padding rows or a few more chunks costs far less than compiling a
+        (a module that compiled 8 rows evaluates 24 as three chunks of 8, not two of 16):
+        evaluating padding rows or a few more chunks costs far less than compiling a
         new shape (a chunk of 16 runs in ~50 ms; compiling the synthesis stage for a new size
         takes 10–25 s on 2 cores).
         """
@@ -340,8 +348,9 @@ class Problem:
     def evaluate_traced(self, theta: Array) -> Evaluation:
         """:meth:`evaluate` without the host-side checks (a JAX array ``[pop, n]``).
 
-        The population is evaluated in chunks of at most :data:`CHUNK` candidates to bound
-        memory (the ν-gap stage holds ``chunk × n_pert × n_ω`` points).
+        The population is evaluated in chunks of at most :data:`CHUNK` candidates: the ν-gap
+        stage's ``chunk × n_pert × n_ω`` arrays then stay in the caches, and the chunks run
+        side by side on the usable CPUs (:meth:`_evaluate_chunks`).
         """
         chunks, pop = self._chunks(theta)
         return _concat(self._evaluate_chunks(chunks), pop)
@@ -357,26 +366,33 @@ class Problem:
         def run(th):
             return evaluate_chunk(self._stored_stages, data, th, overlap)
 
-        workers = min(len(chunks), _usable_cpus()) if overlap else 1
-        key = (chunks[0].shape[0], data.Pi_jw.shape)  # what the compiled programs depend on
+        workers = min(len(chunks) - 1, _usable_cpus()) if overlap else 1
         if workers <= 1:
-            parts = [run(th) for th in chunks]
-        else:
-            # Chunks side by side, one thread each: the synthesis and simulation loops use
-            # one core per program, and XLA's CPU client runs the programs of one thread one
-            # after the other (two syntheses of 80 dispatched together: 150 ms; from two
-            # threads: 102 ms; 2026-12-20). Shapes not run before are compiled by their first
-            # chunk alone, so two threads never compile the same program.
-            first = [] if key in self._run_shapes else [run(chunks[0])]
-            with ThreadPoolExecutor(workers) as pool:
-                parts = first + list(pool.map(run, chunks[len(first) :]))
-        self._run_shapes.add(key)
-        return parts
+            return [run(th) for th in chunks]
+        # The chunks side by side, one thread each: the synthesis and simulation loops use one
+        # core per program, and XLA's CPU client runs the programs of one thread one after the
+        # other (two syntheses of 80 dispatched together: 150 ms; from two threads: 102 ms;
+        # 2026-12-20). The first chunk runs alone on this thread, so whatever it has to compile
+        # or load is there before two threads could ask for it; the workers run under this
+        # thread's JAX settings (default device, matmul precision, dtype promotion), which
+        # are thread-local.
+        first = run(chunks[0])
+        ctx = (
+            jax.config.jax_default_device,
+            jax.config.jax_default_matmul_precision,
+            jax.config.jax_numpy_dtype_promotion,
+        )
 
-    @cached_property
-    def _run_shapes(self) -> set[tuple]:
-        """(chunk size, plant-set shape) pairs evaluated in this process (compiled or loaded)."""
-        return set()
+        def run_here(th):
+            with (
+                jax.default_device(ctx[0]),
+                jax.default_matmul_precision(ctx[1]),
+                jax.numpy_dtype_promotion(ctx[2]),
+            ):
+                return run(th)
+
+        with ThreadPoolExecutor(workers) as pool:
+            return [first, *pool.map(run_here, chunks[1:])]
 
     @cached_property
     def _stages_may_overlap(self) -> bool:
@@ -384,7 +400,7 @@ class Problem:
 
         The ν-gap needs only θ, so it can run beside the synthesis, whose loops use one thread
         of XLA's CPU pool while the ν-gap's element-wise loops take the others (a generation of
-        80 on 2 cores: 240 → 207 ms, 2026-12-20). That is safe when no stage calls LAPACK:
+        80 on 2 cores: 241 → 194 ms, 2026-12-20). That is safe when no stage calls LAPACK:
         batched LAPACK custom calls running concurrently deadlocked XLA's CPU pool (jaxlib
         0.10.2, :mod:`jaxmode.lti._smallla`). jaxmode's own kernels call none for plants of up
         to ``_nugap._UNROLL_MAX`` inputs and outputs (tests/pipeline/test_pipeline.py lowers

@@ -167,23 +167,21 @@ def _mesh_stages(problem, mesh: Mesh):
     hit = _STAGE_CACHE.get(key)
     if hit is not None and hit[0] is problem:
         return hit[1]
-    syn, nug, obj, ess, merge = problem._stages
+    fns, opts = problem._stage_functions
     row, rep = P(AXIS), P()
     # check_vma off: the kernels' loop carries start from replicated constants (zeros, eye)
     # and become per-row inside vmap; every output is per-row, which out_specs states
 
-    def wrap(f, in_specs):
+    def wrap(f, in_specs, options):
+        # a stage's XLA options (the ν-gap's emitters) go on this outer jit: jax.jit takes
+        # compiler options at the top level only
         return jax.jit(
-            jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=row, check_vma=False)
+            jax.shard_map(f, mesh=mesh, in_specs=in_specs, out_specs=row, check_vma=False),
+            compiler_options=options,
         )
 
-    stages = (
-        wrap(syn, (row, rep)),
-        wrap(nug, (row, rep)),
-        wrap(obj, (row, rep)),
-        wrap(ess, (row, rep)),
-        wrap(merge, (row, row, row, row)),
-    )
+    specs = ((row, rep), (row, rep), (row, rep), (row, rep), (row, row, row, row))
+    stages = tuple(wrap(f, sp, o) for f, sp, o in zip(fns, specs, opts, strict=True))
     _STAGE_CACHE[key] = (problem, stages)
     return stages
 
@@ -193,8 +191,7 @@ def _per_shard(problem, xs: Array):
 
     On XLA's CPU runtime (jaxlib 0.10.2) the SPMD programs of the stages hang when the
     partitions run concurrently (seen with ``--xla_force_host_platform_device_count=2``, also
-    with ``--xla_cpu_multi_thread_eigen=false``), as several large programs on one CPU
-    device do (see ``Problem.evaluate_traced``). Host "devices" share the same cores, so
+    with ``--xla_cpu_multi_thread_eigen=false``). Host "devices" share the same cores, so
     nothing is lost by taking the shards one after another, on the first device with the
     compiled single-device stages; the result is laid out exactly as the SPMD one.
     """
@@ -222,8 +219,7 @@ def evaluate_on_mesh(problem, theta: Array, mesh: Mesh):
         return jax.tree_util.tree_map(lambda a: gather(a, pop), _per_shard(problem, xs))
     syn, nug, obj, ess, merge = _mesh_stages(problem, mesh)
     data = problem.data
-    # one stage at a time, as Problem.evaluate_traced (concurrent large CPU programs can
-    # stall XLA's CPU thread pool)
+    # one stage at a time (concurrent SPMD programs stalled XLA's CPU runtime, _per_shard)
     s = jax.block_until_ready(syn(xs, data.plant))
     n = jax.block_until_ready(nug(xs, data))
     o = jax.block_until_ready(obj(s.K2dof, data.plant))

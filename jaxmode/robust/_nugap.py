@@ -288,9 +288,7 @@ def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts)
         re, im = jnp.real(f), jnp.imag(f)
     good = jnp.isfinite(re) & jnp.isfinite(im) & ((re != 0) | (im != 0))
     finite = jnp.all(good)
-    # + 0.0 turns −0.0 into +0.0: the principal argument of a point on the negative real axis
-    # is then π, the side that ``upper`` below gives it
-    re, im = jnp.where(good, re, 1.0), jnp.where(good, im, 0.0) + 0.0
+    re, im = jnp.where(good, re, 1.0), jnp.where(good, im, 0.0)
     # The sum of the principal phase steps arg(f[k+1] conj f[k]) ∈ (−π, π] without one arctan2
     # per step (XLA's CPU arctan2 costs ~24 ns an element, a seventh of the whole ν-gap):
     # Σ steps = arg f[-1] − arg f[0] + 2π·(signed count of steps that cross the negative real
@@ -299,6 +297,9 @@ def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts)
     # positive real axis), and the reverse step when it turns clockwise. Equal to the arctan2
     # sum except for a step of exactly ±π, which no resolved grid has.
     upper = im >= 0.0
+    # −0.0 counts as upper (−0.0 >= 0); |im| there gives the end points' arctan2 the same
+    # side: arg = π on the negative real axis, not −π (XLA folds ``x + 0.0`` to ``x``)
+    im = jnp.where(upper, jnp.abs(im), im)
     cross = re[:-1] * im[1:] - im[:-1] * re[1:]
     ccw = upper[:-1] & ~upper[1:] & (cross >= 0.0)
     cw = ~upper[:-1] & upper[1:] & (cross < 0.0)

@@ -10,10 +10,16 @@ import jax
 import jax.numpy as jnp
 import mpmath
 import numpy as np
+import pytest
 
 from jaxmode.lti import _pairs
 
-mpmath.mp.dps = 50
+
+@pytest.fixture(autouse=True)
+def _fifty_digits():
+    """mpmath at 50 digits inside this module's tests only (its precision is global)."""
+    with mpmath.workdps(50):
+        yield
 
 
 def _cos_third_exact(c) -> mpmath.mpf:
@@ -36,7 +42,7 @@ def test_cos_third_coefficients_are_the_chebyshev_interpolant():
 
 
 def test_cos_third_of_arccos_matches_mpmath_to_rounding():
-    """Within 3e-16 of cos(arccos(c)/3) on [−1, 1], also within 1e-16 of either end (where
+    """Within 3e-16 of cos(arccos(c)/3) on [−1, 1], down to 1e-16 from either end (where
     the cubic's two largest roots meet, c → −1, and where arccos is steepest, c → 1)."""
     rng = np.random.default_rng(3)
     tiny = np.logspace(-16, -1, 60)
@@ -49,10 +55,6 @@ def test_cos_third_of_arccos_matches_mpmath_to_rounding():
         ]
     )
     assert err.max() <= 3e-16, (c[err.argmax()], err.max())
-
-
-def _herm(H: np.ndarray) -> _pairs.CxMat:
-    return _pairs.split(jnp.asarray(H))
 
 
 def test_lam_max_herm_3x3_matches_eigvalsh():

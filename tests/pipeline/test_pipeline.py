@@ -280,14 +280,54 @@ def test_chunk_sizes_reuse_compiled_shapes(problem):
     assert sizes(16) == [16]
     assert sizes(5) == [16]  # fits the compiled 16: padded, not compiled anew
     assert sizes(41) == [16, 16, 16]  # three chunks of the compiled 16
-    assert sizes(69) == [16] * 5  # notebook 01's front: 80 rows <= REUSE_ROWS, 5 > REUSE_CHUNKS
+    assert sizes(69) == [16] * 5  # notebook 01's front
     assert REUSE_ROWS < 17 * 16 and REUSE_CHUNKS < 17
     assert sizes(REUSE_ROWS + 1) == [CHUNK] * 17  # the compiled 16 is also the default
+    sizes = fresh()  # the REUSE_ROWS limit, with a compiled size below the default
+    assert sizes(5) == [8] and sizes(REUSE_ROWS) == [8] * (REUSE_ROWS // 8)
+    assert sizes(REUSE_ROWS + 1) == [16] * 17
     sizes = fresh()
     assert sizes(5) == [8] and sizes(24) == [8, 8, 8]  # 3 chunks of the compiled 8, not 2 of 16
     sizes = fresh()
     assert sizes(480) == [CHUNK] * 30 and max(sizes(2 * CHUNK + 1)) <= CHUNK
     assert fresh()(80) == [16] * 5
+
+
+def test_chunks_side_by_side_equal_one_after_the_other(problem, paper_eval, monkeypatch):
+    """With two CPUs (make test pins each worker to one, so this is forced) the chunks of an
+    evaluation run in two threads: the same bits as in turn, in order; the caller's JAX
+    settings reach the workers; an error in a chunk reaches the caller."""
+    from jaxmode.pipeline import _problem
+
+    rng = np.random.default_rng(4)
+    lo, hi = problem.bounds
+    chunks = [jnp.asarray(rng.uniform(lo, hi, size=(ROWS, len(lo)))) for _ in range(3)]
+    monkeypatch.setattr(_problem, "_usable_cpus", lambda: 1)
+    serial = problem._evaluate_chunks(chunks)
+    monkeypatch.setattr(_problem, "_usable_cpus", lambda: 2)
+    seen = []
+    real = _problem.evaluate_chunk
+
+    def spy(stages, data, theta, overlap):
+        seen.append(jax.config.jax_default_matmul_precision)
+        return real(stages, data, theta, overlap)
+
+    monkeypatch.setattr(_problem, "evaluate_chunk", spy)
+    with jax.default_matmul_precision("highest"):  # the float64 default: same programs
+        threaded = problem._evaluate_chunks(chunks)
+    assert seen == ["highest"] * 3
+    for a, b in zip(serial, threaded, strict=True):
+        same = jax.tree.map(lambda x, y: bool(jnp.array_equal(x, y, equal_nan=True)), a, b)
+        assert jax.tree_util.tree_all(same)
+
+    def fail(stages, data, theta, overlap):
+        if float(theta[0, 0]) == float(chunks[2][0, 0]):
+            raise RuntimeError("chunk 2 failed")
+        return real(stages, data, theta, overlap)
+
+    monkeypatch.setattr(_problem, "evaluate_chunk", fail)
+    with pytest.raises(RuntimeError, match="chunk 2 failed"):
+        problem._evaluate_chunks(chunks)
 
 
 def test_a_new_problem_loads_the_stored_stages(problem, paper_eval, tmp_path):

@@ -68,6 +68,16 @@ SCRIPT = textwrap.dedent(
         and np.array_equal(ev1.nugap_index, ev2.nugap_index)
     )
     out["n_ok"] = int(ev1.ok.sum())
+    # a one-device mesh takes the shard_map path (the GPU/TPU one), whose outer jit carries
+    # the ν-gap stage's compiler options (jax.jit refuses them on an inner jit)
+    ev3 = jax.tree_util.tree_map(np.asarray, evaluate_sharded(prob, th, devices=1))
+    out["mesh1_max_abs"] = max(
+        float(np.max(np.abs(np.where(np.isfinite(a), a, 0) - np.where(np.isfinite(b), b, 0))))
+        for a, b in ((ev1.F, ev3.F), (ev1.G, ev3.G), (ev1.nugap, ev3.nugap))
+    )
+    out["mesh1_same_pattern"] = bool(
+        np.array_equal(np.isfinite(ev1.F), np.isfinite(ev3.F)) and np.array_equal(ev1.ok, ev3.ok)
+    )
 
     # count the traces of the MODE tell (one per design: each builds its own jitted step)
     from jaxmode.moo import _mode
@@ -126,6 +136,7 @@ def test_sharded_evaluation_equals_unsharded(two_device_run):
     # same kernels on the same rows; SPMD partitioning may only reorder nothing per row, so
     # agreement is to rounding (absolute, objectives are O(1e-3..1e4))
     assert r["eval_max_abs"] <= 1e-9
+    assert r["mesh1_same_pattern"] and r["mesh1_max_abs"] <= 1e-9
 
 
 # two full pipeline compiles in a fresh process (unsharded 8 rows, per-device 4 rows)

@@ -433,3 +433,19 @@ def test_winding_by_crossings_equals_the_arctan2_sum():
         verdicts.append(want)
         assert got == want, (trial, turns)
     assert len(verdicts) > 250 and 0.2 < np.mean(verdicts) < 0.8  # both verdicts occur
+    # an end point on the negative real axis with −0.0 or +0.0 imaginary part, the walk
+    # entering or leaving the lower half plane there (arctan2 gives −π for −0.0, π for +0.0)
+    t = np.linspace(0.0, 1.0, 64)
+    for sign in (-0.0, 0.0):
+        for leave in (True, False):
+            phi = np.pi + (np.pi / 2) * (-t if leave else t)  # π → π/2 or π → 3π/2
+            re, im = np.cos(phi), np.sin(phi)
+            im[0] = sign
+            for flip in (False, True):  # the same point at the high end of the grid
+                r, i = (re[::-1].copy(), im[::-1].copy()) if flip else (re, im)
+                for rhp2 in (0, 1):
+                    c1 = PoleCounts(n_rhp=jnp.asarray(0), n_axis=jnp.asarray(0))
+                    c2 = PoleCounts(n_rhp=jnp.asarray(rhp2), n_axis=jnp.asarray(0))
+                    want = _winding_ok_by_arctan2(r, i, 0, 0, -rhp2)
+                    got = bool(fn(jnp.asarray(r), jnp.asarray(i), c1, c2))
+                    assert got == want, (sign, leave, flip, rhp2)
