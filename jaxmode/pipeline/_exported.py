@@ -37,8 +37,8 @@ import dataclasses
 import hashlib
 import os
 import pickle
+import secrets
 import sys
-import tempfile
 import threading
 from collections.abc import Callable
 from functools import cache
@@ -59,8 +59,15 @@ MAX_FILES = 400
 _counts = {"loaded": 0, "written": 0}
 #: Calls loaded or exported in this process, by key (shared by every Problem).
 _LOADED: dict[str, Callable] = {}
-#: Held while a stage is loaded or exported (and its file written), one thread at a time.
-_LOCK = threading.Lock()
+#: One lock per key, held while that stage is loaded or exported and its file written: two
+#: threads never load the same program, and different stages load side by side.
+_LOCKS: dict[str, threading.Lock] = {}
+_LOCKS_LOCK = threading.Lock()
+
+
+def _lock(key: str) -> threading.Lock:
+    with _LOCKS_LOCK:
+        return _LOCKS.setdefault(key, threading.Lock())
 
 
 @cache
@@ -198,7 +205,7 @@ class StoredStage:
         key = self._key(_signature(args))
         call = _LOADED.get(key)  # this stage (or another Problem's same one) seen before
         if call is None:
-            with _LOCK:  # threads of one evaluation (Problem._evaluate_chunks): one loader
+            with _lock(key):  # threads of one evaluation (Problem._evaluate_chunks)
                 call = _LOADED.get(key)
                 if call is None:
                     folder = Path(info.path) / SUBDIR
@@ -275,12 +282,12 @@ def _write(path: Path, blob: bytes) -> None:
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        # a unique name, created 0o644 less the umask by the OS itself (no os.umask round
+        # trip, which two threads writing at once could leave at 0)
+        tmp = str(path.parent / f"{path.name}.{os.getpid()}.{secrets.token_hex(8)}.tmp")
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         with os.fdopen(fd, "wb") as fh:
             fh.write(blob)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o644 & ~umask)
         os.replace(tmp, path)
         tmp = None
         _counts["written"] += 1
