@@ -366,21 +366,19 @@ class Problem:
         def run(th):
             return evaluate_chunk(self._stored_stages, data, th, overlap)
 
-        workers = min(len(chunks) - 1, _usable_cpus()) if overlap else 1
+        workers = min(len(chunks), _usable_cpus()) if overlap else 1
         if workers <= 1:
             return [run(th) for th in chunks]
         # The chunks side by side, one thread each: the synthesis and simulation loops use one
         # core per program, and XLA's CPU client runs the programs of one thread one after the
         # other (two syntheses of 80 dispatched together: 150 ms; from two threads: 102 ms;
-        # 2026-12-20). The first chunk runs alone on this thread, so whatever it has to compile
-        # or load is there before two threads could ask for it; the workers run under this
-        # thread's JAX settings (default device, matmul precision, dtype promotion), which
-        # are thread-local.
+        # 2026-12-20). A shape not seen before is compiled (or loaded) first, before two
+        # threads could ask for the same program; the workers run under this thread's JAX
+        # settings (default device, matmul precision, dtype promotion), which are thread-local.
         key = (chunks[0].shape, data.Pi_jw.shape)
         if key not in self._warmed:
             self._compile_side_by_side(chunks[0], data)
             self._warmed.add(key)
-        first = run(chunks[0])
         ctx = (
             jax.config.jax_default_device,
             jax.config.jax_default_matmul_precision,
@@ -396,7 +394,7 @@ class Problem:
                 return run(th)
 
         with ThreadPoolExecutor(workers) as pool:
-            return [first, *pool.map(run_here, chunks[1:])]
+            return list(pool.map(run_here, chunks))
 
     @cached_property
     def _warmed(self) -> set[tuple]:
