@@ -375,33 +375,20 @@ class Problem:
         # 2026-12-20). A shape not seen before is compiled (or loaded) first, before two
         # threads could ask for the same program; the workers run under this thread's JAX
         # settings (default device, matmul precision, dtype promotion), which are thread-local.
+        here = _in_this_threads_settings()
         key = (chunks[0].shape, data.Pi_jw.shape)
         if key not in self._warmed:
-            self._compile_side_by_side(chunks[0], data)
+            self._compile_side_by_side(chunks[0], data, here)
             self._warmed.add(key)
-        ctx = (
-            jax.config.jax_default_device,
-            jax.config.jax_default_matmul_precision,
-            jax.config.jax_numpy_dtype_promotion,
-        )
-
-        def run_here(th):
-            with (
-                jax.default_device(ctx[0]),
-                jax.default_matmul_precision(ctx[1]),
-                jax.numpy_dtype_promotion(ctx[2]),
-            ):
-                return run(th)
-
         with ThreadPoolExecutor(workers) as pool:
-            return list(pool.map(run_here, chunks))
+            return list(pool.map(here(run), chunks))
 
     @cached_property
     def _warmed(self) -> set[tuple]:
         """(chunk shape, plant-set shape) pairs :meth:`_compile_side_by_side` has compiled."""
         return set()
 
-    def _compile_side_by_side(self, theta: Array, data: ProblemData) -> None:
+    def _compile_side_by_side(self, theta: Array, data: ProblemData, here) -> None:
         """Compile (or load) the five stages for ``theta``'s shape in two threads at once.
 
         XLA compiles a program on one core; the synthesis is the longest (about 8 s of the
@@ -409,7 +396,8 @@ class Problem:
         the ν-gap, the simulation, the e_ss and the merge, these three run on zeros of the
         synthesis output's shapes (their results are discarded; the caller then evaluates
         the chunk for real). First chunk of the UUV, 2 cores: 13.3 → 11.1 s (2026-12-20;
-        tracing holds Python's lock, so the threads overlap only XLA's part)."""
+        tracing holds Python's lock, so the threads overlap only XLA's part). ``here`` wraps
+        what the threads run in the caller's JAX settings (:func:`_in_this_threads_settings`)."""
         syn, nug, obj, ess, merge = self._stored_stages
         shapes = jax.eval_shape(self._stages[0], theta, data.plant)
         zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
@@ -420,7 +408,7 @@ class Problem:
             return merge(zeros, n, o, e)
 
         with ThreadPoolExecutor(2) as pool:
-            a, b = pool.submit(syn, theta, data.plant), pool.submit(others)
+            a, b = pool.submit(here(syn), theta, data.plant), pool.submit(here(others))
             jax.block_until_ready((a.result(), b.result()))
 
     @cached_property
@@ -457,6 +445,28 @@ def _usable_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # no affinity masks (macOS, Windows)
         return os.cpu_count() or 1
+
+
+def _in_this_threads_settings():
+    """A wrapper that runs a function, in another thread, under this thread's JAX settings
+    (default device, matmul precision, dtype promotion: thread-local in JAX, so a worker
+    thread would otherwise run with the defaults)."""
+    dev = jax.config.jax_default_device
+    prec = jax.config.jax_default_matmul_precision
+    promo = jax.config.jax_numpy_dtype_promotion
+
+    def wrap(fn):
+        def call(*args):
+            with (
+                jax.default_device(dev),
+                jax.default_matmul_precision(prec),
+                jax.numpy_dtype_promotion(promo),
+            ):
+                return fn(*args)
+
+        return call
+
+    return wrap
 
 
 def evaluate_chunk(stages, data: ProblemData, theta: Array, overlap: bool) -> Evaluation:
