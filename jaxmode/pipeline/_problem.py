@@ -40,6 +40,7 @@ from ..lti._ss import SS, freqresp, ss
 from ..robust._lsdp import Reason, Synthesis, synthesize
 from ..robust._nugap import (
     _UNROLL_MAX,
+    PAIR_CLOSED_MAX,
     PoleCounts,
     planar,
     pole_counts,
@@ -568,7 +569,7 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
         W1_jw, W2_jw = weights.freqresp_diag(theta, data.omega)
     else:
         W1_jw, W2_jw = weights.freqresp(theta, data.omega)
-    if max(data.P_jw.shape[-2:]) <= 3:  # responses split once, on the host (_nugap notes)
+    if max(data.P_jw.shape[-2:]) <= PAIR_CLOSED_MAX:  # responses split on the host
         return shaped_nugap_max_planar(
             data.P_pl, data.Pi_pl, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
         )

@@ -49,6 +49,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from ._problem import evaluate_chunk
+
 Array = jax.Array
 
 #: Name of the mesh axis the population is split over.
@@ -217,14 +219,8 @@ def evaluate_on_mesh(problem, theta: Array, mesh: Mesh):
     xs, pop = shard_population(theta, mesh)
     if mesh.devices.size > 1 and mesh.devices.flat[0].platform == "cpu":
         return jax.tree_util.tree_map(lambda a: gather(a, pop), _per_shard(problem, xs))
-    syn, nug, obj, ess, merge = _mesh_stages(problem, mesh)
-    data = problem.data
     # one stage at a time (concurrent SPMD programs stalled XLA's CPU runtime, _per_shard)
-    s = jax.block_until_ready(syn(xs, data.plant))
-    n = jax.block_until_ready(nug(xs, data))
-    o = jax.block_until_ready(obj(s.K2dof, data.plant))
-    e = jax.block_until_ready(ess(s.K2dof, data))
-    ev = merge(s, n, o, e)
+    ev = evaluate_chunk(_mesh_stages(problem, mesh), problem.data, xs, overlap=False)
     return jax.tree_util.tree_map(lambda a: gather(a, pop), ev)
 
 

@@ -74,6 +74,10 @@ from ..lti._ss import SS, as_ss
 
 Array = jax.Array
 
+#: Largest number of inputs/outputs with closed forms in the pair arithmetic (λ_max of the
+#: Hermitian 3×3 by the cubic, cofactor determinants): the chordal distance and the winding
+#: determinant at every frequency take the fused (re, im)-pair path up to it.
+PAIR_CLOSED_MAX = 3
 #: Pair arithmetic (no LAPACK, see jaxmode/lti/_smallla.py) up to this many inputs/outputs;
 #: LAPACK QR and triangular solves beyond (code size grows with the square of the size).
 _UNROLL_MAX = 8
@@ -136,7 +140,7 @@ def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
     D = G2 - G1
     if unroll is None:
         unroll = max(p, m) <= _UNROLL_MAX
-    if unroll and max(p, m) <= 3:
+    if unroll and max(p, m) <= PAIR_CLOSED_MAX:
         # entries as real (re, im) pairs: fused elementwise loops (see jaxmode/lti/_pairs.py)
         lam = _pairs.chordal_sq(_pairs.split(G1), _pairs.split(G2))
         return jnp.sqrt(jnp.clip(lam, 0.0, 1.0))
@@ -158,7 +162,7 @@ def chordal_distance(G1: Array, G2: Array, unroll: bool | None = None) -> Array:
 def _det_i_plus(G1: Array, G2: Array) -> Array:
     """``det(I + G2* G1)`` (equal to ``det(I + G1 G2*)`` by Sylvester; the smaller is used)."""
     p, m = G1.shape[-2:]
-    if max(p, m) <= 3:
+    if max(p, m) <= PAIR_CLOSED_MAX:
         E1, E2 = _pairs.split(G1), _pairs.split(G2)
         M = _pairs.eye_plus_ah_b(E2, E1) if m <= p else _pairs.eye_plus_a_bh(E1, E2)
         return _pairs.det(M).to_complex()
@@ -425,7 +429,7 @@ def shaped_nugap_max(
     >>> value, index = shaped_nugap_max(P_jw, Pi_jw, w, c0, ci, w1, w2)
     """
     p, m = P_jw.shape[-2:]
-    if max(p, m) > 3:
+    if max(p, m) > PAIR_CLOSED_MAX:
         Ps = _shape_plant(P_jw, W1_jw, W2_jw)
         Psi = _shape_plant(Pi_jw, W1_jw, W2_jw)
         per = jax.vmap(lambda G2, c2: nugap_frd(Ps, G2, omega, counts_nom, c2))(Psi, counts_pert)
