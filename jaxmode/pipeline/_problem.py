@@ -47,6 +47,7 @@ from ..robust._nugap import (
     shaped_nugap_max,
     shaped_nugap_max_planar,
 )
+from ..robust._nugapzoom import ZOOM_OMEGA, ZoomGrid, shaped_nugap_max_zoom, zoom_stride
 from ..robust._perturb import ParametricSet
 from ..robust._weights import LeadLagWeights, PaperWeights, WeightStructure
 from ..timedomain._objectives import SimSettings, step_objectives
@@ -110,6 +111,8 @@ class ProblemData(NamedTuple):
     nom_dc : Array  # [p, m] DC gain P(0) = D − C A⁻¹ B of the nominal plant (NaN: A singular)
     pert_dc : Array  # [n_pert, p, m] DC gains P_i(0)
     pert_xdc : Array  # [n_pert, n, m] DC state maps −A_i⁻¹ B_i (x∞ = pert_xdc u∞)
+    zoom : ZoomGrid or None  # the ν-gap's fine grid and its coarse copies (robust._nugapzoom);
+        # None: the ν-gap is evaluated on every point of ``omega``
     """
 
     plant: SS
@@ -125,6 +128,7 @@ class ProblemData(NamedTuple):
     nom_dc: Array
     pert_dc: Array
     pert_xdc: Array
+    zoom: ZoomGrid | None = None
 
     @property
     def dc_ok(self) -> bool:
@@ -210,8 +214,11 @@ class Problem:
         unc = cfg.uncertainty
         pset = ParametricSet.from_exact(pc.A, pc.B, unc.percent, unc.exact_A, unc.B_column_groups)
         Ai, Bi = pset.sample(unc.n_plants, unc.seed)
+        # The ν-gap on the fine zoom grid where its kernel applies (≤ 3 inputs and outputs,
+        # lead-lag weights); a grid the caller gives is evaluated on every point instead.
+        zoom = omega is None and max(m, p) <= PAIR_CLOSED_MAX
         omega = np.asarray(DEFAULT_NUGAP_OMEGA if omega is None else omega, float)
-        data = make_data(P, Ai, Bi, omega)
+        data = make_data(P, Ai, Bi, omega, zoom=zoom)
         sim = _sim_settings(cfg, pc.C)
         return Problem(
             weights=weights,
@@ -521,11 +528,25 @@ def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:
     ).validated(n_states=n, n_ref=1)
 
 
-def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> ProblemData:
-    """Precompute the plant-side frequency responses and pole counts (host, once)."""
-    fr = jax.jit(jax.vmap(lambda A, B: freqresp(SS(A, B, P.C, P.D), omega)))
-    Pi_jw = fr(jnp.asarray(Ai), jnp.asarray(Bi))
-    P_jw = jax.jit(lambda G: freqresp(G, omega))(P)
+def make_data(
+    P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray, zoom: bool = False
+) -> ProblemData:
+    """Precompute the plant-side frequency responses and pole counts (host, once).
+
+    ``zoom``: also the responses on :data:`ZOOM_OMEGA` for the ν-gap stage
+    (:class:`ZoomGrid`, coarse step from :func:`zoom_stride` of the nominal plant).
+    """
+
+    def responses(w):
+        fr = jax.jit(jax.vmap(lambda A, B: freqresp(SS(A, B, P.C, P.D), w)))
+        return jax.jit(lambda G: freqresp(G, w))(P), fr(jnp.asarray(Ai), jnp.asarray(Bi))
+
+    P_jw, Pi_jw = responses(omega)
+    grid = None
+    if zoom:
+        Pz, Piz = responses(ZOOM_OMEGA)
+        stride = zoom_stride(*(np.asarray(x) for x in P))
+        grid = ZoomGrid.from_fine(ZOOM_OMEGA, planar(Pz), planar(Piz), stride)
     counts_pert = pole_counts(
         SS(
             jnp.asarray(Ai),
@@ -550,6 +571,7 @@ def make_data(P: SS, Ai: np.ndarray, Bi: np.ndarray, omega: np.ndarray) -> Probl
         nom_dc=jnp.asarray(nom_dc),
         pert_dc=jnp.asarray(np.stack([g for g, _ in dcs])),
         pert_xdc=jnp.asarray(np.stack([h for _, h in dcs])),
+        zoom=grid,
     )
 
 
@@ -565,6 +587,11 @@ def _dc_maps(A, B, C, D) -> tuple[np.ndarray, np.ndarray]:
 
 def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tuple[Array, Array]:
     """``max_i δν(W2 P W1, W2 P_i W1)`` and its index for ONE candidate (traceable)."""
+    if data.zoom is not None:  # fine grid, evaluated where it matters (robust._nugapzoom)
+        at = weights.freqresp_diag if hasattr(weights, "freqresp_diag") else weights.freqresp
+        return shaped_nugap_max_zoom(
+            data.zoom, data.counts_nom, data.counts_pert, lambda om: at(theta, om)
+        )
     if hasattr(weights, "freqresp_diag"):
         W1_jw, W2_jw = weights.freqresp_diag(theta, data.omega)
     else:

@@ -284,8 +284,14 @@ def _parabolic_peak(x: Array, y: Array) -> tuple[Array, Array]:
     return jnp.where(inner, yv, y1), jnp.where(inner, xv, x1)
 
 
-def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts) -> Array:
-    """Vinnicombe's winding test from ``f(jω) = det(I + G2* G1)`` on a positive grid (notes)."""
+def _winding_ok_from_phase(
+    f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts, extra: Array | float = 0.0
+) -> Array:
+    """Vinnicombe's winding test from ``f(jω) = det(I + G2* G1)`` on a positive grid (notes).
+
+    ``extra`` is added to the phase change over the grid: the correction of steps resolved on
+    a finer grid (:func:`jaxmode.robust._nugapzoom.shaped_nugap_max_zoom`).
+    """
     if isinstance(f, _pairs.Cx):
         re, im = f.re, f.im
     else:
@@ -315,7 +321,7 @@ def _winding_ok_from_phase(f: Array | _pairs.Cx, c1: PoleCounts, c2: PoleCounts)
     # ω → 0⁺: f ≈ c (jω)^(−k0), c real, so φ(0⁺) ≡ −k0 π/2 (mod π)
     e_lo = phi_lo + k0 * jnp.pi / 2.0
     d_lo = e_lo - jnp.pi * jnp.round(e_lo / jnp.pi)  # φ(ω_1) − φ(0⁺)
-    delta_plus = (phi_hi - phi_lo) + 2.0 * jnp.pi * n_cut + d_hi + d_lo
+    delta_plus = (phi_hi - phi_lo) + 2.0 * jnp.pi * n_cut + extra + d_hi + d_lo
     cond = (
         -delta_plus / jnp.pi
         + 0.5 * (c1.n_axis - c2.n_axis).astype(jnp.float64)
@@ -360,6 +366,7 @@ def nugap_frd(
     kap = chordal_distance(G1_jw, G2_jw)
     kap = jnp.where(jnp.isfinite(kap), kap, 1.0)
     v, logw = _parabolic_peak(jnp.log(omega), kap)
+    v = jnp.minimum(v, 1.0)  # κ ≤ 1; the parabola through a peak at 1 can overshoot
     ok = _winding_ok_from_phase(_det_i_plus(G1_jw, G2_jw), counts1, counts2)
     return NugapFRD(jnp.where(ok, v, 1.0), jnp.exp(logw), ok)
 
@@ -480,7 +487,8 @@ def shaped_nugap_max_planar(
         k = jnp.where(jnp.isfinite(k), k, 1.0)
         v, _ = _parabolic_peak(jnp.log(omega), k)
         ok = _winding_ok_from_phase(_pairs.Cx(f_re, f_im), counts_nom, c2)
-        return jnp.where(ok, v, 1.0)
+        # κ ≤ 1: the parabola through a peak at 1 overshot to 1.007 on the 256-point grid
+        return jnp.where(ok, jnp.minimum(v, 1.0), 1.0)
 
     values = jax.vmap(one)(kap, f.re, f.im, counts_pert)
     idx = jnp.argmax(values)

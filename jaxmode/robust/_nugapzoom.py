@@ -1,0 +1,279 @@
+"""The optimizer's ν-gap on a fine frequency grid, evaluated where it matters.
+
+:func:`jaxmode.robust._nugap.shaped_nugap_max_planar` evaluates the chordal distance and the
+winding determinant at every point of its grid for every perturbed plant. On the default
+256-point grid that is 2.2e-4 off the same computation on a 4 096-point grid for the UUV
+candidates whose ν-gap is below 0.5 (2 000 candidates, 2026-12-20: half the candidates off by
+more than 1e-6; the parabola through the grid maximum does not follow the peaks of the
+lightly damped pitch mode). Evaluating the fine grid everywhere costs 16 × as much.
+
+Here the fine grid ``omega_f`` (``n_f = stride·(n_c − 1) + 1`` points) is evaluated on its
+every ``stride``-th point (the coarse grid, ``n_c`` points) for all plants, and finely only
+
+* around the peaks of κ: the ``n_peaks`` plants with the largest coarse maxima, each in two
+  zoom levels over the two coarse intervals beside its coarse maximum (every
+  ``stride/8``-th fine point, then every fine point around the best of those), and the peak
+  refined by the same parabola in ``log ω`` as the dense kernel;
+* in the coarse steps where the phase of ``f = det(I + Ps_i* Ps)`` turns fastest: per plant its
+  two largest steps (by the cosine of the step), of those the ``n_phase`` largest, each
+  resampled at every ``stride/8``-th fine point; the sum of the finer principal steps replaces
+  the coarse one in the winding test.
+
+No bound proves that a skipped point cannot exceed the result (issue 18 asks for one; it is
+not built: a rigorous bound on the chordal distance between grid points needs derivative
+bounds of each shaped plant over the interval, which depend on its poles and the weights').
+Agreement is measured instead (tests/robust/test_nugapzoom.py, ``benchmarks/nugap.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..lti import _pairs
+from ._nugap import PoleCounts, _parabolic_peak, _shape_planar, _winding_ok_from_phase
+
+Array = jax.Array
+
+#: The default fine grid: 4 097 points over 1e-3 … 1e4 rad/s (steps of 0.39 %).
+ZOOM_OMEGA = np.logspace(-3.0, 4.0, 4097)
+#: Largest fine-points-per-coarse-step of the default grid (coarse steps of 13 %: 129 points).
+ZOOM_STRIDE = 32
+#: Sub-steps of a zoom level (level 1 samples every ``stride / ZOOM_SUB``-th fine point).
+ZOOM_SUB = 8
+
+
+class ZoomGrid(NamedTuple):
+    """Plant responses on a fine grid and, contiguous, on its every ``stride``-th point.
+
+    The coarse arrays are copies, not strided views: read with a stride of 32 numbers, every
+    fused loop of the coarse evaluation loads a new cache line per element (coarse stage for
+    16 UUV candidates, one core: 23.9 ms strided, 12.8 ms contiguous, 2026-12-20).
+
+    Attributes
+    ----------
+    omega_f : Array  # [n_f] fine grid, ``n_f − 1 = stride·(n_c − 1)``
+    P_f : Array  # [2, p, m, n_f] nominal response, planar (:func:`jaxmode.robust._nugap.planar`)
+    Pi_f : Array  # [2, p, m, n_pert, n_f] perturbed responses, planar
+    omega_c, P_c, Pi_c : Array  # the same on every stride-th point (n_c points)
+    """
+
+    omega_f: Array
+    P_f: Array
+    Pi_f: Array
+    omega_c: Array
+    P_c: Array
+    Pi_c: Array
+
+    @property
+    def stride(self) -> int:
+        return (self.omega_f.shape[0] - 1) // (self.omega_c.shape[0] - 1)
+
+    @staticmethod
+    def from_fine(omega_f, P_f, Pi_f, stride: int = ZOOM_STRIDE) -> ZoomGrid:
+        """Host: the grid of fine responses (numpy or jax arrays) and their coarse copies."""
+        n_f = np.shape(omega_f)[0]
+        if stride % ZOOM_SUB or (n_f - 1) % stride:
+            raise ValueError(
+                f"zoom grid: {n_f} points, n_f - 1 must be a multiple of stride {stride}, "
+                f"itself a multiple of {ZOOM_SUB}"
+            )
+        om, Pf, Pif = (np.asarray(x, float) for x in (omega_f, P_f, Pi_f))
+        c = slice(None, None, stride)
+        return ZoomGrid(
+            *(jnp.asarray(x) for x in (om, Pf, Pif)),
+            *(jnp.asarray(np.ascontiguousarray(x[..., c])) for x in (om, Pf, Pif)),
+        )
+
+
+def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -> int:
+    """Host: the coarse step of the zoom grid for a nominal plant, from its damping.
+
+    The coarse grid must sample every resonance of the nominal plant at least once per
+    ``ζ`` in ``ln ω`` (a mode's κ peak between two plants is ``≈ 2ζ`` wide): the largest
+    power of two ``s ≤ max_stride``, at least :data:`ZOOM_SUB`, with ``s · Δln ω_f ≤ ζ_min``,
+    ``ζ_min`` the smallest damping ratio ``|Re λ| / |λ|`` of the plant's complex poles and
+    transmission zeros inside the grid. The UUV's pitch mode (ζ = 0.161) gives 32.
+
+    Perturbed plants are not taken into account: sampled within ±30 %, some of the UUV's
+    cross the imaginary axis (ζ down to 0.002), and their narrow κ spikes are not the
+    maximum of any of 2 000 tested candidates (``benchmarks/nugap.py``).
+    """
+    import control  # host-only dependency of this rule
+
+    A, B, C, D = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C, D))
+    lam = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+    try:
+        zer = np.asarray(control.ss(A, B, C, D).zeros(), complex)
+    except Exception:  # noqa: BLE001 - zeros are advisory here; poles alone still bound ζ
+        zer = np.zeros(0, complex)
+    r = np.concatenate([lam, zer])
+    r = r[np.isfinite(r) & (np.abs(r.imag) > 0)]
+    r = r[(np.abs(r) >= omega_f[0]) & (np.abs(r) <= omega_f[-1])]
+    zeta = float(np.min(np.abs(r.real) / np.abs(r))) if r.size else 1.0
+    dln = float(np.log(omega_f[1] / omega_f[0]))
+    s = max_stride
+    while s > ZOOM_SUB and s * dln > zeta:
+        s //= 2
+    return s
+
+
+def _kappa(E1: _pairs.CxMat, E2: _pairs.CxMat, L1=None) -> Array:
+    k = jnp.sqrt(jnp.clip(_pairs.chordal_sq(E1, E2, L1), 0.0, 1.0))
+    return jnp.where(jnp.isfinite(k), k, 1.0)
+
+
+def _det_f(E1: _pairs.CxMat, E2: _pairs.CxMat) -> _pairs.Cx:
+    m, p = len(E1[0]), len(E1)
+    return _pairs.det(_pairs.eye_plus_ah_b(E2, E1) if m <= p else _pairs.eye_plus_a_bh(E1, E2))
+
+
+def _first_max(x: Array, xmax: Array) -> Array:
+    """``argmax(x, axis=-1)`` given ``xmax = max(x, axis=-1)``.
+
+    ``jnp.argmax`` of an array that a long element-wise chain produces is a variadic
+    (value, index) reduction into which XLA's CPU compiler fuses the whole chain, as scalar
+    code: κ's argmax over the coarse grid took 29 ms for 16 UUV candidates where κ alone takes
+    8 ms; the max (vectorized) and then the first index of a comparison take 8.4 ms
+    (2026-12-20, jaxlib 0.10.2, one core).
+    """
+    return jnp.argmax(x >= xmax[..., None], axis=-1)
+
+
+def _steps(re: Array, im: Array) -> tuple[Array, Array]:
+    """``(Re, Im)`` of ``f[k+1] conj f[k]`` along the last axis (its angle is the step)."""
+    dot = re[..., :-1] * re[..., 1:] + im[..., :-1] * im[..., 1:]
+    crs = re[..., :-1] * im[..., 1:] - im[..., :-1] * re[..., 1:]
+    return dot, crs
+
+
+def _window(X: Array, plant, start, length: int, step: int) -> Array:
+    """``X[..., plant, start:start+length:step]`` of a ``[2, p, m, n_pert, n_f]`` array (or
+    ``X[..., start:...]`` of ``[2, p, m, n_f]`` when ``plant`` is None)."""
+    i32 = jnp.int32
+    if plant is None:
+        idx = (i32(0),) * (X.ndim - 1) + (start.astype(i32),)
+        W = jax.lax.dynamic_slice(X, idx, (*X.shape[:-1], length))
+    else:
+        idx = (i32(0),) * (X.ndim - 2) + (plant.astype(i32), start.astype(i32))
+        W = jax.lax.dynamic_slice(X, idx, (*X.shape[:-2], 1, length))[..., 0, :]
+    return W[..., ::step]
+
+
+def shaped_nugap_max_zoom(
+    grid: ZoomGrid,
+    counts_nom: PoleCounts,
+    counts_pert: PoleCounts,
+    weights_at: Callable[[Array], tuple[Array, Array]],
+    n_peaks: int = 8,
+    n_phase: int = 32,
+) -> tuple[Array, Array]:
+    """``max_i δν(W2 P W1, W2 P_i W1)`` for ONE weight candidate on the fine grid ``omega_f``,
+    evaluated on its coarse subgrid and refined in windows (module notes; jittable).
+
+    Parameters
+    ----------
+    grid : ZoomGrid
+        The plants' responses (:meth:`ZoomGrid.from_fine`).
+    counts_nom, counts_pert : PoleCounts  # scalars / [n_pert]
+    weights_at : callable
+        ``ω [k] → (w1 [k, m] complex, w2 [p] real or [k, p] complex)``: the candidate's diagonal
+        weights (``LeadLagWeights.freqresp_diag`` with θ bound).
+    n_peaks, n_phase : int
+        Plants refined around their κ peak; coarse steps resampled for the winding test.
+
+    Returns
+    -------
+    (value, index) : (Array, Array)
+        The largest ν-gap (1 where a winding test fails or κ reaches 1) and the plant.
+
+    Examples
+    --------
+    >>> import numpy as np, jax.numpy as jnp
+    >>> from jaxmode import PaperWeights, freqresp, as_ss, uuv
+    >>> from jaxmode.robust._nugap import planar, pole_counts, PoleCounts
+    >>> w = jnp.logspace(-3, 4, 4097)
+    >>> P = as_ss(uuv.nominal_plant())
+    >>> Pi = jnp.stack([freqresp(P._replace(A=P.A * s), w) for s in (0.9, 1.1)])
+    >>> th = uuv.paper_candidates()[1]
+    >>> grid = ZoomGrid.from_fine(w, planar(freqresp(P, w)), planar(Pi))
+    >>> value, index = shaped_nugap_max_zoom(
+    ...     grid, pole_counts(P),
+    ...     PoleCounts(jnp.zeros(2, int), jnp.zeros(2, int)),
+    ...     lambda om: PaperWeights().freqresp_diag(th, om), n_peaks=2, n_phase=4)
+    """
+    omega_f, P_f, Pi_f = grid.omega_f, grid.P_f, grid.Pi_f
+    S = grid.stride
+    sub = S // ZOOM_SUB
+    n_f, n_c, n_pert = omega_f.shape[0], grid.omega_c.shape[0], Pi_f.shape[3]
+    n_peaks, n_phase = min(n_peaks, n_pert), min(n_phase, 2 * n_pert)
+
+    # --- coarse grid: every plant, every S-th point ---------------------------------------------
+    w1, w2 = weights_at(grid.omega_c)
+    E1, E2 = _shape_planar(grid.P_c, w1, w2), _shape_planar(grid.Pi_c, w1, w2)
+    kap = _kappa(E1, E2, _pairs.graph_factor(E1))  # [n_pert, n_c]
+    f = _det_f(E1, E2)
+    dot, crs = _steps(f.re, f.im)  # [n_pert, n_c − 1]
+
+    # --- winding: resample the steps that turn fastest ------------------------------------------
+    # −cos(step); a non-finite step first (its plant fails the test anyway)
+    score = -dot * jax.lax.rsqrt(jnp.maximum(dot * dot + crs * crs, 1e-300))
+    score = jnp.where(jnp.isfinite(score), score, 2.0)
+    s1 = jnp.max(score, axis=1)
+    k1 = _first_max(score, s1)
+    score2 = jnp.where(jnp.arange(n_c - 1)[None, :] == k1[:, None], -3.0, score)
+    s2 = jnp.max(score2, axis=1)
+    k2 = _first_max(score2, s2)
+    plants = jnp.arange(n_pert)
+    cand_k = jnp.concatenate([k1, k2])
+    cand_p = jnp.concatenate([plants, plants])
+    cand_s = jnp.concatenate([s1, s2])
+    _, sel = jax.lax.top_k(cand_s, n_phase)  # small: 2·n_pert entries
+    wp, wk = cand_p[sel], cand_k[sel]
+
+    def phase_fix(i, k):
+        st = k * S
+        om = _window(omega_f, None, st, S + 1, sub)
+        a, b = weights_at(om)
+        g = _det_f(
+            _shape_planar(_window(P_f, None, st, S + 1, sub), a, b),
+            _shape_planar(_window(Pi_f, i, st, S + 1, sub), a, b),
+        )
+        d, c = _steps(g.re, g.im)
+        fix = jnp.sum(jnp.arctan2(c, d)) - jnp.arctan2(crs[i, k], dot[i, k])
+        return jnp.where(jnp.isfinite(fix), fix, 0.0)
+
+    extra = jnp.zeros(n_pert).at[wp].add(jax.vmap(phase_fix)(wp, wk))
+    ok = jax.vmap(
+        lambda re, im, c2, e: _winding_ok_from_phase(_pairs.Cx(re, im), counts_nom, c2, e)
+    )(f.re, f.im, counts_pert, extra)
+
+    # --- κ: two zoom levels around the coarse peaks of the top plants ---------------------------
+    kmax = jnp.max(kap, axis=1)
+    karg = _first_max(kap, kmax)
+    _, top = jax.lax.top_k(kmax, n_peaks)
+
+    def kappa_at(i, st, length, step):
+        om = _window(omega_f, None, st, length, step)
+        a, b = weights_at(om)
+        e1 = _shape_planar(_window(P_f, None, st, length, step), a, b)
+        e2 = _shape_planar(_window(Pi_f, i, st, length, step), a, b)
+        return om, _kappa(e1, e2)
+
+    def peak(i):
+        st1 = jnp.clip((karg[i] - 1) * S, 0, n_f - (2 * S + 1))
+        _, k_1 = kappa_at(i, st1, 2 * S + 1, sub)  # every sub-th point over two coarse steps
+        st2 = jnp.clip(st1 + jnp.argmax(k_1) * sub - sub, 0, n_f - (2 * sub + 1))
+        om2, k_2 = kappa_at(i, st2, 2 * sub + 1, 1)  # every fine point around the best
+        v, _ = _parabolic_peak(jnp.log(om2), k_2)
+        return v
+
+    refined = jax.vmap(peak)(top)
+    per = kmax.at[top].max(refined)  # each plant's best estimate of its own peak
+    per = jnp.where(ok, jnp.minimum(per, 1.0), 1.0)
+    idx = jnp.argmax(per)
+    return per[idx], idx

@@ -1,0 +1,182 @@
+"""The zoomed ν-gap (jaxmode/robust/_nugapzoom.py) against the dense kernel on the same grid.
+
+The reference is :func:`shaped_nugap_max_planar` evaluated at every point of the zoom's fine
+grid, itself tested against the exact :func:`jaxmode.nugap` in test_nugap.py. The zoom
+evaluates the same pointwise arithmetic at a subset of those points, so where it finds the
+same peaks and resolves the same phase steps its value is the dense one to rounding.
+"""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmode.pipeline._config import default_config
+from jaxmode.pipeline._problem import Problem, nugap_stage
+from jaxmode.plants import uuv
+from jaxmode.robust._nugap import PoleCounts, planar, shaped_nugap_max_planar
+from jaxmode.robust._nugapzoom import (
+    ZOOM_OMEGA,
+    ZoomGrid,
+    shaped_nugap_max_zoom,
+    zoom_stride,
+)
+from jaxmode.robust._weights import LeadLagWeights
+
+# UUV candidates of a 2 000-candidate study (2026-12-20) where the coarse grid alone decides
+# the winding test wrongly (ν-gap 0.9987 on the dense grid, 1 without the phase windows), and
+# where the dense 256-point kernel's parabola overshot to 1.0071
+THETA_PHASE = [86.4552324146087, 0.0977108995075874, 0.39211146326059804,
+               0.0034701739293393112, 0.29103210548551117, 0.6982516429100157,
+               0.03114981497000167, 12.337388820083952, 0.03982118489094872,
+               312.24304061115976, 0.022918681764328406, 50.90699976842081]  # fmt: skip
+THETA_OVER = [5.9796479709539, 395.4587654898985, 0.5508325154258029, 0.17123348278864395,
+              174.10634195038637, 0.030342150389205156, 13.12298610694296, 0.9309986568315415,
+              0.0071719378477212775, 0.2118383372439975, 0.011038125282145952,
+              0.007500162236144923]  # fmt: skip
+
+
+@functools.cache
+def _uuv():
+    return Problem.from_config(default_config())  # 64 plants, zoom grid of stride 32
+
+
+@functools.cache
+def _stage():
+    prob = _uuv()
+    return jax.jit(jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)))
+
+
+def _thetas(rng, n):
+    lo, hi = (np.asarray(b, float) for b in uuv.BOUNDS)
+    lin = lo + (hi - lo) * rng.random((n // 2, lo.size))
+    s = 0.005  # log-uniform half: corner frequencies down to 0.005 rad/s, as the search reaches
+    log = np.exp(np.log(lo + s) + np.log((hi + s) / (lo + s)) * rng.random((n - n // 2, lo.size)))
+    return np.concatenate([np.asarray(uuv.paper_candidates()), [THETA_PHASE], lin, log - s])
+
+
+def _dense(grid: ZoomGrid, cn, cp, at):
+    """The dense kernel at every fine point (the reference)."""
+    w1, w2 = at(grid.omega_f)
+    return shaped_nugap_max_planar(grid.P_f, grid.Pi_f, grid.omega_f, cn, cp, w1, w2)
+
+
+def _both(grid, cn, cp, weights, thetas, **kw):
+    def pair(th):
+        at = functools.partial(weights.freqresp_diag, th)
+        return shaped_nugap_max_zoom(grid, cn, cp, at, **kw), _dense(grid, cn, cp, at)
+
+    (vz, iz), (vd, idd) = jax.jit(jax.vmap(pair))(jnp.asarray(thetas))
+    return np.asarray(vz), np.asarray(iz), np.asarray(vd), np.asarray(idd)
+
+
+def test_uuv_zoom_equals_dense_fine_grid(rng):
+    """64 perturbed UUV plants, 29 candidates (the paper's five, a phase-window case, half
+    log-uniform): the value of every one and the maximizing plant wherever it matters."""
+    prob = _uuv()
+    d = prob.data
+    assert d.zoom is not None and d.zoom.stride == 32 and d.zoom.omega_f.shape == (4097,)
+    th = _thetas(rng, 23)
+    vz, iz, vd, idd = _both(d.zoom, d.counts_nom, d.counts_pert, prob.weights, th)
+    assert np.all(np.isfinite(vz)) and np.all((vz >= 0.0) & (vz <= 1.0))
+    np.testing.assert_allclose(vz, vd, rtol=0, atol=1e-12)
+    below = vd < 1.0  # at 1 (winding failed) any failing plant is a right answer
+    np.testing.assert_array_equal(iz[below], idd[below])
+    assert vd[5] < 0.999 and 0.0 < vd[5]  # the phase-window case is not 1
+    # without the phase windows, the coarse grid decides that case wrongly
+    vz0, _, _, _ = _both(d.zoom, d.counts_nom, d.counts_pert, prob.weights, th[5:6], n_phase=0)
+    assert vz0[0] == 1.0
+    # the pipeline's ν-gap stage is this kernel
+    v, i = _stage()(jnp.asarray(th))
+    np.testing.assert_array_equal(np.asarray(v), vz)
+    np.testing.assert_array_equal(np.asarray(i), iz)
+
+
+def test_dense_kernel_never_exceeds_one(rng):
+    """κ ≤ 1: the dense 256-point kernel's parabola through a peak at ≈ 1 gave 1.0071; the
+    pipeline's stage (the zoom) stays in [0, 1] and gives 1, never NaN, for degenerate weights."""
+    dense = Problem.from_config(default_config(), omega=np.logspace(-3.0, 4.0, 256))
+    assert dense.data.zoom is None
+    v, _ = jax.jit(jax.vmap(lambda t: nugap_stage(t, dense.data, dense.weights)))(
+        jnp.asarray([THETA_OVER])
+    )
+    assert 0.99 < float(v[0]) <= 1.0
+    th = _thetas(rng, 23)  # the shape the other test compiled
+    th[0], th[1], th[2] = THETA_OVER, 0.0, np.nan  # all-zero weights: 0/0 at s = 0
+    v = np.asarray(_stage()(jnp.asarray(th))[0])
+    assert np.all(np.isfinite(v)) and np.all((v >= 0.0) & (v <= 1.0))
+    assert 0.99 < v[0] and v[1] == 1.0 and v[2] == 1.0
+
+
+def _resonant_family(zeta: float, n_pert: int, rng):
+    """2×2 plant with two resonances of damping ``zeta`` (0.5 and 3 rad/s, coupled), and
+    ``n_pert`` plants with the stiffness and damping entries off by up to ±30 %."""
+    w1, w2 = 0.5, 3.0
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-(w1**2), -2 * zeta * w1, 0.1, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [0.05, 0.0, -(w2**2), -2 * zeta * w2],
+        ]
+    )
+    B = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.0], [0.2, 1.0]])
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+    D = np.zeros((2, 2))
+    Ai = np.repeat(A[None], n_pert, axis=0)
+    rows = [1, 3]
+    Ai[:, rows, :] *= rng.uniform(0.7, 1.3, size=(n_pert, 2, 4))
+    return A, B, C, D, Ai
+
+
+@pytest.mark.parametrize("zeta", [0.05, 0.02])
+def test_lightly_damped_plants(zeta, rng):
+    """Resonances of ζ = 0.05 and 0.02: the coarse step comes down to 8 fine points (3 %),
+    and the zoom still equals the dense fine grid on 24 random lead-lag weight sets."""
+    A, B, C, D, Ai = _resonant_family(zeta, 24, rng)
+    assert zoom_stride(A, B, C, D) == 8
+    Pi = np.stack([_resp(a, B, C, D, ZOOM_OMEGA) for a in Ai])
+    grid = ZoomGrid.from_fine(ZOOM_OMEGA, planar(_resp(A, B, C, D, ZOOM_OMEGA)), planar(Pi), 8)
+    cn = PoleCounts(jnp.asarray(0), jnp.asarray(0))
+    n_rhp = [int(np.sum(np.linalg.eigvals(a).real > 0)) for a in Ai]
+    cp = PoleCounts(jnp.asarray(n_rhp), jnp.zeros(len(Ai), int))
+    weights = LeadLagWeights(n_inputs=2, n_outputs=2, integrators=(False, True))
+    lo = np.array([0.5, 0.01, 0.01, 0.5, 0.01, 0.01, 0.1, 0.1])
+    hi = np.array([50.0, 20.0, 20.0, 50.0, 20.0, 20.0, 10.0, 10.0])
+    th = np.exp(np.log(lo) + np.log(hi / lo) * rng.random((24, lo.size)))
+    vz, iz, vd, idd = _both(grid, cn, cp, weights, th)
+    assert np.any(vd < 0.5) and np.any(vd > 0.5)  # both sides of a typical margin
+    np.testing.assert_allclose(vz, vd, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(iz[vd < 1], idd[vd < 1])
+
+
+def _resp(A, B, C, D, w):
+    """``G(jω)`` by NumPy (a vmapped LAPACK solve can deadlock XLA's CPU pool)."""
+    X = np.linalg.solve(
+        1j * w[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(B, (w.size, *B.shape))
+    )
+    return jnp.asarray(C @ X + D)
+
+
+def test_stride_rule():
+    P = uuv.nominal_plant()
+    assert zoom_stride(*(np.asarray(x) for x in (P.A, P.B, P.C, P.D))) == 32  # ζ = 0.161
+    real = (np.diag([-1.0, -10.0]), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
+    assert zoom_stride(*real) == 32
+    # a pole of ζ = 0.1: 32 fine points (ln-step 0.126) are too many, 16 (0.063) fit
+    osc = (np.array([[0.0, 1.0], [-1.0, -0.2]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]),
+           np.zeros((1, 1)))  # fmt: skip
+    assert zoom_stride(*osc) == 16
+    osc2 = (osc[0] * np.array([[1.0, 1.0], [1.0, 0.25]]), *osc[1:])  # ζ = 0.025
+    assert zoom_stride(*osc2) == 8
+
+
+def test_grid_sizes_are_checked():
+    with pytest.raises(ValueError, match="multiple of stride"):
+        ZoomGrid.from_fine(np.logspace(-3, 4, 4096), np.zeros((2, 1, 1, 4096)),
+                           np.zeros((2, 1, 1, 3, 4096)), 32)  # fmt: skip
+    with pytest.raises(ValueError, match="multiple of 8"):
+        ZoomGrid.from_fine(np.logspace(-3, 4, 13), np.zeros((2, 1, 1, 13)),
+                           np.zeros((2, 1, 1, 3, 13)), 4)  # fmt: skip
