@@ -15,8 +15,10 @@ Run ``python -m benchmarks.generation [--quick] [--json OUT]``.
   reference scaling for zero nominal θ error; its step response on the SAME graded time grid
   by scipy ``expm`` ZOH per segment and a recursion; the five eq. 34 objectives from it (e_ss
   from the closed-loop DC gains of the same perturbed plants); the ν-gap against the SAME
-  perturbed plants on the SAME frequency grid with numpy (batched eigh for the inverse square
-  roots, SVD for σ_max, winding from the phase of det). The MODE step is jaxmode's in both
+  perturbed plants with numpy on the 256-point grid (batched eigh for the inverse square
+  roots, SVD for σ_max, winding from the phase of det). jaxmode's ν-gap is on its 4 097-point
+  zoom grid since 2026-12-20 (every 32nd point for all plants, windows around the peaks and
+  the fast phase steps), 16 × finer than the reference's for less work. The MODE step is jaxmode's in both
   (the MODE engine alone is ``benchmarks.engine``). The reference is timed on a subset of
   candidates and scaled linearly to the population; the output says so.
 """
@@ -40,7 +42,7 @@ import jaxmode as jm
 from jaxmode.moo._mode import init as mode_init
 from jaxmode.pipeline._config import default_config
 from jaxmode.pipeline._design import _keys, _step_fn, mode_config
-from jaxmode.pipeline._problem import Problem
+from jaxmode.pipeline._problem import DEFAULT_NUGAP_OMEGA, Problem
 from jaxmode.pipeline._xlaflags import fast_compile_info
 from jaxmode.plants import uuv
 
@@ -53,9 +55,16 @@ QUICK = {"pop": 8, "n_plants": 4, "n_omega": 256, "n_ref": 1, "repeats": 2}
 @functools.lru_cache(maxsize=8)
 def problem_for(n_plants: int = 64, n_omega: int = 256) -> Problem:
     """The UUV problem with ``n_plants`` perturbed plants and ``n_omega`` ν-gap frequencies
-    (cached: benchmarks run in one process share its compiled stages)."""
+    (cached: benchmarks run in one process share its compiled stages).
+
+    ``n_omega = 256`` is the default problem, as ``jaxmode design`` builds it: its ν-gap on the
+    4 097-point zoom grid (``jaxmode/robust/_nugapzoom.py``), ``data.omega`` the 256-point grid
+    that the reference loop evaluates densely. Other sizes give a dense grid of that many points.
+    """
     base = default_config()
     cfg = replace(base, uncertainty=replace(base.uncertainty, n_plants=n_plants))
+    if n_omega == len(DEFAULT_NUGAP_OMEGA):
+        return Problem.from_config(cfg)
     return Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, n_omega))
 
 
@@ -280,7 +289,13 @@ def run(quick: bool) -> dict:
         "settings": {
             "pop": s["pop"],
             "n_perturbed_plants": int(prob.data.Pi_jw.shape[0]),
-            "n_frequencies": int(prob.data.omega.shape[0]),
+            "n_frequencies": int(prob.data.omega.shape[0]),  # the reference's ν-gap grid
+            "jaxmode_nugap_grid": (
+                f"zoom: {prob.data.zoom.omega_f.shape[0]} points, every "
+                f"{prob.data.zoom.stride}th for all plants"
+                if prob.data.zoom is not None
+                else f"dense: {prob.data.omega.shape[0]} points"
+            ),
             "n_time_steps": int(prob.sim.n_samples),
             "same_settings_in_reference": True,
             "settings_ratio_reference_over_jaxmode": 1.0,

@@ -17,7 +17,11 @@ order nc = n + nK, N_pert perturbed plants, N_ω frequencies, N_t time samples.
 * ν-gap: per (plant, frequency) the elementwise shaping of two 3×3 responses (2·9·4), two
   Gram products 3×3 complex (2·27·8), the closed-form chordal distance (≈ 3 more 3×3 complex
   products and a 3×3 Hermitian eigenvalue, ≈ 800) and det(I + Pi*·Ps) for the winding
-  (≈ 27·8 + 14·8): ``NUGAP_POINT`` = 1 700 flops.
+  (≈ 27·8 + 14·8): ``NUGAP_POINT`` = 1 700 flops. The default problem evaluates them on the
+  zoom grid (``jaxmode/robust/_nugapzoom.py``): every plant on the coarse grid (129 points),
+  then ``n_peaks`` plants on two zoom levels (17 + 9 points, each a full point: the nominal's
+  graph factor is not shared there) and ``n_phase`` phase windows (9 points, the shaping and
+  the determinant, counted ``NUGAP_POINT / 4``); :func:`nugap_points` counts them.
 * simulation: per time segment (3) one expm of order nc + 1 (Padé 13: 6 products and a solve,
   plus ``n_squarings`` squarings, each 2 (nc+1)³), then N_t steps of z ← Ad z + Bd w
   (2 nc (nc + 1)) and the objectives' reductions (≈ 10 N_t).
@@ -52,8 +56,24 @@ NUGAP_POINT = 1700
 N_PEAK = {"quick": 512, "full": 2048}
 
 
-def stage_flops(ns: int, nk: int, n: int, n_pert: int, n_w: int, segments, n_sq: int) -> dict:
-    """Model flops of each stage for one candidate (see the module docstring)."""
+def nugap_points(data) -> float:
+    """(plant, frequency) points of the ν-gap stage for one candidate, in ``NUGAP_POINT`` units."""
+    n_pert = int(data.Pi_jw.shape[0])
+    if data.zoom is None:
+        return float(n_pert * data.omega.shape[0])
+    from jaxmode.robust._nugapzoom import ZOOM_SUB
+
+    sub = data.zoom.stride // ZOOM_SUB
+    n_peaks, n_phase = min(8, n_pert), min(32, 2 * n_pert)  # shaped_nugap_max_zoom's defaults
+    level_pts = (2 * ZOOM_SUB + 1) + (2 * sub + 1)
+    return float(
+        n_pert * data.zoom.omega_c.shape[0] + n_peaks * level_pts + n_phase * (ZOOM_SUB + 1) / 4
+    )
+
+
+def stage_flops(ns: int, nk: int, n: int, n_pert: int, n_w: float, segments, n_sq: int) -> dict:
+    """Model flops of each stage for one candidate (see the module docstring); ``n_w`` is the
+    ν-gap's points per perturbed plant (:func:`nugap_points` / ``n_pert``)."""
     N = 2 * ns
     care = K_SIGN * 2 * N**3 + K_REFINE * K_SIGN * 6 * ns**3
     m = p = 3
@@ -124,7 +144,7 @@ def run(quick: bool) -> dict:
         nk,
         n,
         int(prob.data.Pi_jw.shape[0]),
-        int(prob.data.omega.shape[0]),
+        nugap_points(prob.data) / int(prob.data.Pi_jw.shape[0]),
         prob.sim.segments,
         prob.sim.n_squarings,
     )

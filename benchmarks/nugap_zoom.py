@@ -1,0 +1,169 @@
+"""Benchmark: the pipeline's zoomed ν-gap against the dense kernel on the same fine grid.
+
+Run ``python -m benchmarks.nugap_zoom [--quick] [--json OUT]``.
+
+The ν-gap stage of the default problem (``jaxmode/robust/_nugapzoom.py``: a 4 097-point grid
+evaluated on its every 32nd point for all 64 perturbed plants, refined around the top plants'
+peaks and in the fastest phase steps) is compared, in one process, with
+
+* the dense kernel (``shaped_nugap_max_planar``) at every point of the same 4 097-point grid:
+  the zoom's reference, the same arithmetic at every point;
+* the dense kernel on the 256-point grid (the ν-gap stage until 2026-12-20) and on an
+  independent 4 096-point grid;
+
+on ``n`` UUV candidates, half uniform in Table III's box and half log-uniform (corner
+frequencies down to 0.005 rad/s, as the log search reaches), the paper's five among them. It
+reports the largest differences (over all candidates and over those with ν-gap < 0.5, the
+region of the robustness constraint), how many candidates differ by more than 1e-6, whether
+the maximizing plant and the winding verdict are the same, and the time of each kernel for one
+chunk of 16 candidates (median of repeats, compile apart; run it on one core with
+``taskset -c 0`` for per-core figures).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxmode
+from benchmarks.generation import machine
+from jaxmode.pipeline._config import config_from_dict
+from jaxmode.pipeline._problem import Problem, nugap_stage
+from jaxmode.pipeline._xlaflags import fusion_emitter_options
+from jaxmode.plants import uuv
+from jaxmode.robust._nugap import shaped_nugap_max_planar
+
+CHUNK = 16
+
+
+def candidates(n: int, seed: int = 0) -> np.ndarray:
+    """``n`` UUV weight vectors: the paper's five, then half uniform, half log-uniform."""
+    rng = np.random.default_rng(seed)
+    lo, hi = (np.asarray(b, float) for b in uuv.BOUNDS)
+    th = lo + (hi - lo) * rng.random((n, lo.size))
+    s = 0.005
+    log = np.exp(np.log(lo + s) + np.log((hi + s) / (lo + s)) * rng.random((n - n // 2, lo.size)))
+    th[n // 2 :] = log - s
+    th[:5] = np.asarray(uuv.paper_candidates())
+    return th
+
+
+def _dense_fine(prob: Problem):
+    """The dense kernel at every point of the zoom's fine grid (jitted, vmapped)."""
+    z, d, w = prob.data.zoom, prob.data, prob.weights
+
+    def one(th):
+        w1, w2 = w.freqresp_diag(th, z.omega_f)
+        return shaped_nugap_max_planar(
+            z.P_f, z.Pi_f, z.omega_f, d.counts_nom, d.counts_pert, w1, w2
+        )
+
+    return jax.jit(jax.vmap(one), compiler_options=fusion_emitter_options())
+
+
+def _stage(prob: Problem):
+    return jax.jit(
+        jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)),
+        compiler_options=fusion_emitter_options(),
+    )
+
+
+def _run(fn, th: np.ndarray, repeats: int) -> dict:
+    t0 = time.perf_counter()
+    first = jax.block_until_ready(fn(jnp.asarray(th[:CHUNK])))
+    t_first = time.perf_counter() - t0
+    vals, idx = [], []
+    for c in range(0, len(th), CHUNK):
+        v, i = fn(jnp.asarray(th[c : c + CHUNK]))
+        vals.append(np.asarray(v))
+        idx.append(np.asarray(i))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(jnp.asarray(th[:CHUNK])))
+        ts.append(time.perf_counter() - t0)
+    med = float(np.median(ts))
+    del first
+    return {
+        "values": np.concatenate(vals),
+        "index": np.concatenate(idx),
+        "ms_per_chunk": 1e3 * med,
+        "compile_s": max(t_first - med, 0.0),
+    }
+
+
+def _compare(a: dict, ref: dict) -> dict:
+    va, vr = a["values"], ref["values"]
+    d = np.abs(va - vr)
+    low = vr < 0.5
+    both = (va < 1.0) & (vr < 1.0)
+    return {
+        "max_abs": float(d.max()),
+        "max_abs_below_0_5": float(d[low].max()) if low.any() else 0.0,
+        "n_above_1e-6": int(np.sum(d > 1e-6)),
+        "n_below_0_5": int(low.sum()),
+        "winding_verdicts_differ": int(np.sum((va >= 1.0) != (vr >= 1.0))),
+        "max_plant_differs": int(np.sum(a["index"][both] != ref["index"][both])),
+        "values_above_one": int(np.sum(va > 1.0)),
+    }
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="32 candidates, 8 plants")
+    ap.add_argument("--n", type=int, default=2000, help="candidates (default 2000)")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    jaxmode.enable_fast_compile()  # as the command line: elemental emitters, ν-gap fused
+    n, n_plants, repeats = (32, 8, 3) if args.quick else (args.n, 64, 9)
+    cfg = config_from_dict({"uncertainty": {"n_plants": n_plants}})
+    zoom = Problem.from_config(cfg)
+    dense256 = Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, 256))
+    dense4096 = Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, 4096))
+    th = candidates(n)
+    runs = {
+        "zoom (default stage)": _run(_stage(zoom), th, repeats),
+        "dense, same 4 097 points": _run(_dense_fine(zoom), th, repeats),
+        "dense, 256 points (before 2026-12-20)": _run(_stage(dense256), th, repeats),
+        "dense, 4 096 points": _run(_stage(dense4096), th, repeats),
+    }
+    ref = runs["dense, same 4 097 points"]
+    out = {
+        "benchmark": "nugap_zoom",
+        "quick": args.quick,
+        "machine": machine(),
+        "candidates": n,
+        "n_plants": n_plants,
+        "zoom": {
+            "fine_points": int(zoom.data.zoom.omega_f.shape[0]),
+            "stride": zoom.data.zoom.stride,
+        },
+        "kernels": {},
+    }
+    for name, r in runs.items():
+        row = {"ms_per_chunk_of_16": r["ms_per_chunk"], "compile_s": r["compile_s"]}
+        row["vs_dense_same_fine_grid"] = _compare(r, ref)
+        row["vs_dense_4096"] = _compare(r, runs["dense, 4 096 points"])
+        out["kernels"][name] = row
+        c, c4 = row["vs_dense_same_fine_grid"], row["vs_dense_4096"]
+        print(
+            f"{name:40s} {r['ms_per_chunk']:8.2f} ms / {CHUNK} (compile {r['compile_s']:5.1f} s)"
+            f" | vs dense 4097: max {c['max_abs']:.1e} (<0.5: {c['max_abs_below_0_5']:.1e}),"
+            f" >1e-6: {c['n_above_1e-6']}, winding differs {c['winding_verdicts_differ']},"
+            f" plant differs {c['max_plant_differs']}"
+            f" | vs dense 4096: max {c4['max_abs']:.1e} (<0.5: {c4['max_abs_below_0_5']:.1e}),"
+            f" >1e-6: {c4['n_above_1e-6']} | > 1: {c['values_above_one']}"
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+    return out
+
+
+if __name__ == "__main__":
+    main()
