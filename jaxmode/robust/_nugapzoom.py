@@ -257,19 +257,30 @@ def shaped_nugap_max_zoom(
     karg = _first_max(kap, kmax)
     _, top = jax.lax.top_k(kmax, n_peaks)
 
-    def kappa_at(i, st, length, step):
-        om = _window(omega_f, None, st, length, step)
+    n_lv = 2 * ZOOM_SUB + 1  # points of a zoom level
+    lanes = jnp.arange(n_lv)
+
+    def level(i, carry):
+        """κ of plant ``i`` at ``n_lv`` fine points from ``start`` by ``step``, and where the
+        next level starts (every fine point around the best)."""
+        start, step, _, _ = carry
+        start = jnp.clip(start, 0, n_f - 1 - step * (n_lv - 1))
+        idx = start + step * lanes
+        om = omega_f[idx]
         a, b = weights_at(om)
-        e1 = _shape_planar(_window(P_f, None, st, length, step), a, b)
-        e2 = _shape_planar(_window(Pi_f, i, st, length, step), a, b)
-        return om, _kappa(e1, e2)
+        k = _kappa(
+            _shape_planar(P_f[..., idx], a, b), _shape_planar(Pi_f[:, :, :, i, idx], a, b)
+        )
+        best = idx[_first_max(k, jnp.max(k))]
+        return best - ZOOM_SUB, jnp.ones_like(step), idx, k
 
     def peak(i):
-        st1 = jnp.clip((karg[i] - 1) * S, 0, n_f - (2 * S + 1))
-        _, k_1 = kappa_at(i, st1, 2 * S + 1, sub)  # every sub-th point over two coarse steps
-        st2 = jnp.clip(st1 + jnp.argmax(k_1) * sub - sub, 0, n_f - (2 * sub + 1))
-        om2, k_2 = kappa_at(i, st2, 2 * sub + 1, 1)  # every fine point around the best
-        v, _ = _parabolic_peak(jnp.log(om2), k_2)
+        # level 1: every sub-th point over the two coarse steps beside the coarse maximum;
+        # level 2: every fine point within ±ZOOM_SUB of level 1's best. One loop body: the
+        # κ arithmetic is compiled once for both levels (a second copy cost 3 s of compile).
+        init = ((karg[i] - 1) * S, jnp.asarray(sub), lanes, jnp.zeros(n_lv))
+        _, _, idx, k = jax.lax.fori_loop(0, 2, lambda _, c: level(i, c), init)
+        v, _ = _parabolic_peak(jnp.log(omega_f[idx]), k)
         return v
 
     refined = jax.vmap(peak)(top)
