@@ -268,9 +268,7 @@ def shaped_nugap_max_zoom(
         idx = start + step * lanes
         om = omega_f[idx]
         a, b = weights_at(om)
-        k = _kappa(
-            _shape_planar(P_f[..., idx], a, b), _shape_planar(Pi_f[:, :, :, i, idx], a, b)
-        )
+        k = _kappa(_shape_planar(P_f[..., idx], a, b), _shape_planar(Pi_f[:, :, :, i, idx], a, b))
         best = idx[_first_max(k, jnp.max(k))]
         return best - ZOOM_SUB, jnp.ones_like(step), idx, k
 
