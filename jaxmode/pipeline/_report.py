@@ -297,6 +297,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "timings": result.timings,
         "compilation_cache": {**cache_info().to_dict(), "stored_stages": stored_counts()},
         "xla_fast_compile": fast_compile_info(),
+        "nugap_grid": _nugap_grid(problem),
         "objective_names": list(OBJECTIVE_NAMES),
         "hv_reference": result.hv_ref.tolist(),
         "runs": runs,
@@ -371,6 +372,42 @@ def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict
     return d
 
 
+def _nugap_grid(problem) -> dict:
+    """The ν-gap stage's frequency grid, as the report states it."""
+    d = problem.data
+    n_pert = int(d.Pi_jw.shape[0])
+    if d.zoom is None:
+        return {"kind": "dense", "points": int(d.omega.shape[0]), "n_plants": n_pert}
+    w = np.asarray(d.zoom.omega_f)
+    return {
+        "kind": "zoom",
+        "points": int(w.size),
+        "coarse_points": int(d.zoom.omega_c.shape[0]),
+        "stride": d.zoom.stride,
+        "range_rad_s": [float(w[0]), float(w[-1])],
+        "n_plants": n_pert,
+    }
+
+
+def _nugap_line(g: dict | None) -> str:
+    """One sentence on the ν-gap grid (results written before 2026-12-20 have none)."""
+    if not g:
+        return "ν-gap grid: not recorded (a results file of an earlier version)."
+    if g["kind"] == "dense":
+        return (
+            f"ν-gap: {g['n_plants']} perturbed plants on a grid of {g['points']} frequencies, "
+            "every point evaluated."
+        )
+    lo, hi = g["range_rad_s"]
+    return (
+        f"ν-gap: {g['n_plants']} perturbed plants on {g['points']} frequencies ({lo:g} to "
+        f"{hi:g} rad/s), every {g['stride']}th for all plants, every one around the peaks and "
+        "in the fastest phase steps: the value of the dense grid to rounding "
+        "(jaxmode/robust/_nugapzoom.py). Until 2026-12-20 the grid had 256 points, up to 2.2e-4 "
+        "below this one where δν < 0.5 (`python -m benchmarks.nugap_zoom`)."
+    )
+
+
 def _cache_line(c: dict | None) -> str:
     """One sentence on the persistent compilation cache of this run."""
     if not c or not c["enabled"]:
@@ -439,6 +476,8 @@ def _markdown(res: dict, name: str) -> str:
         "",
         _cache_line(res.get("compilation_cache")),
         _xla_line(res.get("xla_fast_compile")),
+        "",
+        _nugap_line(res.get("nugap_grid")),
         "",
         f"Merged front: {len(res['front']['F'])} non-dominated feasible designs, normalized "
         f"hypervolume {res['front']['hv']:.4f} (reference point {res['hv_reference']}).",

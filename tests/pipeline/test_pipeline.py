@@ -173,8 +173,11 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
         "figures",
         "compilation_cache",
         "xla_fast_compile",
+        "nugap_grid",
     ):
         assert key in saved
+    g = saved["nugap_grid"]  # the default problem's ν-gap is on the zoom grid
+    assert (g["kind"], g["points"], g["coarse_points"], g["stride"]) == ("zoom", 4097, 129, 32)
     # this suite compiles with the elemental emitters (conftest), and the report says so
     assert saved["xla_fast_compile"]["on"] == jm.fast_compile_reason()[0]
     assert len(saved["runs"]) == 2 and len(saved["paper_candidates"]) == 5
@@ -187,6 +190,7 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     report = (tmp_path / "out" / "report.md").read_text()
     assert "## Verdict" in report and "K5" in report
     assert "Compilation cache:" in report and "XLA CPU emitters:" in report
+    assert "ν-gap: 64 perturbed plants on 4097 frequencies" in report
     assert out["validation"]["monte_carlo"]["stable"] == 64
 
 
