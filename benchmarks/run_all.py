@@ -26,6 +26,7 @@ BENCHMARKS = (
     "roofline",
     "synthesis",
     "nugap",
+    "nugap_zoom",
     "simulate",
     "engine",
     "mu",

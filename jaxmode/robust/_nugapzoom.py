@@ -5,7 +5,8 @@ winding determinant at every point of its grid for every perturbed plant. On the
 256-point grid that is 2.2e-4 off the same computation on a 4 096-point grid for the UUV
 candidates whose ν-gap is below 0.5 (2 000 candidates, 2026-12-20: half the candidates off by
 more than 1e-6; the parabola through the grid maximum does not follow the peaks of the
-lightly damped pitch mode). Evaluating the fine grid everywhere costs 16 × as much.
+lightly damped pitch mode). Evaluating the fine grid at every point costs 1 030 ms per 16
+candidates on one core, 38 × the 256-point grid's 26.8 ms; this kernel takes 17.3 ms.
 
 Here the fine grid ``omega_f`` (``n_f = stride·(n_c − 1) + 1`` points) is evaluated on its
 every ``stride``-th point (the coarse grid, ``n_c`` points) for all plants, and finely only
@@ -22,7 +23,8 @@ every ``stride``-th point (the coarse grid, ``n_c`` points) for all plants, and 
 No bound proves that a skipped point cannot exceed the result (issue 18 asks for one; it is
 not built: a rigorous bound on the chordal distance between grid points needs derivative
 bounds of each shaped plant over the interval, which depend on its poles and the weights').
-Agreement is measured instead (tests/robust/test_nugapzoom.py, ``benchmarks/nugap.py``).
+Agreement is measured instead (tests/robust/test_nugapzoom.py, ``benchmarks/nugap_zoom.py``:
+equal to the dense fine grid to 4.4e-16 on 2 000 UUV candidates).
 """
 
 from __future__ import annotations
@@ -101,7 +103,7 @@ def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -
 
     Perturbed plants are not taken into account: sampled within ±30 %, some of the UUV's
     cross the imaginary axis (ζ down to 0.002), and their narrow κ spikes are not the
-    maximum of any of 2 000 tested candidates (``benchmarks/nugap.py``).
+    maximum of any of 2 000 tested candidates (``benchmarks/nugap_zoom.py``).
     """
     import control  # host-only dependency of this rule
 
