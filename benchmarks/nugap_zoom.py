@@ -30,7 +30,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import jaxmode
 from benchmarks.generation import machine
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import Problem, nugap_stage
@@ -119,7 +118,6 @@ def main(argv=None) -> dict:
     ap.add_argument("--n", type=int, default=2000, help="candidates (default 2000)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
-    jaxmode.enable_fast_compile()  # as the command line: elemental emitters, ν-gap fused
     n, n_plants, repeats = (32, 8, 3) if args.quick else (args.n, 64, 9)
     cfg = config_from_dict({"uncertainty": {"n_plants": n_plants}})
     zoom = Problem.from_config(cfg)
