@@ -239,7 +239,10 @@ def _parabolic_peak(x: Array, y: Array, k: Array) -> Array:
 def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
     """``max_i δν(Ps, Ps_i)`` with the envelope-theorem tangent (differentiable a.e.).
 
-    The value is the fast kernel's (:func:`jaxmode.shaped_nugap_max`, on constants). The
+    The value is the dense kernel's on ``data.omega`` (:func:`jaxmode.shaped_nugap_max`, on
+    constants), not the ν-gap stage's zoom grid: within 2.2e-4 of it where δν < 0.5 on the
+    UUV, and refinement re-evaluates every accepted step with the stage (tracing the zoom's
+    fine peak instead would need its frequency, which the stage does not return). The
     derivative of a maximum over plants and frequencies is the derivative of the maximized
     function at the maximizer (Danskin), so only the worst plant's chordal distance at the
     three grid points around its peak is traced — with :func:`_chordal_smooth`'s tangent —

@@ -79,10 +79,17 @@ class ZoomGrid(NamedTuple):
     def from_fine(omega_f, P_f, Pi_f, stride: int = ZOOM_STRIDE) -> ZoomGrid:
         """Host: the grid of fine responses (numpy or jax arrays) and their coarse copies."""
         n_f = np.shape(omega_f)[0]
-        if stride % ZOOM_SUB or (n_f - 1) % stride:
+        if stride % ZOOM_SUB or not ZOOM_SUB <= stride <= ZOOM_SUB**2:
+            # above ZOOM_SUB², the second zoom level (± ZOOM_SUB fine points) would no longer
+            # reach the first level's neighbouring samples
             raise ValueError(
-                f"zoom grid: {n_f} points, n_f - 1 must be a multiple of stride {stride}, "
-                f"itself a multiple of {ZOOM_SUB}"
+                f"zoom grid: stride {stride} must be a multiple of {ZOOM_SUB} between "
+                f"{ZOOM_SUB} and {ZOOM_SUB**2}"
+            )
+        if (n_f - 1) % stride or (n_f - 1) // stride < 2:
+            raise ValueError(
+                f"zoom grid: {n_f} points, n_f - 1 must be a multiple of stride {stride} "
+                "with at least 3 coarse points"
             )
         om, Pf, Pif = (np.asarray(x, float) for x in (omega_f, P_f, Pi_f))
         c = slice(None, None, stride)
@@ -99,7 +106,10 @@ def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -
     ``ζ`` in ``ln ω`` (a mode's κ peak between two plants is ``≈ 2ζ`` wide): the largest
     power of two ``s ≤ max_stride``, at least :data:`ZOOM_SUB`, with ``s · Δln ω_f ≤ ζ_min``,
     ``ζ_min`` the smallest damping ratio ``|Re λ| / |λ|`` of the plant's complex poles and
-    transmission zeros inside the grid. The UUV's pitch mode (ζ = 0.161) gives 32.
+    transmission zeros inside the grid. The UUV's pitch mode (ζ = 0.161) gives 32. Below
+    ζ ≈ 0.031 the rule cannot hold: the step stays at :data:`ZOOM_SUB` (3.2 % in ω), so a
+    resonance narrower than that may fall between coarse points (tested down to ζ = 0.02;
+    pass a dense grid, ``Problem.from_config(cfg, omega=…)``, for lighter modes).
 
     Perturbed plants are not taken into account: sampled within ±30 %, some of the UUV's
     cross the imaginary axis (ζ down to 0.002), and their narrow κ spikes are not the
@@ -223,7 +233,9 @@ def shaped_nugap_max_zoom(
 
     # --- winding: resample the steps that turn fastest ------------------------------------------
     # −cos(step); a non-finite step first (its plant fails the test anyway)
-    score = -dot * jax.lax.rsqrt(jnp.maximum(dot * dot + crs * crs, 1e-300))
+    big = jnp.maximum(jnp.abs(dot), jnp.abs(crs))  # scaled: |f|² may overflow or underflow
+    dn, cn = dot / big, crs / big
+    score = -dn * jax.lax.rsqrt(dn * dn + cn * cn)
     score = jnp.where(jnp.isfinite(score), score, 2.0)
     s1 = jnp.max(score, axis=1)
     k1 = _first_max(score, s1)
@@ -247,12 +259,20 @@ def shaped_nugap_max_zoom(
         )
         d, c = _steps(g.re, g.im)
         fix = jnp.sum(jnp.arctan2(c, d)) - jnp.arctan2(crs[i, k], dot[i, k])
-        return jnp.where(jnp.isfinite(fix), fix, 0.0)
+        # a non-finite or zero determinant at a finer point fails the plant's test, as the
+        # dense kernel's would (κ = 1 there)
+        bad = ~jnp.all(jnp.isfinite(g.re) & jnp.isfinite(g.im) & ((g.re != 0) | (g.im != 0)))
+        return jnp.where(jnp.isfinite(fix), fix, 0.0), bad
 
-    extra = jnp.zeros(n_pert).at[wp].add(jax.vmap(phase_fix)(wp, wk))
-    ok = jax.vmap(
-        lambda re, im, c2, e: _winding_ok_from_phase(_pairs.Cx(re, im), counts_nom, c2, e)
-    )(f.re, f.im, counts_pert, extra)
+    fixes, bad = jax.vmap(phase_fix)(wp, wk)
+    extra = jnp.zeros(n_pert).at[wp].add(fixes)
+    failed = jnp.zeros(n_pert, bool).at[wp].max(bad)
+    ok = (
+        jax.vmap(
+            lambda re, im, c2, e: _winding_ok_from_phase(_pairs.Cx(re, im), counts_nom, c2, e)
+        )(f.re, f.im, counts_pert, extra)
+        & ~failed
+    )
 
     # --- κ: two zoom levels around the coarse peaks of the top plants ---------------------------
     kmax = jnp.max(kap, axis=1)

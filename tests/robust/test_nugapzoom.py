@@ -174,9 +174,69 @@ def test_stride_rule():
 
 
 def test_grid_sizes_are_checked():
-    with pytest.raises(ValueError, match="multiple of stride"):
-        ZoomGrid.from_fine(np.logspace(-3, 4, 4096), np.zeros((2, 1, 1, 4096)),
-                           np.zeros((2, 1, 1, 3, 4096)), 32)  # fmt: skip
-    with pytest.raises(ValueError, match="multiple of 8"):
-        ZoomGrid.from_fine(np.logspace(-3, 4, 13), np.zeros((2, 1, 1, 13)),
-                           np.zeros((2, 1, 1, 3, 13)), 4)  # fmt: skip
+    def grid(n, stride):
+        w = np.logspace(-3, 4, n)
+        return ZoomGrid.from_fine(w, np.zeros((2, 1, 1, n)), np.zeros((2, 1, 1, 3, n)), stride)
+
+    assert grid(4097, 64).omega_c.shape == (65,)
+    with pytest.raises(ValueError, match="multiple of stride 32 with at least 3 coarse"):
+        grid(4096, 32)
+    with pytest.raises(ValueError, match="multiple of stride 32 with at least 3 coarse"):
+        grid(33, 32)  # two coarse points: no interval on either side of a maximum
+    with pytest.raises(ValueError, match="stride 4 must be a multiple of 8 between 8 and 64"):
+        grid(13, 4)
+    with pytest.raises(ValueError, match="stride 128 must be a multiple of 8 between 8 and 64"):
+        grid(4097, 128)
+
+
+def _siso_grid(plants, stride=32):
+    """Zoom grid of SISO transfer functions ``(num, den)``: the first nominal, the rest
+    perturbed (responses by NumPy polynomials)."""
+    s = 1j * ZOOM_OMEGA
+    with np.errstate(divide="ignore", invalid="ignore"):  # a pole on a grid point: inf
+        r = [np.polyval(n, s) / np.polyval(d, s) for n, d in plants]
+    P, Pi = jnp.asarray(r[0])[:, None, None], jnp.asarray(np.stack(r[1:]))[..., None, None]
+    return ZoomGrid.from_fine(ZOOM_OMEGA, planar(P), planar(Pi), stride)
+
+
+def _flat(theta_unused, om):
+    """Unit weights (a lead-lag with k = 1 and its zero on its pole), for hand-made plants."""
+    return jnp.ones((om.shape[0], 1), complex), jnp.ones(1)
+
+
+@pytest.mark.parametrize("where", ["low", "high"])
+def test_peak_at_either_end_of_the_grid(where):
+    """κ largest at the first coarse point (DC gains apart) or at the last (a feedthrough
+    apart): the zoom windows are clipped to the grid and still give the dense value."""
+    den = [1.0, 1.0]
+    if where == "low":
+        plants = [([1.0], den), ([1.3], den), ([0.8], den)]
+    else:
+        plants = [([0.2, 1.0], den), ([0.3, 1.0], den), ([0.1, 1.0], den)]
+    g = _siso_grid(plants)
+    c0 = PoleCounts(jnp.asarray(0), jnp.asarray(0))
+    cp = PoleCounts(jnp.zeros(2, int), jnp.zeros(2, int))
+    vz, iz = shaped_nugap_max_zoom(g, c0, cp, functools.partial(_flat, None))
+    w1, w2 = _flat(None, g.omega_f)
+    vd, idd = shaped_nugap_max_planar(g.P_f, g.Pi_f, g.omega_f, c0, cp, w1, w2)
+    assert 0.05 < float(vd) < 0.5
+    assert abs(float(vz) - float(vd)) <= 1e-14 and int(iz) == int(idd)
+
+
+def test_a_non_finite_fine_sample_fails_the_winding_test():
+    """A perturbed plant with an undamped pole exactly on a fine point that the coarse grid
+    skips: the dense kernel counts the non-finite sample (ν-gap 1), and so must the phase
+    window that resamples that step (with the κ zoom off, so it alone decides)."""
+    k = 64 * 32 + 4  # a multiple of the phase windows' step (4), not of the stride (32)
+    w0 = ZOOM_OMEGA[k]
+    g = _siso_grid(
+        [([1.0], [1.0, 0.7, 1.0]), ([1.0], [1.0, 0.6, 1.1]), ([w0**2], [1.0, 0.0, w0**2])]
+    )
+    assert not np.all(np.isfinite(np.asarray(g.Pi_f)))
+    c0 = PoleCounts(jnp.asarray(0), jnp.asarray(0))
+    cp = PoleCounts(jnp.zeros(2, int), jnp.zeros(2, int))
+    w1, w2 = _flat(None, g.omega_f)
+    vd, _ = shaped_nugap_max_planar(g.P_f, g.Pi_f, g.omega_f, c0, cp, w1, w2)
+    assert float(vd) == 1.0
+    vz, iz = shaped_nugap_max_zoom(g, c0, cp, functools.partial(_flat, None), n_peaks=0)
+    assert float(vz) == 1.0 and int(iz) == 1
