@@ -544,9 +544,16 @@ def make_data(
     P_jw, Pi_jw = responses(omega)
     grid = None
     if zoom:
-        Pz, Piz = responses(ZOOM_OMEGA)
-        stride = zoom_stride(*(np.asarray(x) for x in P))
-        grid = ZoomGrid.from_fine(ZOOM_OMEGA, planar(Pz), planar(Piz), stride)
+        # by NumPy: a jitted freqresp of 4 097 points compiles anew for every plant count
+        # (1.6–2.5 s a problem), a batched solve takes a few ms
+        A, B, C, D = (np.asarray(x, float) for x in P)
+        As = np.concatenate([A[None], np.asarray(Ai, float)])
+        Bs = np.concatenate([B[None], np.asarray(Bi, float)])
+        R = _freqresp_np(As, Bs, C, D, ZOOM_OMEGA)
+        pl = np.stack([R.real, R.imag])  # planar: [2, k, n_ω, p, m] → [2, p, m, k, n_ω]
+        pl = np.moveaxis(pl, (3, 4), (1, 2))
+        stride = zoom_stride(A, B, C, D)
+        grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride)
     counts_pert = pole_counts(
         SS(
             jnp.asarray(Ai),
@@ -573,6 +580,17 @@ def make_data(
         pert_xdc=jnp.asarray(np.stack([h for _, h in dcs])),
         zoom=grid,
     )
+
+
+def _freqresp_np(As, Bs, C, D, w) -> np.ndarray:
+    """Host: ``C (jωI − A_k)⁻¹ B_k + D`` for stacks ``As [k, n, n]``, ``Bs [k, n, m]``,
+    as ``[k, n_ω, p, m]`` complex (one batched LAPACK solve)."""
+    k, n = As.shape[:2]
+    if n == 0:
+        return np.broadcast_to(D.astype(complex), (k, len(w), *D.shape)).copy()
+    M = 1j * np.asarray(w)[None, :, None, None] * np.eye(n) - As[:, None]
+    X = np.linalg.solve(M, np.broadcast_to(Bs[:, None], (k, len(w), *Bs.shape[1:])))
+    return C @ X + D
 
 
 def _dc_maps(A, B, C, D) -> tuple[np.ndarray, np.ndarray]:
