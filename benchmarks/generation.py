@@ -291,8 +291,8 @@ def run(quick: bool) -> dict:
             "n_perturbed_plants": int(prob.data.Pi_jw.shape[0]),
             "n_frequencies": int(prob.data.omega.shape[0]),  # the reference's ν-gap grid
             "jaxmode_nugap_grid": (
-                f"zoom: {prob.data.zoom.omega_f.shape[0]} points, every "
-                f"{prob.data.zoom.stride}th for all plants"
+                f"zoom: {prob.data.zoom.omega_f.shape[0]} points, one in "
+                f"{prob.data.zoom.stride} for all plants"
                 if prob.data.zoom is not None
                 else f"dense: {prob.data.omega.shape[0]} points"
             ),
