@@ -66,9 +66,10 @@ def _dense_fine(prob: Problem):
 
 
 def _stage(prob: Problem):
+    """The problem's ν-gap stage, compiled with the options the pipeline gives it."""
     return jax.jit(
         jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)),
-        compiler_options=fusion_emitter_options(),
+        compiler_options=prob._stage_functions[1][1],
     )
 
 

@@ -257,8 +257,13 @@ class Problem:
         ess_fn = robust_ess if self.data.dc_ok else robust_ess_closed_loop
         ess = jax.vmap(lambda K, data: ess_fn(K, data, sim), in_axes=(0, None))
         merge = jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax))
-        # the ν-gap alone runs a third faster with XLA's fusion emitters (_xlaflags)
-        opts = (None, fusion_emitter_options() or None, None, None, None)
+        # the dense ν-gap runs a third faster with XLA's fusion emitters (_xlaflags); the
+        # zoomed one does not: with the elemental emitters it compiles in 4.3–5.1 s instead
+        # of 7.9–11.0 s and runs in 44–47 instead of 47–58 ms for 16 UUV candidates (one core
+        # each, side by side, 2026-12-22): its coarse loops are short, and the emitters'
+        # gain was on the long dense ones
+        nug_opts = (fusion_emitter_options() or None) if self.data.zoom is None else None
+        opts = (None, nug_opts, None, None, None)
         return (syn, nug, obj, ess, merge), opts
 
     @cached_property

@@ -138,13 +138,17 @@ FUSION_EMITTERS = {"xla_cpu_use_fusion_emitters": True}
 def fusion_emitter_options() -> dict:
     """``jax.jit`` compiler options for a program that runs faster with the fusion emitters.
 
-    The ν-gap stage is one wide element-wise computation (the 3×3 chordal distance and
+    The dense ν-gap stage (a grid given by the user, or plants of more than 3 inputs or
+    outputs) is one wide element-wise computation (the 3×3 chordal distance and
     ``det(I + Ps_i* Ps)`` at every perturbed plant and frequency); XLA's MLIR fusion emitters
     run it a third faster than the elemental ones, for 0.8 s more compile. Measured for 80
     UUV candidates, one core each, side by side (2026-12-20): ν-gap stage 300 → 205 ms, compile
     1.9 → 2.7 s; the other stages are not worth it (synthesis 72 → 64 ms for 12.9 → 18.2 s of
     compile; the step simulation 45 → 62 ms). So the elemental emitters stay the process's
-    choice and this stage alone overrides them. Empty (nothing to override) unless the
+    choice and this stage alone overrides them. The zoomed ν-gap of the default grid
+    (:mod:`jaxmode.robust._nugapzoom`) is not overridden: it compiles in 4.3–5.1 instead of
+    7.9–11.0 s and runs in 44–47 instead of 47–58 ms for 16 UUV candidates with the elemental
+    emitters (one core each, side by side, 2026-12-22). Empty (nothing to override) unless the
     elemental emitters are in effect here (:func:`fast_compile_reason`), which implies a
     jaxlib series in which the option was checked to exist.
     """

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import jax
+import numpy as np
 import pytest
 
 import jaxmode as jm
@@ -83,20 +84,28 @@ def test_a_configured_process_computes_with_the_flag():
 
 
 def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatch):
-    """The ν-gap stage asks for XLA's fusion emitters back only in a process that selected
-    the elemental ones (else there is nothing to override), and the Problem passes the
-    option to that stage alone."""
+    """The dense ν-gap stage asks for XLA's fusion emitters back only in a process that
+    selected the elemental ones (else there is nothing to override), and the Problem passes
+    the option to that stage alone; the zoomed ν-gap (the default grid) keeps the elemental
+    ones, which compile and run it faster."""
     monkeypatch.setattr(_xlaflags, "fast_compile_reason", lambda: (True, "XLA_FLAGS selects them"))
     assert _xlaflags.fusion_emitter_options() == {"xla_cpu_use_fusion_emitters": True}
     from jaxmode.pipeline._problem import Problem
 
-    names = [(s.name, s.compiler_options) for s in Problem.from_config()._stored_stages]
-    assert names == [
+    def options(prob):
+        return [(s.name, s.compiler_options) for s in prob._stored_stages]
+
+    dense = Problem.from_config(omega=np.logspace(-3.0, 4.0, 64))
+    assert dense.data.zoom is None
+    assert options(dense) == [
         ("synthesis", None),
         ("nugap", {"xla_cpu_use_fusion_emitters": True}),
         ("simulation", None),
         ("ess", None),
         ("merge", None),
     ]
+    zoomed = Problem.from_config()
+    assert zoomed.data.zoom is not None
+    assert options(zoomed) == [(n, None) for n, _ in options(dense)]
     monkeypatch.setattr(_xlaflags, "fast_compile_reason", lambda: (False, "$X is set"))
     assert _xlaflags.fusion_emitter_options() == {}
