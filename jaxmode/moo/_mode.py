@@ -74,6 +74,7 @@ PAPER_N_REDUCED = 5  # "the final fifty non-dominated solutions ... reduced to f
 _SELECTIONS = ("spmode", "gde3", "survival")
 _ADAPTS = ("none", "jde")
 _VARIATIONS = ("rand1", "pbest1")
+_NICHINGS = ("sde", "refdirs")
 _BOUND_RULES = ("clip", "midpoint", "reflect")
 ENGINES = ("default", "spmode")
 
@@ -112,8 +113,7 @@ class MODEConfig:
         non-domination rank and crowding. ``'survival'`` (the default engine,
         :meth:`MODEConfig.default`): (μ + λ) survival of parents and trials by constraint-
         domination rank, the cut front thinned by least hypervolume contribution for 2
-        objectives and by NSGA-III reference-direction niching for 3 or more
-        (:mod:`jaxmode.moo._survival`).
+        objectives and for 3 or more by ``niching`` (:mod:`jaxmode.moo._survival`).
     F, CR : float
         Default DE scale factor and crossover rate, copied into ``state.params`` (traced).
     p_archive : float
@@ -144,6 +144,11 @@ class MODEConfig:
     pm_eta : float
         Distribution index of polynomial mutation applied after crossover (rate 1/n_var);
         ``0`` (default) disables it.
+    niching : {'sde', 'refdirs'}
+        How ``'survival'`` cuts a front with 3 or more objectives: ``'sde'`` (default)
+        removes, one at a time, the point whose nearest neighbour after the shift of SPEA2+SDE
+        is closest (Li, Yang & Liu, IEEE TEC 18(3), 2014); ``'refdirs'`` is NSGA-III niching
+        on Das–Dennis reference directions (the default engine's rule until 2026-12-22).
     adapt : {'none', 'jde'}
         ``'none'``: every trial uses ``params.F`` and ``params.CR``. ``'jde'``: self-adaptive
         F and CR per member (Brest et al., IEEE TEC 2006), initialized uniformly in
@@ -174,6 +179,7 @@ class MODEConfig:
     adapt: str = "none"
     variation: str = "rand1"
     pm_eta: float = 0.0
+    niching: str = "sde"
 
     def __post_init__(self):
         for name in ("n_var", "n_obj", "pop_size", "archive_size", "alpha", "n_mc"):
@@ -192,6 +198,8 @@ class MODEConfig:
             raise ValueError(f"MODEConfig.variation must be one of {_VARIATIONS}")
         if not (self.pm_eta >= 0.0 and math.isfinite(self.pm_eta)):
             raise ValueError(f"MODEConfig.pm_eta must be finite and >= 0, got {self.pm_eta}")
+        if self.niching not in _NICHINGS:
+            raise ValueError(f"MODEConfig.niching must be one of {_NICHINGS}")
         if self.adapt not in _ADAPTS:
             raise ValueError(f"MODEConfig.adapt must be one of {_ADAPTS}")
         if self.bound_rule not in _BOUND_RULES:
@@ -217,7 +225,7 @@ class MODEConfig:
         """The default engine: DE/current-to-pbest/1/bin (elite from the archive) with jDE
         self-adaptive F and CR and polynomial mutation (η 20, rate 1/n_var), (μ + λ) survival
         by constraint-domination rank with hypervolume-contribution (2 objectives) or
-        reference-direction (3 or more) niching, and the spMODE archive beside it.
+        SPEA2+SDE (3 or more) truncation, and the spMODE archive beside it.
 
         Chosen by measurement against pymoo's NSGA-II, NSGA-III, MOEA/D, SMS-EMOA and
         pymoode's GDE3 (``benchmarks/suite.py``); the same settings for every problem class.
@@ -582,8 +590,11 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
 
 
 def _ref_dirs(cfg: MODEConfig) -> np.ndarray | None:
-    """Reference directions of the survival niching (static; none for 2 objectives)."""
-    return None if cfg.n_obj == 2 else reference_directions(cfg.n_obj, cfg.pop_size)
+    """Reference directions of the survival niching (static; none for 2 objectives and for
+    the SDE truncation)."""
+    if cfg.n_obj == 2 or cfg.niching != "refdirs":
+        return None
+    return reference_directions(cfg.n_obj, cfg.pop_size)
 
 
 def _select_spmode(x, F, G, v, tx, tF, tG, tv, archived):
@@ -666,7 +677,7 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
     else:
         pF = jnp.concatenate([state.F, tF])
         pv = jnp.concatenate([state.v, tv])
-        order = survive(pF, pv, cfg.pop_size, _ref_dirs(cfg))
+        order = survive(pF, pv, cfg.pop_size, _ref_dirs(cfg), cfg.niching)
         nx = jnp.concatenate([state.x, trials])[order]
         nF, nv = pF[order], pv[order]
         nG = jnp.concatenate([state.G, tG])[order]

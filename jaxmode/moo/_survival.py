@@ -10,18 +10,26 @@ taken while they fit; the front that does not fit is cut by a niching rule:
   generation as in its (μ + μ) variant). In 2-D the contribution of a point of a
   non-dominated set sorted by f1 is ``(f1[i+1] − f1[i]) (f2[i−1] − f2[i])``; the two extremes
   count ``+inf`` (they hold the front's extent).
-- 3 or more objectives: NSGA-III niching (Deb & Jain, IEEE TEC 18(4), 2014, Alg. 3–4) on
-  Das–Dennis reference directions: objectives translated by the ideal point and scaled by the
-  nadir of the first front, each point associated with the reference line of least
-  perpendicular distance, then the least crowded niche repeatedly receives a point: its
-  nearest to the reference line while the niche is empty, afterwards (where Algorithm 4 draws
-  at random) its point whose direction is farthest from those of all points selected before
+- 3 or more objectives, default (``niching="sde"``, since 2026-12-22): SPEA2's truncation
+  with the shift-based density of SPEA2+SDE (Li, Yang & Liu, IEEE TEC 18(3), 2014): the point
+  whose nearest neighbour, shifted to be nowhere better than it, is closest is removed, one
+  at a time (:func:`_niche_sde`). Measured on the issue-16 suite against the niching below
+  (26 problems with 3 or 5 objectives, 5 seeds, README): DTLZ3 with 5 objectives 0.815 →
+  0.986 of the best peer, DTLZ5 with 5 objectives 0.836 → 0.952, WFG3 0.947 → 0.980, WFG9
+  0.998 → 1.127; 20 of the 26 won instead of 15; the UUV design's HV 0.6811 / 0.6810 / 0.6831
+  → 0.6832 / 0.6837 / 0.6848 (seeds 0 / 1 / 2).
+- 3 or more objectives, ``niching="refdirs"``: NSGA-III niching (Deb & Jain, IEEE TEC 18(4),
+  2014, Alg. 3–4) on Das–Dennis reference directions: objectives translated by the ideal point
+  and scaled by the nadir of the first front, each point associated with the reference line of
+  least perpendicular distance, then the least crowded niche repeatedly receives a point: its
+  nearest to the reference line while the niche is empty, afterwards (where Algorithm 4 draws at
+  random) its point whose direction is farthest from those of all points selected before
   (max–min distance between unit vectors of the normalized objectives), one crowding level per
-  vectorized round. On degenerate fronts, where many points share the few niches near the
-  front, this spreads them along it; measured on the issue-16 suite (``python -m
-  benchmarks.suite``, 5 seeds, README): DTLZ5 with 3 objectives 0.952 → 0.996 of the best
-  peer, with 5 objectives 0.676 → 0.836, the worst DTLZ3 seed (3 objectives) HV 0.0 → 0.715
-  (NSGA-III's median 0.728); DTLZ3 with 5 objectives 0.882 → 0.815.
+  vectorized round. On degenerate fronts, where many points share the few niches near the front,
+  this spreads them along it; measured on the issue-16 suite (``python -m benchmarks.suite``, 5
+  seeds, README): DTLZ5 with 3 objectives 0.952 → 0.996 of the best peer, with 5 objectives
+  0.676 → 0.836, the worst DTLZ3 seed (3 objectives) HV 0.0 → 0.715 (NSGA-III's median 0.728);
+  DTLZ3 with 5 objectives 0.882 → 0.815.
 
 Everything is a jittable kernel on fixed shapes (masks, ``while_loop``), so it vmaps over runs
 and runs inside ``lax.scan``.
@@ -133,12 +141,11 @@ def _niche_hv2(F: Array, last: Array, need: Array) -> Array:
     return jnp.zeros(n, bool).at[order].set(alive)
 
 
-def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need, W):
-    """NSGA-III niching: ``need`` points of ``last`` by least-crowded reference direction."""
+def _normalized(F: Array, feas: Array, rank: Array, pts: Array) -> tuple[Array, Array]:
+    """Objectives of the feasible points among ``pts`` translated by their ideal point and
+    scaled by the nadir of their first front (Deb & Jain 2014, §IV-C, simplified; a
+    degenerate span keeps scale 1), zeros elsewhere; and that mask."""
     n = F.shape[0]
-    pts = sel | last
-    # normalization (Deb & Jain 2014, §IV-C, simplified): ideal point over the candidates,
-    # nadir = worst value of the first front; a degenerate span keeps scale 1
     use = pts & feas
     Fz = jnp.where(use[:, None], F, 0.0)
     ideal = jnp.min(jnp.where(use[:, None], F, jnp.inf), axis=0)
@@ -147,7 +154,67 @@ def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, 
     nadir = jnp.max(jnp.where(first[:, None], F, -jnp.inf), axis=0)
     span = nadir - ideal
     span = jnp.where(jnp.isfinite(span) & (span > 1e-12), span, 1.0)
-    Fn = jnp.where(use[:, None], (Fz - ideal) / span, 0.0)
+    return jnp.where(use[:, None], (Fz - ideal) / span, 0.0), use
+
+
+#: Rows whose nearest distance one pass of the SDE truncation recomputes (more take more passes).
+_SDE_ROWS = 8
+
+
+def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need) -> Array:
+    """SPEA2+SDE truncation: keep ``need`` points of ``last`` by removing, one at a time, the
+    point whose shifted nearest neighbour is closest.
+
+    Li, Yang & Liu, "Shift-based density estimation for Pareto-based algorithms in
+    many-objective optimization", IEEE TEC 18(3), 2014, with SPEA2's truncation (Zitzler,
+    Laumanns & Thiele, TIK report 103, 2001). The distance from ``p`` to ``q`` is that from
+    ``p`` to ``q`` shifted to be nowhere better than ``p``: ``‖max(q − p, 0)‖`` in normalized
+    objectives. A point that is good in some objectives and poor in others has neighbours
+    close by after the shift, so it looks crowded: the density carries the convergence
+    pressure that Pareto rank loses in many objectives, and it needs no reference directions,
+    so it does not assume a full-dimensional front (DTLZ5's and WFG3's are curves). The points
+    of the fronts already selected count as neighbours; of equal nearest distances
+    (duplicates) the first point in pool order goes.
+
+    Each point's nearest living distance is kept and, after a removal, recomputed only for
+    the points whose nearest neighbour was the removed one (in batches of
+    :data:`_SDE_ROWS` rows): a removal costs O(n) instead of the O(n²) of recomputing every
+    nearest distance (a pool of 160 points in 5 objectives cut to 80: 1.21 → 0.81 ms; of 2 000
+    cut to 1 000: 4.07 s → 108 ms; one core, 2026-12-22).
+    """
+    n = F.shape[0]
+    Fn, use = _normalized(F, feas, rank, sel | last)
+    # D[p, q] = ‖max(Fn[q] − Fn[p], 0)‖; +inf on the diagonal and to points not in the pool
+    D = jnp.sqrt(jnp.sum(jnp.maximum(Fn[None, :, :] - Fn[:, None, :], 0.0) ** 2, axis=-1))
+    big = jnp.asarray(jnp.inf, Fn.dtype)
+    idx = jnp.arange(n)
+    D = jnp.where((idx[:, None] == idx[None, :]) | ~use[None, :], big, D)
+
+    def refresh(c):
+        """Recompute the nearest living distance of up to ``_SDE_ROWS`` rows marked ``todo``."""
+        alive, d1, todo = c
+        rows = jnp.nonzero(todo, size=_SDE_ROWS, fill_value=n)[0]  # n: no row, dropped below
+        new = jnp.min(jnp.where(alive[None, :], D[jnp.minimum(rows, n - 1)], big), axis=1)
+        return alive, d1.at[rows].set(new, mode="drop"), todo.at[rows].set(False, mode="drop")
+
+    def body(c):
+        alive, keep, d1 = c
+        j = jnp.argmin(jnp.where(keep, d1, big))
+        j = jnp.where(keep[j], j, jnp.argmax(keep))  # all +inf: the first kept point
+        alive, keep = alive.at[j].set(False), keep.at[j].set(False)
+        todo = keep & (D[:, j] <= d1)  # the points whose nearest living neighbour was j
+        _, d1, _ = jax.lax.while_loop(lambda c: jnp.any(c[2]), refresh, (alive, d1, todo))
+        return alive, keep, d1
+
+    init = (use, last & feas, jnp.min(D, axis=1))
+    _, keep, _ = jax.lax.while_loop(lambda c: jnp.sum(c[1]) > need, body, init)
+    return keep
+
+
+def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need, W):
+    """NSGA-III niching: ``need`` points of ``last`` by least-crowded reference direction."""
+    n = F.shape[0]
+    Fn, _ = _normalized(F, feas, rank, sel | last)
     # perpendicular distance of each point to each unit reference line (Alg. 3)
     Wu = W / jnp.linalg.norm(W, axis=1, keepdims=True)  # [H, m]
     proj = Fn @ Wu.T  # [n, H]
@@ -215,7 +282,9 @@ def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, 
     return chosen
 
 
-def survive(F: Array, v: Array, pop: int, ref_dirs: np.ndarray | None) -> Array:
+def survive(
+    F: Array, v: Array, pop: int, ref_dirs: np.ndarray | None, niching: str = "sde"
+) -> Array:
     """Indices of the ``pop`` survivors of a pool (in pool order).
 
     Parameters
@@ -225,7 +294,11 @@ def survive(F: Array, v: Array, pop: int, ref_dirs: np.ndarray | None) -> Array:
     pop : int
         Survivors (static, ``<= n``).
     ref_dirs : ndarray [H, m], optional
-        Reference directions for ``m >= 3`` (static); ``None`` for 2 objectives.
+        Reference directions for ``m >= 3`` with ``niching="refdirs"`` (static); ``None``
+        otherwise.
+    niching : {'sde', 'refdirs'}
+        The cut front's rule for ``m >= 3`` (static): SPEA2+SDE truncation (the default) or
+        NSGA-III reference-direction niching.
 
     Returns
     -------
@@ -248,8 +321,13 @@ def survive(F: Array, v: Array, pop: int, ref_dirs: np.ndarray | None) -> Array:
     if m == 2:
         chosen = _niche_hv2(jnp.where(feas[:, None], F, 0.0), last & feas, need)
         chosen = jnp.where(jnp.any(last & feas), chosen, last)
-    else:
+    elif niching == "sde":
+        chosen = _niche_sde(F, feas, rank, sel, last, need)
+        chosen = jnp.where(jnp.any(last & feas), chosen, last)
+    elif niching == "refdirs":
         chosen = _niche_refdirs(F, feas, rank, sel, last, need, jnp.asarray(ref_dirs))
         chosen = jnp.where(jnp.any(last & feas), chosen, last)
+    else:
+        raise ValueError(f"niching must be 'sde' or 'refdirs', got {niching!r}")
     keep = sel | chosen
     return jnp.argsort(~keep, stable=True)[:pop]

@@ -7,6 +7,9 @@
 - reference-direction niching: a plain loop over NSGA-III's Algorithm 4 (Deb & Jain 2014)
   written here: the least crowded niche takes its member nearest to the reference line when
   it is empty, else its member farthest from every point selected so far.
+- SDE truncation: a plain loop of SPEA2's truncation with the shifted distance of Li, Yang &
+  Liu (IEEE TEC 18(3), 2014), written here: repeatedly remove the candidate whose nearest
+  living neighbour, shifted to be nowhere better than it, is closest.
 - fronts: pymoo's NonDominatedSorting; whole fronts survive before the cut front.
 """
 
@@ -19,8 +22,10 @@ from pymoo.util.ref_dirs import get_reference_directions
 
 from jaxmode import hypervolume
 from jaxmode.moo._survival import (
+    _SDE_ROWS,
     _niche_hv2,
     _niche_refdirs,
+    _niche_sde,
     das_dennis,
     reference_directions,
     survive,
@@ -54,6 +59,56 @@ def test_hv2_niching_equals_greedy_moocore_removal():
             c = [tot - hypervolume(F[[a for a in alive if a != i]], ref) for i in alive]
             alive.pop(int(np.argmin(c)))
         assert sorted(np.flatnonzero(got).tolist()) == sorted(alive)
+
+
+def _sde_loop(F, feas, rank, sel, last, need):
+    """SPEA2+SDE truncation as a loop (the kernel's normalization; ties: the first index)."""
+    use = (sel | last) & feas
+    ideal = F[use].min(0)
+    first = use & (rank == rank[use].min())
+    span = F[first].max(0) - ideal
+    span = np.where(span > 1e-12, span, 1.0)
+    Fn = (F - ideal) / span
+    alive, keep = use.copy(), last & feas
+    while keep.sum() > need:
+        best, out = np.inf, None
+        for p in np.flatnonzero(keep):
+            others = [q for q in np.flatnonzero(alive) if q != p]
+            shifted = (np.linalg.norm(np.maximum(Fn[q] - Fn[p], 0.0)) for q in others)
+            d = min(shifted, default=np.inf)
+            if d < best:
+                best, out = d, p
+        out = np.flatnonzero(keep)[0] if out is None else out
+        alive[out] = keep[out] = False
+    return keep
+
+
+@pytest.mark.parametrize("m,rows", [(3, _SDE_ROWS), (5, _SDE_ROWS), (3, 1)])
+def test_sde_truncation_equals_the_loop(m, rows, monkeypatch):
+    """Random pools with infeasible points, a selected front and duplicates (ties). With one
+    row per refresh pass, every removal that changes the nearest neighbour of two or more
+    points takes several passes (the batching of the refresh is then exercised)."""
+    from jaxmode.moo import _survival
+
+    monkeypatch.setattr(_survival, "_SDE_ROWS", rows)
+    rng = np.random.default_rng(4 + m + rows)
+    f = jax.jit(lambda *a: _niche_sde(*a[:5], a[5]), static_argnums=(5,))
+    for _ in range(4):
+        n = 50
+        # on the plane Σ f = 1, mutually non-dominated, as a cut front is; random points that
+        # dominate each other have shifted distances of 0 and hide a stale nearest distance
+        F = rng.random((n, m))
+        F /= F.sum(axis=1, keepdims=True)
+        F[3], F[9] = F[7], F[7]  # duplicates: equal nearest distances
+        rank = rng.integers(0, 3, n)
+        feas = rng.random(n) > 0.15
+        sel, last = rank < 1, rank == 1
+        need = int((last & feas).sum()) // 2
+        args = [jnp.asarray(a) for a in (F, feas, rank, sel, last)]
+        got = np.asarray(f(*args, need))
+        want = _sde_loop(F, feas, rank, sel, last, need)
+        np.testing.assert_array_equal(got, want)
+        assert got.sum() == need
 
 
 def _alg4_loop(F, feas, rank, sel, last, need, W):
@@ -120,17 +175,17 @@ def test_refdir_niching_equals_the_loop_of_algorithm_4():
         np.testing.assert_array_equal(np.asarray(got), want)
 
 
-@pytest.mark.parametrize("m", [2, 3, 5])
-def test_survive_keeps_whole_fronts_and_feasible_first(m):
+@pytest.mark.parametrize("m,niching", [(2, "sde"), (3, "sde"), (5, "sde"), (3, "refdirs")])
+def test_survive_keeps_whole_fronts_and_feasible_first(m, niching):
     rng = np.random.default_rng(3)
     n, pop = 40, 20
     F = rng.random((n, m))
     v = np.where(rng.random(n) < 0.3, rng.random(n), 0.0)
     v[5] = np.inf  # a non-finite evaluation: last of all
     F[5] = np.inf
-    W = None if m == 2 else reference_directions(m, pop)
+    W = reference_directions(m, pop) if niching == "refdirs" else None
     # survive is jitted through the engine; here eagerly (ref_dirs is a host array)
-    idx = np.asarray(survive(jnp.asarray(F), jnp.asarray(v), pop, W))
+    idx = np.asarray(survive(jnp.asarray(F), jnp.asarray(v), pop, W, niching))
     assert len(set(idx.tolist())) == pop and 5 not in idx
     feas = np.flatnonzero(v == 0)
     fronts = NonDominatedSorting().do(F[feas])
