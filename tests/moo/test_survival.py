@@ -61,14 +61,20 @@ def test_hv2_niching_equals_greedy_moocore_removal():
         assert sorted(np.flatnonzero(got).tolist()) == sorted(alive)
 
 
-def _sde_loop(F, feas, rank, sel, last, need):
-    """SPEA2+SDE truncation as a loop (the kernel's normalization; ties: the first index)."""
+def _normalized_loop(F, feas, rank, sel, last):
+    """The kernels' normalization: translated by the pool's ideal point, scaled by the nadir
+    of its first front (a degenerate span keeps scale 1)."""
     use = (sel | last) & feas
     ideal = F[use].min(0)
     first = use & (rank == rank[use].min())
     span = F[first].max(0) - ideal
     span = np.where(span > 1e-12, span, 1.0)
-    Fn = (F - ideal) / span
+    return use, (F - ideal) / span
+
+
+def _sde_loop(F, feas, rank, sel, last, need):
+    """SPEA2+SDE truncation as a loop (the kernel's normalization; ties: the first index)."""
+    use, Fn = _normalized_loop(F, feas, rank, sel, last)
     alive, keep = use.copy(), last & feas
     while keep.sum() > need:
         best, out = np.inf, None
@@ -113,12 +119,7 @@ def test_sde_truncation_equals_the_loop(m, rows, monkeypatch):
 
 def _alg4_loop(F, feas, rank, sel, last, need, W):
     """NSGA-III niching as a loop (the kernel's normalization, Algorithm 4's order)."""
-    use = (sel | last) & feas
-    ideal = F[use].min(0)
-    first = use & (rank == rank[use].min())
-    span = F[first].max(0) - ideal
-    span = np.where(span > 1e-12, span, 1.0)
-    Fn = (F - ideal) / span
+    use, Fn = _normalized_loop(F, feas, rank, sel, last)
     Wu = W / np.linalg.norm(W, axis=1, keepdims=True)
     proj = Fn @ Wu.T
     d = np.sqrt(np.maximum((Fn**2).sum(1)[:, None] - proj**2, 0))
