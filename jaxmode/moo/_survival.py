@@ -190,20 +190,21 @@ def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need
     idx = jnp.arange(n)
     D = jnp.where((idx[:, None] == idx[None, :]) | ~use[None, :], big, D)
 
-    def refresh(c):
-        """Recompute the nearest living distance of up to ``_SDE_ROWS`` rows marked ``todo``."""
-        alive, d1, todo = c
-        rows = jnp.nonzero(todo, size=_SDE_ROWS, fill_value=n)[0]  # n: no row, dropped below
-        new = jnp.min(jnp.where(alive[None, :], D[jnp.minimum(rows, n - 1)], big), axis=1)
-        return alive, d1.at[rows].set(new, mode="drop"), todo.at[rows].set(False, mode="drop")
-
     def body(c):
         alive, keep, d1 = c
         j = jnp.argmin(jnp.where(keep, d1, big))
         j = jnp.where(keep[j], j, jnp.argmax(keep))  # all +inf: the first kept point
         alive, keep = alive.at[j].set(False), keep.at[j].set(False)
+
+        def refresh(c):
+            """Recompute the nearest living distance of up to ``_SDE_ROWS`` rows in ``todo``."""
+            d1, todo = c
+            rows = jnp.nonzero(todo, size=_SDE_ROWS, fill_value=n)[0]  # n: no row, dropped
+            new = jnp.min(jnp.where(alive[None, :], D[jnp.minimum(rows, n - 1)], big), axis=1)
+            return d1.at[rows].set(new, mode="drop"), todo.at[rows].set(False, mode="drop")
+
         todo = keep & (D[:, j] <= d1)  # the points whose nearest living neighbour was j
-        _, d1, _ = jax.lax.while_loop(lambda c: jnp.any(c[2]), refresh, (alive, d1, todo))
+        d1, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), refresh, (d1, todo))
         return alive, keep, d1
 
     init = (use, last & feas, jnp.min(D, axis=1))
@@ -318,16 +319,14 @@ def survive(
     feas = v == 0.0
     # an infeasible front is a single point (Deb's rules order infeasible points in a chain),
     # so niching only ever cuts a feasible front
+    if niching not in ("sde", "refdirs"):
+        raise ValueError(f"niching must be 'sde' or 'refdirs', got {niching!r}")
     if m == 2:
         chosen = _niche_hv2(jnp.where(feas[:, None], F, 0.0), last & feas, need)
-        chosen = jnp.where(jnp.any(last & feas), chosen, last)
     elif niching == "sde":
         chosen = _niche_sde(F, feas, rank, sel, last, need)
-        chosen = jnp.where(jnp.any(last & feas), chosen, last)
-    elif niching == "refdirs":
-        chosen = _niche_refdirs(F, feas, rank, sel, last, need, jnp.asarray(ref_dirs))
-        chosen = jnp.where(jnp.any(last & feas), chosen, last)
     else:
-        raise ValueError(f"niching must be 'sde' or 'refdirs', got {niching!r}")
+        chosen = _niche_refdirs(F, feas, rank, sel, last, need, jnp.asarray(ref_dirs))
+    chosen = jnp.where(jnp.any(last & feas), chosen, last)
     keep = sel | chosen
     return jnp.argsort(~keep, stable=True)[:pop]

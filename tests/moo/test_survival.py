@@ -98,6 +98,7 @@ def test_sde_truncation_equals_the_loop(m, rows, monkeypatch):
 
     monkeypatch.setattr(_survival, "_SDE_ROWS", rows)
     rng = np.random.default_rng(4 + m + rows)
+    # a jit of its own (a lambda), so no trace of another test's ``_SDE_ROWS`` is reused
     f = jax.jit(lambda *a: _niche_sde(*a[:5], a[5]), static_argnums=(5,))
     for _ in range(4):
         n = 50
