@@ -25,6 +25,30 @@ import numpy as np
 Array = jax.Array
 
 
+def pairwise_sum(F: Array, term) -> Array:
+    """``S[j, i] = Σ_k term(F[j, k], F[i, k])`` as an ``[n, n]`` array, one objective at a time.
+
+    Written as a Python loop over the (few, static) objectives instead of an ``[n, n, m]``
+    tensor reduced over its last axis: XLA's CPU backend vectorizes a reduction over a short
+    minor axis badly (squared distances of 280 points in 5 objectives: 0.89 ms as one
+    ``[n, n, m]`` reduction, 0.10 ms one objective at a time; one core, 2026-12-22). The sums
+    differ from the tensor form by rounding only (the order of the additions).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> F = jnp.array([[0.0, 0.0], [3.0, 4.0]])
+    >>> pairwise_sum(F, lambda a, b: (a - b) ** 2).tolist()
+    [[0.0, 25.0], [25.0, 0.0]]
+    """
+    acc = None
+    for k in range(F.shape[1]):
+        c = F[:, k]
+        t = term(c[:, None], c[None, :])
+        acc = t if acc is None else acc + t
+    return acc
+
+
 # --------------------------------------------------------------------------- domination
 
 
@@ -413,7 +437,7 @@ def greedy_maxmin(
         sel0, d0 = jnp.zeros(n, bool), jnp.full(n, jnp.inf)
     else:
         sel0 = preselected & mask
-        dall = jnp.sqrt(jnp.sum((Fn[:, None, :] - Fn[None, :, :]) ** 2, axis=-1))
+        dall = jnp.sqrt(pairwise_sum(Fn, lambda a, b: (a - b) ** 2))
         d0 = jnp.min(jnp.where(sel0[:, None], dall, jnp.inf), axis=0)
 
     def body(carry):

@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._archive import nondominated_rank
+from ._archive import nondominated_rank, pairwise_sum
 
 Array = jax.Array
 
@@ -185,7 +185,7 @@ def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need
     n = F.shape[0]
     Fn, use = _normalized(F, feas, rank, sel | last)
     # D[p, q] = ‖max(Fn[q] − Fn[p], 0)‖; +inf on the diagonal and to points not in the pool
-    D = jnp.sqrt(jnp.sum(jnp.maximum(Fn[None, :, :] - Fn[:, None, :], 0.0) ** 2, axis=-1))
+    D = jnp.sqrt(pairwise_sum(Fn, lambda p, q: jnp.maximum(q - p, 0.0) ** 2))
     big = jnp.asarray(jnp.inf, Fn.dtype)
     idx = jnp.arange(n)
     D = jnp.where((idx[:, None] == idx[None, :]) | ~use[None, :], big, D)

@@ -28,6 +28,7 @@ from jaxmode.moo._archive import (
     nondominated_mask,
     nondominated_rank,
     normalize,
+    pairwise_sum,
     spherical_prune,
     spherical_prune_capped,
     violation,
@@ -230,6 +231,38 @@ def test_greedy_maxmin_and_reduce_front_match_reference(rng):
     idx3, ok3 = reduce_front(F, 5, v3)
     assert ok3.tolist() == [True, True, True, False, False]
     assert idx3[:3].tolist() == [4, 9, 30]
+
+
+def test_pairwise_sum_matches_the_broadcast_tensor(rng):
+    # the [n, n, m] tensor reduced over m by numpy is the reference; the kernel sums one
+    # objective at a time, so only the order of the additions differs
+    F = rng.random((37, 5))
+    sq = jax.jit(lambda F: pairwise_sum(F, lambda a, b: (a - b) ** 2))(jnp.asarray(F))
+    ref = np.sum((F[:, None, :] - F[None, :, :]) ** 2, axis=-1)
+    np.testing.assert_allclose(np.asarray(sq), ref, rtol=1e-14, atol=1e-15)
+    # an asymmetric term: S[j, i] = Σ_k max(F[i, k] − F[j, k], 0)² (the SDE shift)
+    sh = jax.jit(lambda F: pairwise_sum(F, lambda p, q: jnp.maximum(q - p, 0.0) ** 2))(F)
+    ref = np.sum(np.maximum(F[None, :, :] - F[:, None, :], 0.0) ** 2, axis=-1)
+    np.testing.assert_allclose(np.asarray(sh), ref, rtol=1e-14, atol=1e-15)
+    assert not np.allclose(ref, ref.T)  # the orientation is checked, not only the values
+
+
+def test_greedy_maxmin_preselected_matches_the_loop(rng):
+    # the archive's capacity fill: a preselected base, then the farthest point from all kept
+    Fn = rng.random((60, 4))
+    mask = rng.random(60) < 0.85
+    base = mask & (rng.random(60) < 0.3)
+    sel = np.asarray(
+        greedy_maxmin(jnp.asarray(Fn), jnp.asarray(mask), 25, None, preselected=jnp.asarray(base))
+    )
+    chosen = list(np.flatnonzero(base))
+    d = np.min(np.linalg.norm(Fn[:, None, :] - Fn[None, chosen, :], axis=-1), axis=1)
+    while len(chosen) < 25:
+        j = int(np.argmax(np.where(mask & ~np.isin(np.arange(60), chosen), d, -1.0)))
+        chosen.append(j)
+        d = np.minimum(d, np.linalg.norm(Fn - Fn[j], axis=1))
+    np.testing.assert_array_equal(np.flatnonzero(sel), np.sort(chosen))
+    assert len(chosen) > base.sum() + 5  # the fill did pick points
 
 
 def test_reduce_front_validates_input():
