@@ -180,7 +180,9 @@ def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need
     the points whose nearest neighbour was the removed one (in batches of
     :data:`_SDE_ROWS` rows): a removal costs O(n) instead of the O(n²) of recomputing every
     nearest distance (a pool of 160 points in 5 objectives cut to 80: 1.21 → 0.81 ms; of 2 000
-    cut to 1 000: 4.07 s → 108 ms; one core, 2026-12-22).
+    cut to 1 000: 4.07 s → 108 ms; one core, 2026-12-22). The shifted distances are summed
+    one objective at a time (:func:`jaxmode.moo._archive.pairwise_sum`): the whole
+    :func:`survive` of 160 points then takes 0.77 ms instead of 1.08 ms.
     """
     n = F.shape[0]
     Fn, use = _normalized(F, feas, rank, sel | last)
