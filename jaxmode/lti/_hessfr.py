@@ -83,22 +83,35 @@ def solve_jw(H: Array, B: Array, w: Array) -> tuple[Array, Array]:
     Gaussian elimination with partial pivoting, which on a Hessenberg matrix only ever
     compares row ``k`` with row ``k + 1`` (Golub & Van Loan §3.4.7; as backward stable as a
     dense LU). Each step touches two rows: ``O(n (n + m))`` work, then back substitution.
+
+    ``w`` is one frequency (result ``[n, m]``) or a vector of ``k`` (result ``[n, m, k]``):
+    the frequencies are the LAST axis of every intermediate, so each row operation is one loop
+    over them. Vmapping the one-frequency solve instead puts the short ``n + m`` axis last,
+    which XLA's CPU backend vectorizes poorly: 16 systems of order 8 at 16 frequencies,
+    0.77 → 0.40 ms; at 160 frequencies 5.03 → 1.62 ms, with bit-identical results (one core,
+    2026-12-22).
     """
+    scalar = jnp.ndim(w) == 0
+    w = jnp.atleast_1d(w)
     n, m = B.shape
-    Mre = jnp.concatenate([-H, B], axis=1)  # real part of [jωI − H | B]
+    k = w.shape[0]
+    Mre = jnp.concatenate([-H, B], axis=1)  # real part of [jωI − H | B], the same for all ω
     cols = jnp.arange(n + m)
+    dt = jnp.result_type(Mre, w)
 
-    def im_row(k):
-        return jnp.where(cols == k, w, 0.0)  # imaginary part of row k: ω e_k
+    def at(v, i):
+        return jax.lax.dynamic_index_in_dim(v, i, axis=0, keepdims=False)
 
-    def at(v, k):
-        return jax.lax.dynamic_index_in_dim(v, k, axis=0, keepdims=False)
+    def re_row(i):  # [n + m, k]
+        return jnp.broadcast_to(at(Mre, i)[:, None], (n + m, k)).astype(dt)
 
-    def step(k, carry):
+    def im_row(i):  # imaginary part of row i: ω e_i
+        return jnp.where((cols == i)[:, None], w[None, :], 0.0).astype(dt)
+
+    def step(i, carry):
         r_re, r_im, U_re, U_im = carry
-        s_re = jax.lax.dynamic_index_in_dim(Mre, k + 1, axis=0, keepdims=False)
-        s_im = im_row(k + 1)
-        a, c = Cx(at(r_re, k), at(r_im, k)), Cx(at(s_re, k), at(s_im, k))
+        s_re, s_im = re_row(i + 1), im_row(i + 1)
+        a, c = Cx(at(r_re, i), at(r_im, i)), Cx(at(s_re, i), at(s_im, i))  # [k] each
         swap = c.abs2() > a.abs2()
         t_re, t_im = jnp.where(swap, s_re, r_re), jnp.where(swap, s_im, r_im)
         b_re, b_im = jnp.where(swap, r_re, s_re), jnp.where(swap, r_im, s_im)
@@ -106,12 +119,13 @@ def solve_jw(H: Array, B: Array, w: Array) -> tuple[Array, Array]:
         sub = Cx(jnp.where(swap, a.re, c.re), jnp.where(swap, a.im, c.im))
         lam = _cdiv(sub, piv)
         nb = Cx(b_re, b_im) - lam * Cx(t_re, t_im)
-        U_re = jax.lax.dynamic_update_index_in_dim(U_re, t_re, k, axis=0)
-        U_im = jax.lax.dynamic_update_index_in_dim(U_im, t_im, k, axis=0)
+        U_re = jax.lax.dynamic_update_index_in_dim(U_re, t_re, i, axis=0)
+        U_im = jax.lax.dynamic_update_index_in_dim(U_im, t_im, i, axis=0)
         return nb.re, nb.im, U_re, U_im
 
-    zeros = jnp.zeros((n, n + m), jnp.result_type(Mre, w))
-    r_re, r_im, U_re, U_im = jax.lax.fori_loop(0, n - 1, step, (Mre[0], im_row(0), zeros, zeros))
+    zeros = jnp.zeros((n, n + m, k), dt)
+    init = (re_row(0), im_row(0), zeros, zeros)
+    r_re, r_im, U_re, U_im = jax.lax.fori_loop(0, n - 1, step, init)
     U_re = U_re.at[n - 1].set(r_re)
     U_im = U_im.at[n - 1].set(r_im)
 
@@ -119,11 +133,11 @@ def solve_jw(H: Array, B: Array, w: Array) -> tuple[Array, Array]:
     idx = jnp.arange(n)
 
     def back(t, X):
-        X_re, X_im = X
+        X_re, X_im = X  # [n, m, k]
         i = n - 1 - t
-        u_re, u_im = at(U_re, i), at(U_im, i)
-        later = (idx > i)[:, None]
-        ur, ui = u_re[:n, None], u_im[:n, None]
+        u_re, u_im = at(U_re, i), at(U_im, i)  # [n + m, k]
+        later = (idx > i)[:, None, None]
+        ur, ui = u_re[:n, None, :], u_im[:n, None, :]
         acc_re = jnp.sum(jnp.where(later, ur * X_re - ui * X_im, 0.0), axis=0)
         acc_im = jnp.sum(jnp.where(later, ur * X_im + ui * X_re, 0.0), axis=0)
         rhs = Cx(u_re[n:] - acc_re, u_im[n:] - acc_im)
@@ -132,12 +146,18 @@ def solve_jw(H: Array, B: Array, w: Array) -> tuple[Array, Array]:
         X_im = jax.lax.dynamic_update_index_in_dim(X_im, x.im, i, axis=0)
         return X_re, X_im
 
-    z = jnp.zeros((n, m), zeros.dtype)
-    return jax.lax.fori_loop(0, n, back, (z, z))
+    z = jnp.zeros((n, m, k), dt)
+    X_re, X_im = jax.lax.fori_loop(0, n, back, (z, z))
+    if scalar:
+        return X_re[..., 0], X_im[..., 0]
+    return X_re, X_im
 
 
 def evalfr_jw(Gh: SS, w: Array) -> CxMat:
     """``G(jω)`` as a nested ``p × m`` list of :class:`~jaxmode.lti._pairs.Cx` pairs.
+
+    ``w`` is one frequency (scalar entries) or a vector of them (entries of ``w``'s shape,
+    computed with the frequencies as the last axis: :func:`solve_jw`).
 
     ``Gh`` must come from :func:`hessenberg` (for one system, computed once and shared by all
     frequencies). A pole on the axis at ω gives non-finite entries (callers mask them).
@@ -145,11 +165,17 @@ def evalfr_jw(Gh: SS, w: Array) -> CxMat:
     A, B, C, D = Gh
     n, p, m = A.shape[-1], C.shape[0], B.shape[1]
     if n == 0:
-        return [[Cx(D[i, j], jnp.zeros_like(D[i, j])) for j in range(m)] for i in range(p)]
-    X_re, X_im = solve_jw(A, B, w)
+        shape = jnp.shape(w)
+        return [
+            [Cx(jnp.broadcast_to(D[i, j], shape), jnp.zeros(shape, D.dtype)) for j in range(m)]
+            for i in range(p)
+        ]
+    X_re, X_im = solve_jw(A, B, w)  # [n, m] or [n, m, k]
     # C X + D as broadcast sums over the states (fused loops, no batched dot)
-    G_re = jnp.sum(C[:, :, None] * X_re[None, :, :], axis=1) + D
-    G_im = jnp.sum(C[:, :, None] * X_im[None, :, :], axis=1)
+    Cb = C.reshape(C.shape + (1,) * (X_re.ndim - 1))  # [p, n, 1(, 1)]
+    Db = D.reshape(D.shape + (1,) * (X_re.ndim - 2))
+    G_re = jnp.sum(Cb * X_re[None], axis=1) + Db
+    G_im = jnp.sum(Cb * X_im[None], axis=1)
     return [[Cx(G_re[i, j], G_im[i, j]) for j in range(m)] for i in range(p)]
 
 

@@ -26,6 +26,7 @@ def sup_over_frequency(
     *,
     rounds: int = 4,
     points: int = 24,
+    vectorized: bool = False,
 ) -> tuple[Array, Array]:
     """``sup_ω f(ω)`` for a scalar function of ω ≥ 0, and the ω where it is reached.
 
@@ -51,6 +52,11 @@ def sup_over_frequency(
         compatibility with the golden-section version, whose iteration count it was).
     rounds, points : int
         Zoom rounds and frequencies per round (static).
+    vectorized : bool
+        ``f`` maps a vector of frequencies ``[k]`` to ``[k]`` values itself (static); by
+        default it takes one frequency and is vmapped. A kernel that keeps the frequencies
+        as the last axis of its intermediates vectorizes better on the CPU than its vmap
+        (:func:`jaxmode.lti._hessfr.solve_jw`).
 
     Returns
     -------
@@ -66,7 +72,7 @@ def sup_over_frequency(
     True
     """
     omega = jnp.asarray(omega)
-    fv = jax.vmap(f)
+    fv = f if vectorized else jax.vmap(f)
     n = omega.shape[0]
     if n_refine == 0 or rounds == 0:
         vals = fv(omega)

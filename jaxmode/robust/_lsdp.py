@@ -261,14 +261,20 @@ def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
     Gh, Kh = hessenberg(G), hessenberg(K)
     one, zero = _pairs.Cx(1.0, 0.0), _pairs.Cx(0.0, 0.0)
 
+    def f_general(w):  # one frequency; no closed-form σ̄ (p > 3): complex arrays, σ̄ by
+        # normalized squarings (_smallla)
+        Gc, Kc = _pairs.join(evalfr_jw(Gh, w)), _pairs.join(evalfr_jw(Kh, w))
+        eye_p = jnp.eye(p, dtype=jnp.complex128)
+        T = _smallla.solve(eye_p - Gc @ Kc, jnp.concatenate([eye_p, Gc], axis=1))
+        return sigma_max(jnp.concatenate([T, Kc @ T], axis=0))
+
     def f(w):
+        # a vector of frequencies: every entry below is a [k] array, the frequencies last
+        # (evalfr_jw), so each operation is one vectorized loop over them
+        if p > 3:
+            return jax.vmap(f_general)(w)
         Gj = evalfr_jw(Gh, w)  # p × m
         Kj = evalfr_jw(Kh, w)  # m × p
-        if p > 3:  # no closed-form σ̄: complex arrays, σ̄ by normalized squarings (_smallla)
-            Gc, Kc = _pairs.join(Gj), _pairs.join(Kj)
-            eye_p = jnp.eye(p, dtype=jnp.complex128)
-            T = _smallla.solve(eye_p - Gc @ Kc, jnp.concatenate([eye_p, Gc], axis=1))
-            return sigma_max(jnp.concatenate([T, Kc @ T], axis=0))
         Q = [
             [
                 (one if i == j else zero) - sum((Gj[i][k] * Kj[k][j] for k in range(m)), zero)
@@ -287,7 +293,9 @@ def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
         ]
         return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
 
-    peak, w_peak = sup_over_frequency(f, omega, rounds=MARGIN_ROUNDS, points=MARGIN_POINTS)
+    peak, w_peak = sup_over_frequency(
+        f, omega, rounds=MARGIN_ROUNDS, points=MARGIN_POINTS, vectorized=True
+    )
     # the two ends as candidates of their own: no search below the grid, where G(jω), K(jω)
     # evaluated apart lose digits (a double integrator: relative error ~ ε/ω²)
     at_zero = f_zero > peak

@@ -40,6 +40,23 @@ def test_evalfr_jw_matches_python_control(n, p, m):
         assert err.max() < 1e-10, (k, err.max())
 
 
+@pytest.mark.parametrize(("n", "p", "m"), [(1, 1, 1), (8, 3, 3), (0, 2, 3)])
+def test_evalfr_jw_on_a_frequency_vector_equals_the_scalar_path(n, p, m):
+    # frequencies as the last axis (one solve for all) vs one solve per frequency, vmapped:
+    # the same operations in the same order, so the same bits; and python-control agrees
+    rng = np.random.default_rng(300 + n)
+    A, B, C, D = _random_system(rng, n, p, m)
+    Gh = _hessfr.hessenberg(ss(A, B, C, D))
+    w = jnp.asarray(OMEGA)
+    vec = jax.jit(lambda G, w: _pairs.join(_hessfr.evalfr_jw(G, w)))(Gh, w)  # [k, p, m]
+    one = jax.jit(jax.vmap(lambda w: _pairs.join(_hessfr.evalfr_jw(Gh, w))))(w)  # [k, p, m]
+    assert vec.shape == (len(OMEGA), p, m)
+    np.testing.assert_array_equal(np.asarray(vec), np.asarray(one))
+    ref = np.stack([control.ss(A, B, C, D)(1j * x) for x in OMEGA]).reshape(len(OMEGA), p, m)
+    err = np.abs(np.asarray(vec) - ref) / (1.0 + np.abs(ref))
+    assert err.max() < 1e-10
+
+
 def test_hessenberg_is_an_orthogonal_similarity():
     rng = np.random.default_rng(5)
     A, B, C, D = _random_system(rng, 9, 2, 2)
