@@ -13,7 +13,8 @@ The per-frequency solve is a ``fori_loop`` over rows (code size independent of `
 (real, imaginary) pairs: ``jωI − H`` has the frequency-independent real part ``−H`` and the
 imaginary part ``ωI``, and pairs keep XLA's CPU loops vectorized (see :mod:`jaxmode.lti._pairs`).
 No LAPACK call is made (:mod:`jaxmode.lti._smallla` says why). Everything is written for one
-system and one frequency; vmap at the edge.
+system; vmap over systems at the edge. A frequency response takes one frequency or a vector
+of them, kept as the last axis of every intermediate (:func:`solve_jw` says why).
 
 Examples
 --------
