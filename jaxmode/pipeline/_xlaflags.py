@@ -155,9 +155,40 @@ def fusion_emitter_options() -> dict:
     return dict(FUSION_EMITTERS) if fast_compile_reason()[0] else {}
 
 
+#: Per-program override of LLVM's optimization level (XLA's default is 2).
+LOW_OPT = {"xla_backend_optimization_level": 1}
+
+
+def synthesis_options() -> dict:
+    """``jax.jit`` compiler options of the synthesis stage: LLVM at optimization level 1.
+
+    The synthesis stage (Riccati sign iterations, the margin's Hessenberg solves, all small
+    ``while`` loops) is the longest compile of a design and sits on its critical path: one
+    thread compiles it while the other compiles every other stage
+    (``Problem._compile_side_by_side``). At level 1 it compiles 2.6–2.7 s sooner and runs
+    as fast; measured for 16 random UUV candidates, one core each, the two settings side by
+    side, twice (2026-12-22): trace + compile 14.7 / 14.8 → 12.0 / 12.2 s, run 17.9 / 16.2 →
+    15.8 / 15.5 ms. Level 0 compiles in 2.9 s but runs 7× slower; the simulation stage at level
+    1 ran 22 % slower and the ν-gap compiled no faster, so they keep XLA's level. The code
+    differs, so results differ at rounding level (γ_min and the margin by < 1e-9 relative).
+
+    Empty (XLA's default) on other backends than the CPU, where this was not measured, when
+    ``$JAXMODE_XLA_DEFAULTS`` is set, or when ``XLA_FLAGS`` sets the level itself.
+    """
+    import jax
+
+    name = "--" + next(iter(LOW_OPT))
+    if env_flag(ENV_OFF) or any(
+        f.split("=")[0] == name for f in os.environ.get("XLA_FLAGS", "").split()
+    ):
+        return {}
+    return dict(LOW_OPT) if jax.default_backend() == "cpu" else {}
+
+
 __all__ = [
     "enable_fast_compile",
     "fast_compile_info",
     "fast_compile_reason",
     "fusion_emitter_options",
+    "synthesis_options",
 ]
