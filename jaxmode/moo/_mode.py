@@ -47,6 +47,7 @@ from ._archive import (
     violation,
 )
 from ._hypervolume import hypervolume, hypervolume_mc
+from ._survival import NICHINGS as _NICHINGS
 from ._survival import reference_directions, survive
 
 Array = jax.Array
@@ -74,7 +75,6 @@ PAPER_N_REDUCED = 5  # "the final fifty non-dominated solutions ... reduced to f
 _SELECTIONS = ("spmode", "gde3", "survival")
 _ADAPTS = ("none", "jde")
 _VARIATIONS = ("rand1", "pbest1")
-_NICHINGS = ("sde", "refdirs")
 _BOUND_RULES = ("clip", "midpoint", "reflect")
 ENGINES = ("default", "spmode")
 

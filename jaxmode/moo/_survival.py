@@ -157,6 +157,9 @@ def _normalized(F: Array, feas: Array, rank: Array, pts: Array) -> tuple[Array, 
     return jnp.where(use[:, None], (Fz - ideal) / span, 0.0), use
 
 
+#: The cut-front rules for 3 or more objectives (:func:`survive`'s ``niching``).
+NICHINGS = ("sde", "refdirs")
+
 #: Rows whose nearest distance one pass of the SDE truncation recomputes (more take more passes).
 _SDE_ROWS = 8
 
@@ -321,8 +324,8 @@ def survive(
     feas = v == 0.0
     # an infeasible front is a single point (Deb's rules order infeasible points in a chain),
     # so niching only ever cuts a feasible front
-    if niching not in ("sde", "refdirs"):
-        raise ValueError(f"niching must be 'sde' or 'refdirs', got {niching!r}")
+    if niching not in NICHINGS:
+        raise ValueError(f"niching must be one of {NICHINGS}, got {niching!r}")
     if m == 2:
         chosen = _niche_hv2(jnp.where(feas[:, None], F, 0.0), last & feas, need)
     elif niching == "sde":

@@ -66,6 +66,11 @@ def _jaxlib_series() -> tuple[int, int] | None:
     return major, minor
 
 
+def _user_flags(name: str) -> list[str]:
+    """The occurrences of flag ``name`` (``--xla_...``) in ``$XLA_FLAGS``, in order."""
+    return [f for f in os.environ.get("XLA_FLAGS", "").split() if f.split("=")[0] == name]
+
+
 #: :func:`fast_compile_reason`'s reason when nothing prevents :func:`enable_fast_compile`.
 NOT_ENABLED = "not enabled in this process"
 
@@ -79,8 +84,7 @@ def fast_compile_reason() -> tuple[bool, str]:
     >>> jm.fast_compile_reason()  # doctest: +SKIP
     (True, 'XLA_FLAGS selects them')
     """
-    name = FLAG.split("=")[0]
-    mine = [f for f in os.environ.get("XLA_FLAGS", "").split() if f.split("=")[0] == name]
+    mine = _user_flags(FLAG.split("=")[0])
     if mine:  # the last occurrence wins, as in XLA's parser
         if mine[-1].split("=", 1)[-1].strip().lower() in {"false", "0"}:
             return True, "XLA_FLAGS selects them"
@@ -177,10 +181,7 @@ def synthesis_options() -> dict:
     """
     import jax
 
-    name = "--" + next(iter(LOW_OPT))
-    if env_flag(ENV_OFF) or any(
-        f.split("=")[0] == name for f in os.environ.get("XLA_FLAGS", "").split()
-    ):
+    if env_flag(ENV_OFF) or _user_flags("--" + next(iter(LOW_OPT))):
         return {}
     return dict(LOW_OPT) if jax.default_backend() == "cpu" else {}
 
