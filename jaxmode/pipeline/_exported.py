@@ -187,7 +187,8 @@ class StoredStage:
         self.name, self.jitted, self.fingerprint = name, jitted, fingerprint
         self.compiler_options = compiler_options or None
 
-    def __call__(self, *args):
+    def _folder(self) -> Path | None:
+        """The store's folder while it is active for this stage, else None."""
         info = cache_info()
         if (
             self.fingerprint is None
@@ -197,6 +198,31 @@ class StoredStage:
             or jax.config.jax_default_device is not None
             or _source_digest() is None
         ):
+            return None
+        return Path(info.path) / SUBDIR
+
+    def eval_shape(self, *args):
+        """The output shapes and dtypes for ``args`` (:func:`jax.eval_shape` of the stage),
+        read from the stored program where there is one, so that, unlike
+        :func:`jax.eval_shape`, a second process does not trace the kernel for them (the
+        UUV's synthesis: 3–4 s). Loads, compiles and writes nothing."""
+        folder = self._folder()
+        if folder is not None:
+            key = self._key(_signature(args))
+            try:
+                _register_namedtuples()
+                exp = jax.export.deserialize(
+                    bytearray((folder / f"{self.name}-{key}.bin").read_bytes())
+                )
+                leaves = [jax.ShapeDtypeStruct(a.shape, a.dtype) for a in exp.out_avals]
+                return jax.tree_util.tree_unflatten(exp.out_tree, leaves)
+            except Exception:  # noqa: BLE001 - none stored, or a damaged file: trace instead
+                pass
+        return jax.eval_shape(self.jitted, *args)
+
+    def __call__(self, *args):
+        folder = self._folder()
+        if folder is None:
             return self.jitted(*args)
         # every argument committed to the one device: the loaded call is compiled for one
         # placement, and a population from ``ask`` (committed) after an initial one (not)
@@ -208,7 +234,6 @@ class StoredStage:
             with _lock(key):  # threads of one evaluation (Problem._evaluate_chunks)
                 call = _LOADED.get(key)
                 if call is None:
-                    folder = Path(info.path) / SUBDIR
                     call = _LOADED[key] = self._load_or_export(folder, key, args)
         return call(*args)
 

@@ -413,7 +413,9 @@ class Problem:
         tracing holds Python's lock, so the threads overlap only XLA's part). ``here`` wraps
         what the threads run in the caller's JAX settings (:func:`_in_this_threads_settings`)."""
         syn, nug, obj, ess, merge = self._stored_stages
-        shapes = jax.eval_shape(self._stages[0], theta, data.plant)
+        # from the stored program where there is one: tracing the synthesis for its output
+        # shapes took 3–4 s of a second process's first generation
+        shapes = syn.eval_shape(theta, data.plant)
         zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
 
         def others():

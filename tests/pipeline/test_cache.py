@@ -165,6 +165,48 @@ def test_stored_stage_writes_loads_and_survives_a_damaged_file(tmp_path, restore
     assert same(out) and (written, loaded) == (0, 0)
 
 
+def test_stored_stage_shapes_come_from_the_stored_program(tmp_path, restore_cache):
+    """``StoredStage.eval_shape`` gives :func:`jax.eval_shape`'s answer; once the stage is
+    stored, a new process gets it from the file without tracing the kernel (the synthesis's
+    output shapes cost 3–4 s of a second design's first generation when traced)."""
+    from jaxmode.pipeline import _exported
+
+    traces = []
+
+    def make_kernel():  # a new function each time: JAX keeps traces per function object
+        def kernel(x, y):
+            traces.append(1)  # runs once per trace
+            return {"s": jnp.outer(x, y["a"]), "n": jnp.sum(x**2).astype(jnp.float32)}
+
+        return kernel
+
+    args = (jnp.linspace(0.0, 2.0, 5), {"a": jnp.arange(3.0)})
+
+    def shapes(tree):
+        return jax.tree.map(lambda a: (a.shape, str(a.dtype)), tree)
+
+    want = shapes(jax.eval_shape(make_kernel(), *args))
+    traces.clear()
+
+    def stage():  # a new process: nothing loaded, no jit cache of the kernel
+        _exported._LOADED.clear()
+        return _exported.StoredStage("shapes", jax.jit(make_kernel()), "fp")
+
+    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0, store_stages=True)
+    assert shapes(stage().eval_shape(*args)) == want and len(traces) == 1  # none stored: traced
+    stage()(*args)  # exports (traces) and writes the program
+    traces.clear()
+    got = shapes(stage().eval_shape(*args))
+    assert got == want and not traces
+    assert got == {"n": ((), "float32"), "s": ((5, 3), "float64")}
+    for f in (tmp_path / "c" / _exported.SUBDIR).glob("shapes-*.bin"):
+        f.write_bytes(b"damaged")
+    assert shapes(stage().eval_shape(*args)) == want and len(traces) == 1  # traced instead
+    jm.disable_cache()
+    traces.clear()
+    assert shapes(stage().eval_shape(*args)) == want and len(traces) == 1
+
+
 def test_stored_stage_compiles_with_its_compiler_options(tmp_path, restore_cache):
     """A stage made with XLA options (the ν-gap's fusion emitters) is exported, loaded and
     compiled with the same ones. An option XLA does not know fails that compile, so the store
