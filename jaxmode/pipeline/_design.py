@@ -35,6 +35,7 @@ from ._checkpoint import fingerprint, load_checkpoint, read_meta, save_checkpoin
 from ._config import OBJECTIVE_NAMES, DesignConfig, default_config
 from ._problem import Evaluation, Problem
 from ._sharding import evaluate_on_mesh, population_mesh
+from ._xlaflags import low_opt_options
 
 Array = jax.Array
 
@@ -235,10 +236,14 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
     """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
     trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
     :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs)."""
+    # at LLVM level 1 both compile sooner and run as fast (_xlaflags.low_opt_options): a
+    # first generation compiles them one before and one after the evaluation
+    opts = low_opt_options() or None
     ask = jax.jit(
-        jax.vmap(lambda st, k, g: _mode.ask(jax.random.fold_in(k, g), st), in_axes=(0, 0, None))
+        jax.vmap(lambda st, k, g: _mode.ask(jax.random.fold_in(k, g), st), in_axes=(0, 0, None)),
+        compiler_options=opts,
     )
-    tell = jax.jit(jax.vmap(_mode.tell))
+    tell = jax.jit(jax.vmap(_mode.tell), compiler_options=opts)
 
     def step(states, k_loop, g):
         trials, states = ask(states, k_loop, g)

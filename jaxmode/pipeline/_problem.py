@@ -54,7 +54,7 @@ from ..timedomain._objectives import SimSettings, step_objectives
 from ..timedomain._simulate import closed_loop
 from ._config import DesignConfig, default_config
 from ._exported import StoredStage, static_fingerprint
-from ._xlaflags import fusion_emitter_options, synthesis_options
+from ._xlaflags import fusion_emitter_options, low_opt_options
 
 Array = jax.Array
 
@@ -264,7 +264,7 @@ class Problem:
         # gain was on the long dense ones
         nug_opts = (fusion_emitter_options() or None) if self.data.zoom is None else None
         # the synthesis compiles 2.6 s sooner at LLVM's level 1 and runs as fast (_xlaflags)
-        opts = (synthesis_options() or None, nug_opts, None, None, None)
+        opts = (low_opt_options() or None, nug_opts, None, None, None)
         return (syn, nug, obj, ess, merge), opts
 
     @cached_property

@@ -163,8 +163,9 @@ def fusion_emitter_options() -> dict:
 LOW_OPT = {"xla_backend_optimization_level": 1}
 
 
-def synthesis_options() -> dict:
-    """``jax.jit`` compiler options of the synthesis stage: LLVM at optimization level 1.
+def low_opt_options() -> dict:
+    """``jax.jit`` compiler options of the programs that compile faster and run as fast with
+    LLVM at optimization level 1: the synthesis stage and the MODE ask and tell of a design.
 
     The synthesis stage (Riccati sign iterations, the margin's Hessenberg solves, all small
     ``while`` loops) is the longest compile of a design and sits on its critical path: one
@@ -175,6 +176,12 @@ def synthesis_options() -> dict:
     15.8 / 15.5 ms. Level 0 compiles in 2.9 s but runs 7× slower; the simulation stage at level
     1 ran 22 % slower and the ν-gap compiled no faster, so they keep XLA's level. The code
     differs, so results differ at rounding level (γ_min and the margin by < 1e-9 relative).
+
+    A design's first generation compiles its ask before the evaluation and its tell after
+    it, each on the critical path. For 6 runs × 80 of the UUV design (2026-12-23, two runs
+    of each): ask 0.64–1.40 → 0.23–0.26 s, tell 1.76–2.14 → 1.61–1.63 s, ask + tell 4.6–5.5 →
+    3.5–4.2 ms a generation. The MODE engine's arithmetic is sorting, comparisons and
+    selections, so the two levels give the same bits there.
 
     Empty (XLA's default) on other backends than the CPU, where this was not measured, when
     ``$JAXMODE_XLA_DEFAULTS`` is set, or when ``XLA_FLAGS`` sets the level itself.
@@ -191,5 +198,5 @@ __all__ = [
     "fast_compile_info",
     "fast_compile_reason",
     "fusion_emitter_options",
-    "synthesis_options",
+    "low_opt_options",
 ]

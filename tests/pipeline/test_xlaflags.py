@@ -97,7 +97,7 @@ def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatc
 
     dense = Problem.from_config(omega=np.logspace(-3.0, 4.0, 64))
     assert dense.data.zoom is None
-    low = _xlaflags.synthesis_options()
+    low = _xlaflags.low_opt_options()
     assert low == {"xla_backend_optimization_level": 1}  # CPU, no override by the user
     assert options(dense) == [
         ("synthesis", low),
@@ -113,14 +113,14 @@ def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatc
     assert _xlaflags.fusion_emitter_options() == {}
 
 
-def test_synthesis_options_yield_to_the_user(monkeypatch):
+def test_low_opt_options_yield_to_the_user(monkeypatch):
     """LLVM level 1 for the synthesis stage unless the user keeps XLA's defaults or sets the
     level in XLA_FLAGS (read per call, so a Problem built afterwards follows)."""
     monkeypatch.delenv(_xlaflags.ENV_OFF, raising=False)
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
-    assert _xlaflags.synthesis_options() == {"xla_backend_optimization_level": 1}
+    assert _xlaflags.low_opt_options() == {"xla_backend_optimization_level": 1}
     monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=3")
-    assert _xlaflags.synthesis_options() == {}
+    assert _xlaflags.low_opt_options() == {}
     monkeypatch.delenv("XLA_FLAGS")
     monkeypatch.setenv(_xlaflags.ENV_OFF, "1")
-    assert _xlaflags.synthesis_options() == {}
+    assert _xlaflags.low_opt_options() == {}
