@@ -18,6 +18,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -33,7 +34,7 @@ from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
 from ._checkpoint import fingerprint, load_checkpoint, read_meta, save_checkpoint, settings_diff
 from ._config import OBJECTIVE_NAMES, DesignConfig, default_config
-from ._problem import Evaluation, Problem
+from ._problem import Evaluation, Problem, _in_this_threads_settings
 from ._sharding import evaluate_on_mesh, population_mesh
 from ._xlaflags import low_opt_options
 
@@ -244,9 +245,25 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
         compiler_options=opts,
     )
     tell = jax.jit(jax.vmap(_mode.tell), compiler_options=opts)
+    compiled: dict = {}
 
     def step(states, k_loop, g):
         trials, states = ask(states, k_loop, g)
+        if mesh is None and "tell" not in compiled:
+            # the first generation compiles the tell in a thread while the evaluation is
+            # compiled: its stages' compile starts with the synthesis's trace, which holds
+            # Python's lock and leaves the second core idle for 2–3 s
+            f64 = jnp.result_type(float)
+            shapes = (
+                jax.ShapeDtypeStruct((runs, pop, problem.n_obj), f64),
+                jax.ShapeDtypeStruct((runs, pop, problem.n_con), f64),
+            )
+            pool = ThreadPoolExecutor(1)
+            here = _in_this_threads_settings()
+            compiled["tell"] = pool.submit(
+                here(lambda: tell.lower(trials, *shapes, states).compile())
+            )
+            pool.shutdown(wait=False)
         flat = trials.reshape(runs * pop, -1)
         if space is not None:
             flat = space.to_user(flat)
@@ -256,7 +273,8 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
             ev = evaluate_on_mesh(problem, flat, mesh)
         F = ev.F.reshape(runs, pop, -1)
         G = ev.G.reshape(runs, pop, -1)
-        return tell(trials, F, G, states), ev
+        told = compiled["tell"].result() if "tell" in compiled else tell
+        return told(trials, F, G, states), ev
 
     return step
 
