@@ -34,7 +34,7 @@ from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
 from ._checkpoint import fingerprint, load_checkpoint, read_meta, save_checkpoint, settings_diff
 from ._config import OBJECTIVE_NAMES, DesignConfig, default_config
-from ._problem import Evaluation, Problem, _in_this_threads_settings
+from ._problem import Evaluation, Problem
 from ._sharding import evaluate_on_mesh, population_mesh
 from ._xlaflags import low_opt_options
 
@@ -251,18 +251,17 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
         trials, states = ask(states, k_loop, g)
         if mesh is None and "tell" not in compiled:
             # the first generation compiles the tell in a thread while the evaluation is
-            # compiled: its stages' compile starts with the synthesis's trace, which holds
-            # Python's lock and leaves the second core idle for 2–3 s
+            # compiled: the evaluation's compile starts with the synthesis's trace, which
+            # holds Python's lock and leaves the second core idle for 2–3 s. The tell is
+            # traced here, before it (traced in the thread, it slowed the synthesis's trace)
             f64 = jnp.result_type(float)
             shapes = (
                 jax.ShapeDtypeStruct((runs, pop, problem.n_obj), f64),
                 jax.ShapeDtypeStruct((runs, pop, problem.n_con), f64),
             )
+            lowered = tell.lower(trials, *shapes, states)
             pool = ThreadPoolExecutor(1)
-            here = _in_this_threads_settings()
-            compiled["tell"] = pool.submit(
-                here(lambda: tell.lower(trials, *shapes, states).compile())
-            )
+            compiled["tell"] = pool.submit(lowered.compile)
             pool.shutdown(wait=False)
         flat = trials.reshape(runs * pop, -1)
         if space is not None:
