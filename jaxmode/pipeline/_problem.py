@@ -263,8 +263,10 @@ class Problem:
         # each, side by side, 2026-12-22): its coarse loops are short, and the emitters'
         # gain was on the long dense ones
         nug_opts = (fusion_emitter_options() or None) if self.data.zoom is None else None
-        # the synthesis compiles 2.6 s sooner at LLVM's level 1 and runs as fast (_xlaflags)
-        opts = (low_opt_options() or None, nug_opts, None, None, None)
+        # the synthesis and the e_ss compile sooner at LLVM's level 1 and run as fast
+        # (_xlaflags.low_opt_options); the simulation does not (22 % slower)
+        low = low_opt_options() or None
+        opts = (low, nug_opts, None, low, None)
         return (syn, nug, obj, ess, merge), opts
 
     @cached_property

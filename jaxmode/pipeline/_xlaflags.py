@@ -165,7 +165,8 @@ LOW_OPT = {"xla_backend_optimization_level": 1}
 
 def low_opt_options() -> dict:
     """``jax.jit`` compiler options of the programs that compile faster and run as fast with
-    LLVM at optimization level 1: the synthesis stage and the MODE ask and tell of a design.
+    LLVM at optimization level 1: the synthesis and e_ss stages and the MODE ask and tell of
+    a design.
 
     The synthesis stage (Riccati sign iterations, the margin's Hessenberg solves, all small
     ``while`` loops) is the longest compile of a design and sits on its critical path: one
@@ -176,6 +177,9 @@ def low_opt_options() -> dict:
     15.8 / 15.5 ms. Level 0 compiles in 2.9 s but runs 7× slower; the simulation stage at level
     1 ran 22 % slower and the ν-gap compiled no faster, so they keep XLA's level. The code
     differs, so results differ at rounding level (γ_min and the margin by < 1e-9 relative).
+
+    The robust e_ss stage (a few DC-gain solves) compiles in 0.53 instead of 0.75 s at level 1
+    and runs as fast (0.4 ms for 16 UUV candidates, one core, 2026-12-23), with the same bits.
 
     A design's first generation compiles its ask before the evaluation and its tell after
     it, each on the critical path. For 6 runs × 80 of the UUV design (2026-12-23, two runs

@@ -103,12 +103,12 @@ def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatc
         ("synthesis", low),
         ("nugap", {"xla_cpu_use_fusion_emitters": True}),
         ("simulation", None),
-        ("ess", None),
+        ("ess", low),
         ("merge", None),
     ]
     zoomed = Problem.from_config()
     assert zoomed.data.zoom is not None
-    assert options(zoomed) == [("synthesis", low)] + [(n, None) for n, _ in options(dense)[1:]]
+    assert options(zoomed) == [(n, None if n == "nugap" else o) for n, o in options(dense)]
     monkeypatch.setattr(_xlaflags, "fast_compile_reason", lambda: (False, "$X is set"))
     assert _xlaflags.fusion_emitter_options() == {}
 
