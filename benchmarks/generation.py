@@ -99,14 +99,14 @@ def time_jaxmode(prob: Problem, pop: int, repeats: int) -> dict:
     """Compile time (first call − steady call) and median steady time of one generation."""
     step, state, k_loop = generation_step(prob, pop)
     t0 = time.perf_counter()
-    st, _ = step(state, k_loop, 1)
+    st, _, _ = step(state, k_loop, 1)
     jax.block_until_ready(st)
     first = time.perf_counter() - t0
     jax.block_until_ready(step(st, k_loop, 2)[0])  # warm-up
     times = []
     for g in range(repeats):
         t0 = time.perf_counter()
-        st2, ev = step(st, k_loop, 3 + g)
+        st2, ev, _ = step(st, k_loop, 3 + g)
         jax.block_until_ready(st2)
         times.append(time.perf_counter() - t0)
     med = float(np.median(times))

@@ -92,12 +92,23 @@ def read_meta(path: str | Path) -> dict[str, Any]:
     return meta
 
 
-def save_checkpoint(path: str | Path, state: Any, meta: dict[str, Any]) -> None:
-    """Write ``state`` (any pytree of arrays) and ``meta`` (JSON-able) to ``path`` atomically."""
+def save_checkpoint(
+    path: str | Path, state: Any, meta: dict[str, Any], extra: dict[str, Any] | None = None
+) -> None:
+    """Write ``state`` (any pytree of arrays) and ``meta`` (JSON-able) to ``path`` atomically.
+
+    ``extra``: named arrays of any shape stored beside the state in the same file (read back
+    by :func:`read_arrays`; :func:`load_checkpoint` ignores them). Their names must not start
+    with ``leaf_`` or be ``__meta__``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     leaves = jax.tree_util.tree_leaves(state)
     arrays = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(leaves)}
+    for k, v in (extra or {}).items():
+        if k.startswith("leaf_") or k == "__meta__":
+            raise ValueError(f"save_checkpoint: extra array name {k!r} is reserved")
+        arrays[k] = np.asarray(v)
     arrays["__meta__"] = np.frombuffer(json.dumps(meta, default=str).encode(), dtype=np.uint8)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
@@ -110,6 +121,27 @@ def save_checkpoint(path: str | Path, state: Any, meta: dict[str, Any]) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def read_arrays(path: str | Path, prefix: str) -> dict[str, np.ndarray]:
+    """The ``extra`` arrays of a checkpoint whose names start with ``prefix``, by the rest of
+    their name (empty when it has none, as a checkpoint written before they existed).
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no checkpoint at ``path``.
+    ValueError
+        If the file is damaged.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        with open(path, "rb") as fh, np.load(fh) as data:
+            return {k[len(prefix) :]: data[k] for k in data.files if k.startswith(prefix)}
+    except _DAMAGE as exc:
+        raise _damaged(path, exc) from None
 
 
 def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:

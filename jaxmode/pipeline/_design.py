@@ -3,7 +3,8 @@ selection, validation (paper Sections IV-V).
 
 ``design(cfg)`` runs ``cfg.mode.runs`` independent MODE runs at once (the run axis is vmapped,
 so 6 runs of 80 are one evaluation of 480 candidates per generation), checkpoints the state
-after every generation, merges the final archives into one non-dominated front, reduces it to
+after every generation, keeps the non-dominated set of every feasible design evaluated as the
+front (spMODE, the paper's engine: the merged final archives), reduces it to
 ``cfg.mode.reduce_to`` representatives and picks one by the selection rule.
 
 Key schedule (so a resumed run is bit-identical to an uninterrupted one): run ``r`` uses
@@ -32,7 +33,14 @@ from ..moo._archive import nondominated_mask, reduce_front
 from ..moo._hypervolume import hypervolume
 from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
-from ._checkpoint import fingerprint, load_checkpoint, read_meta, save_checkpoint, settings_diff
+from ._checkpoint import (
+    fingerprint,
+    load_checkpoint,
+    read_arrays,
+    read_meta,
+    save_checkpoint,
+    settings_diff,
+)
 from ._config import OBJECTIVE_NAMES, DesignConfig, default_config
 from ._problem import Evaluation, Problem
 from ._sharding import evaluate_on_mesh, population_mesh
@@ -236,7 +244,10 @@ def _keys(seed: int, runs: int) -> tuple[Array, Array]:
 def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpace | None = None):
     """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
     trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
-    :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs)."""
+    :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs).
+
+    ``step(states, k_loop, g)`` returns the told states, the trials' :class:`Evaluation` and
+    the trials in the user's units (``[runs · pop, n_params]``)."""
     # at LLVM level 1 both compile sooner and run as fast (_xlaflags.low_opt_options): a
     # first generation compiles them one before and one after the evaluation
     opts = low_opt_options() or None
@@ -273,9 +284,92 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
         F = ev.F.reshape(runs, pop, -1)
         G = ev.G.reshape(runs, pop, -1)
         told = compiled["tell"].result() if "tell" in compiled else tell
-        return told(trials, F, G, states), ev
+        return told(trials, F, G, states), ev, flat
 
     return step
+
+
+def _feasible_rows(x: np.ndarray, ev: Evaluation) -> tuple[np.ndarray, Evaluation]:
+    """The rows of a told batch that are feasible (every constraint ≤ 0, finite objectives),
+    as host arrays."""
+    ev = jax.tree_util.tree_map(np.asarray, ev)
+    ok = np.all(ev.G <= 0.0, axis=1) & np.all(np.isfinite(ev.F), axis=1)
+    return x[ok], jax.tree_util.tree_map(lambda a: a[ok], ev)
+
+
+def _concat_rows(parts: list[tuple[np.ndarray, Evaluation]]) -> tuple[np.ndarray, Evaluation]:
+    xs = [x for x, _ in parts]
+    evs = [e for _, e in parts]
+    return np.concatenate(xs), jax.tree_util.tree_map(lambda *a: np.concatenate(a), *evs)
+
+
+def _dominated_by(A: np.ndarray, B: np.ndarray, tile: int = 512) -> np.ndarray:
+    """``[len(B)]`` bool: whether some row of ``A`` Pareto-dominates each row of ``B`` (all ≤,
+    one <; equal rows do not dominate each other). Host numpy, in tiles of ``tile × tile``
+    pairs, so memory stays small for any sizes."""
+    out = np.zeros(len(B), bool)
+    for j in range(0, len(B), tile):
+        b = B[j : j + tile][None, :, :]
+        for i in range(0, len(A), tile):
+            a = A[i : i + tile][:, None, :]
+            hit = np.all(a <= b, axis=2) & np.any(a < b, axis=2)
+            out[j : j + tile] |= hit.any(axis=0)
+    return out
+
+
+def _merge_front(
+    kept: tuple[np.ndarray, Evaluation] | None, new: tuple[np.ndarray, Evaluation]
+) -> tuple[np.ndarray, Evaluation]:
+    """The non-dominated rows of ``kept ∪ new`` (``kept`` non-dominated already): the new rows
+    no other row dominates, and the kept rows no new row dominates."""
+    (xn, en) = new
+    keep_new = ~_dominated_by(en.F, en.F)
+    if kept is not None:
+        xk, ek = kept
+        keep_new &= ~_dominated_by(ek.F, en.F)
+        keep_old = ~_dominated_by(en.F[keep_new], ek.F)
+        parts = [(xk[keep_old], jax.tree_util.tree_map(lambda a: a[keep_old], ek))]
+    else:
+        parts = []
+    parts.append((xn[keep_new], jax.tree_util.tree_map(lambda a: a[keep_new], en)))
+    return _concat_rows(parts)
+
+
+#: Prefix of the checkpoint arrays that hold the feasible designs evaluated so far.
+_SEEN = "seen_"
+
+
+def _seen_arrays(rows: tuple[np.ndarray, Evaluation]) -> dict[str, np.ndarray]:
+    x, ev = rows
+    return {f"{_SEEN}x": x, **{f"{_SEEN}{k}": v for k, v in ev._asdict().items()}}
+
+
+def _archived_rows(
+    state: DesignState, space: SearchSpace, problem: Problem, populations: bool
+) -> tuple[np.ndarray, Evaluation]:
+    """The feasible archived points of every run (and, with ``populations``, the feasible
+    members of the final populations), in user units, evaluated."""
+    A = state.mode.archive
+    X = np.asarray(A.x).reshape(-1, problem.n_params)
+    valid = np.asarray(A.valid).reshape(-1)
+    if populations:
+        X = np.concatenate([X, np.asarray(state.mode.x).reshape(-1, problem.n_params)])
+        valid = np.concatenate([valid, np.asarray(state.mode.v).reshape(-1) == 0.0])
+    Xv = np.asarray(space.to_user(X[valid]))
+    if Xv.shape[0] == 0:  # nothing feasible yet: an empty evaluation of the same dtypes
+        ev = jax.eval_shape(problem.evaluate_traced, jnp.zeros((1, problem.n_params)))
+        return Xv, jax.tree_util.tree_map(lambda a: np.zeros((0, *a.shape[1:]), a.dtype), ev)
+    return Xv, jax.tree_util.tree_map(np.asarray, problem.evaluate(Xv))
+
+
+def _resumed_seen(checkpoint, state: DesignState, space: SearchSpace, problem: Problem):
+    """The feasible designs evaluated before a checkpoint: stored in it since 2026-12-23;
+    for an older checkpoint, its archives and populations (re-evaluated)."""
+    arrays = read_arrays(checkpoint, _SEEN)
+    names = ("x", *Evaluation._fields)
+    if all(n in arrays for n in names):
+        return arrays["x"], Evaluation(*(arrays[n] for n in Evaluation._fields))
+    return _feasible_rows(*_archived_rows(state, space, problem, populations=True))
 
 
 def _changed_settings(path, saved: dict, settings: dict) -> str:
@@ -391,10 +485,20 @@ def design(
     mesh = None if devices is None else population_mesh(devices)
     step = _step_fn(problem, runs, cfg.mode.pop_size, mesh, space)
     compile_s = 0.0
+    # every feasible design the default engine evaluates, for the front (spMODE's front is
+    # its archive alone, as in the paper)
+    keep_seen = cfg.mode.engine != "spmode"
+    # (the non-dominated ones, merged generation by generation: for the UUV about 1 900 of
+    # the 4 900 feasible designs of a default design)
+    seen = None
+    if keep_seen and start > 0:
+        seen = _merge_front(None, _resumed_seen(checkpoint, state, space, problem))
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()
-        mode_states, _ = step(state.mode, k_loop, g)
+        mode_states, ev_g, x_g = step(state.mode, k_loop, g)
         jax.block_until_ready(mode_states)
+        if keep_seen:
+            seen = _merge_front(seen, _feasible_rows(np.asarray(x_g), ev_g))
         if g == start:
             compile_s = time.perf_counter() - tg  # first call: compile + one generation
         A = mode_states.archive
@@ -407,7 +511,8 @@ def design(
             feasible=state.feasible.at[:, g].set(feas),
         )
         if checkpoint is not None:
-            save_checkpoint(checkpoint, state, {**meta, "generation": g + 1})
+            extra = _seen_arrays(seen) if keep_seen else None
+            save_checkpoint(checkpoint, state, {**meta, "generation": g + 1}, extra)
         if progress is not None:
             progress(
                 {
@@ -425,23 +530,23 @@ def design(
     timings["first_generation_s"] = compile_s
     timings["loop_s"] = time.perf_counter() - t0 - timings["setup_s"]
 
-    # merge the runs' archives, keep the non-dominated feasible points
-    A = state.mode.archive
-    X = np.asarray(A.x).reshape(-1, problem.n_params)
-    valid = np.asarray(A.valid).reshape(-1)
-    if cfg.mode.engine != "spmode":
-        # the default engine's population holds the front too (its survival keeps the best
-        # non-dominated points); spMODE's front is its archive alone, as in the paper
-        X = np.concatenate([X, np.asarray(state.mode.x).reshape(-1, problem.n_params)])
-        valid = np.concatenate([valid, np.asarray(state.mode.v).reshape(-1) == 0.0])
-    Xv = space.to_user(X[valid])
+    if keep_seen:
+        # every feasible design evaluated: the archives and final populations are among them,
+        # and so are the non-dominated designs their capacity or the survival dropped
+        # (seeds 0 / 1 / 2 of the default UUV design: HV 0.6832 / 0.6837 / 0.6848 from the
+        # archives and populations, 0.6878 / 0.6870 / 0.6895 from every evaluation)
+        Xv, ev_all = seen
+    else:
+        Xv, ev_all = _archived_rows(state, space, problem, populations=False)
     if Xv.shape[0] == 0:
         raise RuntimeError(
             "no feasible candidate was found in any run: widen the bounds, relax "
             "synthesis.gamma_max or increase the budget"
         )
-    ev_all = jax.tree_util.tree_map(np.asarray, problem.evaluate(Xv))
-    keep = np.asarray(nondominated_mask(jnp.asarray(ev_all.F), jnp.ones(len(Xv), bool)))
+    if keep_seen:  # merged non-dominated generation by generation
+        keep = np.ones(len(Xv), bool)
+    else:
+        keep = np.asarray(nondominated_mask(jnp.asarray(ev_all.F), jnp.ones(len(Xv), bool)))
     # deduplicate identical parameter vectors (the same point archived by two runs)
     idx = np.flatnonzero(keep)
     _, first = np.unique(Xv[idx], axis=0, return_index=True)

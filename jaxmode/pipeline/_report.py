@@ -33,6 +33,10 @@ from ._xlaflags import fast_compile_info
 VALIDATION_DT = 0.01
 
 
+#: Rows removed by the objective limits that report.md names (results.json has all).
+_LIST_REMOVED = 12
+
+
 def _versions() -> dict[str, str]:
     import control
     import scipy
@@ -491,14 +495,22 @@ def _markdown(res: dict, name: str) -> str:
         if lim.get("all_removed"):
             L += [f"Objective limits ({spec}) remove every front member: they were ignored.", ""]
         elif rm:
+            # by limit, then the first rows (a front of every evaluated design may lose
+            # hundreds; results.json lists them all)
+            by = {k: sum(r["limit"] == k for r in rm) for k in lim["limits"]}
+            counts = ", ".join(f"{n} by {k}" for k, n in by.items() if n)
+            rows = ", ".join(
+                f"row {r['row']} ({r['limit']} {r['objectives'][obj.index(r['limit'])]:.4g})"
+                for r in rm[:_LIST_REMOVED]
+            )
+            more = (
+                f", and {len(rm) - _LIST_REMOVED} more (results.json, limits)"
+                if len(rm) > _LIST_REMOVED
+                else ""
+            )
             L += [
                 f"Objective limits ({spec}) removed {len(rm)} of {len(res['front']['F'])} front "
-                "members before the reduction: "
-                + ", ".join(
-                    f"row {r['row']} ({r['limit']} {r['objectives'][obj.index(r['limit'])]:.4g})"
-                    for r in rm
-                )
-                + ".",
+                f"members before the reduction ({counts}): {rows}{more}.",
                 "",
             ]
         else:

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from jaxmode.pipeline._checkpoint import load_checkpoint, read_meta, save_checkpoint, settings_diff
+from jaxmode.pipeline._checkpoint import (
+    load_checkpoint,
+    read_arrays,
+    read_meta,
+    save_checkpoint,
+    settings_diff,
+)
 from jaxmode.pipeline._config import (
     ConfigError,
     config_from_dict,
@@ -98,6 +104,17 @@ def test_checkpoint_roundtrip_and_mismatch(tmp_path):
         load_checkpoint(tmp_path / "ck.npz", {**state, "x": jnp.zeros((3, 3))})
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "none.npz", state)
+    # named arrays of any shape beside the state: read back by prefix, ignored by the loader
+    extra = {"seen_x": np.arange(10.0).reshape(5, 2), "seen_ok": np.array([True, False])}
+    save_checkpoint(tmp_path / "ck.npz", state, {"generation": 4}, extra)
+    back, meta = load_checkpoint(tmp_path / "ck.npz", state)
+    assert meta == {"generation": 4}
+    got = read_arrays(tmp_path / "ck.npz", "seen_")
+    assert sorted(got) == ["ok", "x"]
+    np.testing.assert_array_equal(got["x"], extra["seen_x"])
+    assert read_arrays(tmp_path / "ck.npz", "other_") == {}
+    with pytest.raises(ValueError, match="reserved"):
+        save_checkpoint(tmp_path / "ck.npz", state, {}, {"leaf_0000": np.zeros(1)})
 
 
 @pytest.mark.parametrize(

@@ -215,6 +215,9 @@ def test_resume_gives_the_same_archive(problem, tmp_path):
     np.testing.assert_array_equal(np.asarray(a.valid), np.asarray(b.valid))
     np.testing.assert_array_equal(np.asarray(a.x), np.asarray(b.x))
     np.testing.assert_array_equal(np.asarray(a.F), np.asarray(b.F))
+    # the front (every non-dominated feasible design evaluated) is carried by the checkpoint
+    np.testing.assert_array_equal(full.front_x, resumed.front_x)
+    np.testing.assert_array_equal(full.front.F, resumed.front.F)
     # issue 17: the keys that differ are named (it used to report an array shape)
     with pytest.raises(ValueError, match=r"other settings: mode.seed \(checkpoint 5, now 6\)"):
         design(_tiny(seed=6, generations=3), checkpoint=ck, resume=True, problem=problem)
@@ -223,6 +226,54 @@ def test_resume_gives_the_same_archive(problem, tmp_path):
     cfg = replace(cfg, mode=replace(cfg.mode, pop_size=6))
     with pytest.raises(ValueError, match=msg):
         design(cfg, checkpoint=ck, resume=True)
+
+
+def test_the_front_is_every_non_dominated_feasible_design_evaluated(problem, tmp_path, monkeypatch):
+    """The default engine's front is the non-dominated set of every feasible trial the design
+    evaluated (not only what the archives and final populations kept), with the values of
+    those evaluations; a checkpoint written before the front was stored resumes from the
+    archives and populations instead."""
+    from jaxmode.moo._archive import nondominated_mask
+    from jaxmode.pipeline import _checkpoint, _design
+
+    seen = []
+    real = Problem.evaluate_traced
+
+    def record(self, theta):
+        ev = real(self, theta)
+        seen.append((np.asarray(theta), jax.tree.map(np.asarray, ev)))
+        return ev
+
+    monkeypatch.setattr(Problem, "evaluate_traced", record)
+    res = design(_tiny(seed=3, generations=3), checkpoint=tmp_path / "ck.npz", problem=problem)
+    monkeypatch.setattr(Problem, "evaluate_traced", real)
+    X = np.concatenate([x for x, _ in seen[:4]])  # the 4 generations' trials (then the front)
+    F = np.concatenate([e.F for _, e in seen[:4]])
+    G = np.concatenate([e.G for _, e in seen[:4]])
+    feas = np.all(G <= 0, axis=1) & np.all(np.isfinite(F), axis=1)
+    nd = np.asarray(nondominated_mask(jnp.asarray(F[feas]), jnp.ones(int(feas.sum()), bool)))
+    want = {tuple(r) for r in X[feas][nd]}
+    assert {tuple(r) for r in res.front_x} == want
+    assert len(res.front_x) > 0 and np.asarray(res.state.mode.archive.valid).sum() > 0
+    # its values are the evaluations' own: the same as evaluating the front again
+    np.testing.assert_array_equal(problem.evaluate(res.front_x).F, res.front.F)
+    # numpy's tiled dominance test (the merge) agrees with the jitted one, ties included
+    rng = np.random.default_rng(0)
+    P = rng.integers(0, 4, (60, 3)).astype(float)
+    jit_nd = np.asarray(nondominated_mask(jnp.asarray(P), jnp.ones(60, bool)))
+    np.testing.assert_array_equal(~_design._dominated_by(P, P, tile=7), jit_nd)
+    # an older checkpoint (no front inside) of the finished run: the front is then that of
+    # its archives and final populations, as before the front was stored
+    ck = tmp_path / "ck.npz"
+    state, meta = _checkpoint.load_checkpoint(ck, res.state)
+    _checkpoint.save_checkpoint(ck, state, meta)
+    old = design(_tiny(seed=3, generations=3), checkpoint=ck, resume=True, problem=problem)
+    space = _design.search_space(_tiny(), problem)
+    Xa, _ = _design._archived_rows(state, space, problem, populations=True)
+    Fa = np.asarray(problem.evaluate(Xa).F)
+    nd_a = np.asarray(nondominated_mask(jnp.asarray(Fa), jnp.ones(len(Fa), bool)))
+    assert {tuple(r) for r in old.front_x} == {tuple(r) for r in Xa[nd_a]}
+    assert len(want) > len(old.front_x)  # what the archives and populations had dropped
 
 
 def test_weak_domination():
