@@ -303,17 +303,37 @@ def _concat_rows(parts: list[tuple[np.ndarray, Evaluation]]) -> tuple[np.ndarray
     return np.concatenate(xs), jax.tree_util.tree_map(lambda *a: np.concatenate(a), *evs)
 
 
-def _dominated_by(A: np.ndarray, B: np.ndarray, tile: int = 512) -> np.ndarray:
+def _dominated_by(A: np.ndarray, B: np.ndarray, tile: int = 1024) -> np.ndarray:
     """``[len(B)]`` bool: whether some row of ``A`` Pareto-dominates each row of ``B`` (all ≤,
-    one <; equal rows do not dominate each other). Host numpy, in tiles of ``tile × tile``
-    pairs, so memory stays small for any sizes."""
+    one <; equal rows do not dominate each other). Finite rows; host numpy.
+
+    A row can dominate another only if its objective sum is not larger (rounding is monotone,
+    so this holds for the computed sums too): the rows of ``B`` are taken in tiles by
+    increasing sum, each against the rows of ``A`` whose sum is at most the tile's largest.
+    The comparisons run one objective at a time on ``tile × tile`` planes (a ``[…, m]`` axis
+    of 5 is slow in numpy): 18 ms to merge 480 trials into 2 000 kept designs, 0.6 s for 6 000
+    into 8 000, 20 s for 60 000 into 20 000 (5 objectives, one core, 2026-12-23).
+    """
     out = np.zeros(len(B), bool)
+    if len(A) == 0 or len(B) == 0:
+        return out
+    sa, sb = A.sum(axis=1), B.sum(axis=1)
+    oa, ob = np.argsort(sa, kind="stable"), np.argsort(sb, kind="stable")
+    A, sa, Bs = A[oa], sa[oa], B[ob]
     for j in range(0, len(B), tile):
-        b = B[j : j + tile][None, :, :]
-        for i in range(0, len(A), tile):
-            a = A[i : i + tile][:, None, :]
-            hit = np.all(a <= b, axis=2) & np.any(a < b, axis=2)
-            out[j : j + tile] |= hit.any(axis=0)
+        b = Bs[j : j + tile]
+        n_a = int(np.searchsorted(sa, sb[ob[j : j + tile]].max(), side="right"))
+        hit = np.zeros(len(b), bool)
+        for i in range(0, n_a, tile):
+            a = A[i : min(i + tile, n_a)]
+            le = np.ones((len(a), len(b)), bool)
+            lt = np.zeros((len(a), len(b)), bool)
+            for k in range(A.shape[1]):
+                ak, bk = a[:, k, None], b[None, :, k]
+                le &= ak <= bk
+                lt |= ak < bk
+            hit |= (le & lt).any(axis=0)
+        out[ob[j : j + tile]] = hit
     return out
 
 
@@ -485,11 +505,11 @@ def design(
     mesh = None if devices is None else population_mesh(devices)
     step = _step_fn(problem, runs, cfg.mode.pop_size, mesh, space)
     compile_s = 0.0
-    # every feasible design the default engine evaluates, for the front (spMODE's front is
-    # its archive alone, as in the paper)
+    # the front: the non-dominated set of every feasible design the default engine
+    # evaluates, merged generation by generation (for the UUV about 1 900 of the 4 900
+    # feasible designs of a default design); spMODE's front is its archive alone, as in the
+    # paper
     keep_seen = cfg.mode.engine != "spmode"
-    # (the non-dominated ones, merged generation by generation: for the UUV about 1 900 of
-    # the 4 900 feasible designs of a default design)
     seen = None
     if keep_seen and start > 0:
         seen = _merge_front(None, _resumed_seen(checkpoint, state, space, problem))
