@@ -14,6 +14,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 
 OBJECTIVE_LABELS = (
     "t_s(θ) [s]",
@@ -107,8 +108,11 @@ def plot_parallel(
     span = np.where(hi > lo, hi - lo, 1.0)
     fig, ax = plt.subplots(figsize=(8, 4))
     xs = np.arange(F.shape[1])
-    for row in F:
-        ax.plot(xs, (row - lo) / span, color="0.7", lw=0.8)
+    # one collection for the whole front (a plot call per row took 3.6 s for 1 962 rows)
+    segs = np.stack([np.broadcast_to(xs, F.shape), (F - lo) / span], axis=-1)
+    ax.add_collection(LineCollection(list(segs), colors="0.7", linewidths=0.8))
+    ax.set_xlim(xs[0] - 0.1, xs[-1] + 0.1)
+    ax.set_ylim(-0.05, 1.05)
     for n, (name, v) in enumerate((highlight or {}).items()):
         for row in np.atleast_2d(v):
             ax.plot(xs, (row - lo) / span, color=_COLORS[n % 10], lw=2, label=name)
