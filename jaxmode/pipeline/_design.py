@@ -19,7 +19,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -283,10 +283,22 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
             ev = evaluate_on_mesh(problem, flat, mesh)
         F = ev.F.reshape(runs, pop, -1)
         G = ev.G.reshape(runs, pop, -1)
-        told = compiled["tell"].result() if "tell" in compiled else tell
+        told = tell
+        if "tell" in compiled:
+            try:
+                told = compiled["tell"].result()
+            except Exception:  # noqa: BLE001 - compile it the ordinary way (it raises there)
+                compiled["tell"] = _done(tell)
         return told(trials, F, G, states), ev, flat
 
     return step
+
+
+def _done(value):
+    """A finished future holding ``value``."""
+    f: Future = Future()
+    f.set_result(value)
+    return f
 
 
 def _feasible_rows(x: np.ndarray, ev: Evaluation) -> tuple[np.ndarray, Evaluation]:
@@ -308,8 +320,9 @@ def _dominated_by(A: np.ndarray, B: np.ndarray, tile: int = 1024) -> np.ndarray:
     one <; equal rows do not dominate each other). Finite rows; host numpy.
 
     A row can dominate another only if its objective sum is not larger (rounding is monotone,
-    so this holds for the computed sums too): the rows of ``B`` are taken in tiles by
-    increasing sum, each against the rows of ``A`` whose sum is at most the tile's largest.
+    so this holds for sums computed in the same order, left to right here): the rows of ``B``
+    are taken in tiles by increasing sum, each against the rows of ``A`` whose sum is at most
+    the tile's largest.
     The comparisons run one objective at a time on ``tile × tile`` planes (a ``[…, m]`` axis
     of 5 is slow in numpy): 18 ms to merge 480 trials into 2 000 kept designs, 0.6 s for 6 000
     into 8 000, 20 s for 60 000 into 20 000 (5 objectives, one core, 2026-12-23).
@@ -317,7 +330,14 @@ def _dominated_by(A: np.ndarray, B: np.ndarray, tile: int = 1024) -> np.ndarray:
     out = np.zeros(len(B), bool)
     if len(A) == 0 or len(B) == 0:
         return out
-    sa, sb = A.sum(axis=1), B.sum(axis=1)
+
+    def sums(X):  # left to right, whatever the memory layout (numpy's pairwise sum is not)
+        s = X[:, 0].copy()
+        for k in range(1, X.shape[1]):
+            s += X[:, k]
+        return s
+
+    sa, sb = sums(A), sums(B)
     oa, ob = np.argsort(sa, kind="stable"), np.argsort(sb, kind="stable")
     A, sa, Bs = A[oa], sa[oa], B[ob]
     for j in range(0, len(B), tile):
@@ -366,9 +386,9 @@ def _seen_arrays(rows: tuple[np.ndarray, Evaluation]) -> dict[str, np.ndarray]:
 
 def _archived_rows(
     state: DesignState, space: SearchSpace, problem: Problem, populations: bool
-) -> tuple[np.ndarray, Evaluation]:
+) -> tuple[np.ndarray, Evaluation] | None:
     """The feasible archived points of every run (and, with ``populations``, the feasible
-    members of the final populations), in user units, evaluated."""
+    members of the final populations), in user units, evaluated; None if there is none."""
     A = state.mode.archive
     X = np.asarray(A.x).reshape(-1, problem.n_params)
     valid = np.asarray(A.valid).reshape(-1)
@@ -376,20 +396,22 @@ def _archived_rows(
         X = np.concatenate([X, np.asarray(state.mode.x).reshape(-1, problem.n_params)])
         valid = np.concatenate([valid, np.asarray(state.mode.v).reshape(-1) == 0.0])
     Xv = np.asarray(space.to_user(X[valid]))
-    if Xv.shape[0] == 0:  # nothing feasible yet: an empty evaluation of the same dtypes
-        ev = jax.eval_shape(problem.evaluate_traced, jnp.zeros((1, problem.n_params)))
-        return Xv, jax.tree_util.tree_map(lambda a: np.zeros((0, *a.shape[1:]), a.dtype), ev)
+    if Xv.shape[0] == 0:  # nothing feasible (evaluating no rows would fail)
+        return None
     return Xv, jax.tree_util.tree_map(np.asarray, problem.evaluate(Xv))
 
 
 def _resumed_seen(checkpoint, state: DesignState, space: SearchSpace, problem: Problem):
-    """The feasible designs evaluated before a checkpoint: stored in it since 2026-12-23;
-    for an older checkpoint, its archives and populations (re-evaluated)."""
+    """The front of the feasible designs evaluated before a checkpoint: stored in it since
+    2026-12-23; for an older checkpoint, that of its archives and populations (re-evaluated;
+    what they had dropped is lost); None if nothing was feasible."""
     arrays = read_arrays(checkpoint, _SEEN)
     names = ("x", *Evaluation._fields)
     if all(n in arrays for n in names):
-        return arrays["x"], Evaluation(*(arrays[n] for n in Evaluation._fields))
-    return _feasible_rows(*_archived_rows(state, space, problem, populations=True))
+        rows = arrays["x"], Evaluation(*(arrays[n] for n in Evaluation._fields))
+    else:
+        rows = _archived_rows(state, space, problem, populations=True)
+    return None if rows is None else _merge_front(None, _feasible_rows(*rows))
 
 
 def _changed_settings(path, saved: dict, settings: dict) -> str:
@@ -512,7 +534,7 @@ def design(
     keep_seen = cfg.mode.engine != "spmode"
     seen = None
     if keep_seen and start > 0:
-        seen = _merge_front(None, _resumed_seen(checkpoint, state, space, problem))
+        seen = _resumed_seen(checkpoint, state, space, problem)
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()
         mode_states, ev_g, x_g = step(state.mode, k_loop, g)
@@ -531,7 +553,7 @@ def design(
             feasible=state.feasible.at[:, g].set(feas),
         )
         if checkpoint is not None:
-            extra = _seen_arrays(seen) if keep_seen else None
+            extra = _seen_arrays(seen) if keep_seen and seen is not None else None
             save_checkpoint(checkpoint, state, {**meta, "generation": g + 1}, extra)
         if progress is not None:
             progress(
@@ -542,8 +564,9 @@ def design(
                     "feasible": float(np.mean(feas)),
                     "archive": int(valid.sum()),
                     "seconds": time.perf_counter() - tg,
-                    # feasible archived points of every run (a superset of this generation's
-                    # merged front), e.g. to see when it first dominates a given design
+                    # feasible archived points of every run, e.g. to see when they first
+                    # dominate a given design (the front, every non-dominated feasible design
+                    # evaluated so far, dominates at least as much)
                     "archive_F": F_arch[valid],
                 }
             )
@@ -555,14 +578,15 @@ def design(
         # and so are the non-dominated designs their capacity or the survival dropped
         # (seeds 0 / 1 / 2 of the default UUV design: HV 0.6832 / 0.6837 / 0.6848 from the
         # archives and populations, 0.6878 / 0.6870 / 0.6895 from every evaluation)
-        Xv, ev_all = seen
+        rows = seen
     else:
-        Xv, ev_all = _archived_rows(state, space, problem, populations=False)
-    if Xv.shape[0] == 0:
+        rows = _archived_rows(state, space, problem, populations=False)
+    if rows is None or rows[0].shape[0] == 0:
         raise RuntimeError(
             "no feasible candidate was found in any run: widen the bounds, relax "
             "synthesis.gamma_max or increase the budget"
         )
+    Xv, ev_all = rows
     if keep_seen:  # merged non-dominated generation by generation
         keep = np.ones(len(Xv), bool)
     else:

@@ -276,6 +276,40 @@ def test_the_front_is_every_non_dominated_feasible_design_evaluated(problem, tmp
     assert len(want) > len(old.front_x)  # what the archives and populations had dropped
 
 
+def test_no_feasible_design_is_a_clear_error(problem, tmp_path, monkeypatch):
+    """A design that finds nothing feasible says so (both engines), also when it resumes from
+    a checkpoint without a stored front (it crashed inside JAX in the first version)."""
+    from jaxmode.pipeline import _checkpoint
+
+    real = Problem.evaluate_traced
+
+    def infeasible(self, theta):
+        ev = real(self, theta)
+        return ev._replace(G=ev.G + 1e9)
+
+    monkeypatch.setattr(Problem, "evaluate_traced", infeasible)
+    msg = "no feasible candidate was found"
+    for engine in ("default", "spmode"):
+        cfg = _tiny(seed=1, generations=1)
+        cfg = replace(cfg, mode=replace(cfg.mode, engine=engine))
+        ck = tmp_path / f"{engine}.npz"
+        with pytest.raises(RuntimeError, match=msg):
+            design(cfg, checkpoint=ck, problem=problem)
+        stored = _checkpoint.read_arrays(ck, "seen_")
+        assert all(len(a) == 0 for a in stored.values())  # an empty front (spMODE: none)
+        assert bool(stored) == (engine == "default")
+        with pytest.raises(RuntimeError, match=msg):
+            design(cfg, checkpoint=ck, resume=True, problem=problem)
+        # a checkpoint without a stored front (an earlier version's) falls back to the
+        # archives and populations: none feasible either
+        with np.load(ck) as data:
+            kept = {k: data[k] for k in data.files if not k.startswith("seen_")}
+        np.savez(ck, **kept)
+        assert _checkpoint.read_arrays(ck, "seen_") == {}
+        with pytest.raises(RuntimeError, match=msg):
+            design(cfg, checkpoint=ck, resume=True, problem=problem)
+
+
 def test_weak_domination():
     front = np.array([[1.0, 2.0], [2.0, 1.0]])
     assert weakly_dominated(front, np.array([1.0, 2.0]))
