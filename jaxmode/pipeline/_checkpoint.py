@@ -134,12 +134,17 @@ def read_arrays(path: str | Path, prefix: str) -> dict[str, np.ndarray]:
     ValueError
         If the file is damaged.
     """
+    return {k[len(prefix) :]: v for k, v in _arrays(path, prefix).items()}
+
+
+def _arrays(path: str | Path, prefix: str) -> dict[str, np.ndarray]:
+    """The arrays of a checkpoint whose names start with ``prefix``, by their full names."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
     try:
         with open(path, "rb") as fh, np.load(fh) as data:
-            return {k[len(prefix) :]: data[k] for k in data.files if k.startswith(prefix)}
+            return {k: data[k] for k in data.files if k.startswith(prefix)}
     except _DAMAGE as exc:
         raise _damaged(path, exc) from None
 
@@ -160,11 +165,7 @@ def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any
         raise FileNotFoundError(f"no checkpoint at {path}")
     leaves, treedef = jax.tree_util.tree_flatten(template)
     meta = read_meta(path)
-    try:
-        with open(path, "rb") as fh, np.load(fh) as data:
-            arrays = {k: data[k] for k in data.files if k.startswith("leaf_")}
-    except _DAMAGE as exc:
-        raise _damaged(path, exc) from None
+    arrays = _arrays(path, "leaf_")
     if len(arrays) != len(leaves):
         raise ValueError(
             f"checkpoint {path} holds {len(arrays)} arrays, the current settings need {len(leaves)}"

@@ -283,22 +283,15 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
             ev = evaluate_on_mesh(problem, flat, mesh)
         F = ev.F.reshape(runs, pop, -1)
         G = ev.G.reshape(runs, pop, -1)
-        told = tell
-        if "tell" in compiled:
+        if isinstance(compiled.get("tell"), Future):
             try:
-                told = compiled["tell"].result()
+                compiled["tell"] = compiled["tell"].result()
             except Exception:  # noqa: BLE001 - compile it the ordinary way (it raises there)
-                compiled["tell"] = _done(tell)
+                compiled["tell"] = tell
+        told = compiled.get("tell", tell)
         return told(trials, F, G, states), ev, flat
 
     return step
-
-
-def _done(value):
-    """A finished future holding ``value``."""
-    f: Future = Future()
-    f.set_result(value)
-    return f
 
 
 def _feasible_rows(x: np.ndarray, ev: Evaluation) -> tuple[np.ndarray, Evaluation]:
@@ -406,11 +399,9 @@ def _resumed_seen(checkpoint, state: DesignState, space: SearchSpace, problem: P
     2026-12-23; for an older checkpoint, that of its archives and populations (re-evaluated;
     what they had dropped is lost); None if nothing was feasible."""
     arrays = read_arrays(checkpoint, _SEEN)
-    names = ("x", *Evaluation._fields)
-    if all(n in arrays for n in names):
-        rows = arrays["x"], Evaluation(*(arrays[n] for n in Evaluation._fields))
-    else:
-        rows = _archived_rows(state, space, problem, populations=True)
+    if all(n in arrays for n in ("x", *Evaluation._fields)):  # stored: feasible, non-dominated
+        return arrays["x"], Evaluation(*(arrays[n] for n in Evaluation._fields))
+    rows = _archived_rows(state, space, problem, populations=True)
     return None if rows is None else _merge_front(None, _feasible_rows(*rows))
 
 
