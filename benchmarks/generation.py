@@ -17,10 +17,10 @@ Run ``python -m benchmarks.generation [--quick] [--json OUT]``.
   from the closed-loop DC gains of the same perturbed plants); the ν-gap against the SAME
   perturbed plants with numpy on the 256-point grid (batched eigh for the inverse square
   roots, SVD for σ_max, winding from the phase of det). jaxmode's ν-gap is on its 4 097-point
-  zoom grid since 2026-12-20 (every 32nd point for all plants, windows around the peaks and
-  the fast phase steps), 16 × finer than the reference's for less work. The MODE step is
-  jaxmode's in both (the MODE engine alone is ``benchmarks.engine``). The reference is timed on
-  a subset of candidates and scaled linearly to the population; the output says so.
+  zoom grid since 2026-12-20 (every 64th point for all plants since 2026-12-22, windows around
+  the peaks and the fast phase steps), 16 × finer than the reference's for less work. The MODE
+  step is jaxmode's in both (the MODE engine alone is ``benchmarks.engine``). The reference is
+  timed on a subset of candidates and scaled linearly to the population; the output says so.
 """
 
 from __future__ import annotations

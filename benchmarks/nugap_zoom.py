@@ -3,8 +3,8 @@
 Run ``python -m benchmarks.nugap_zoom [--quick] [--json OUT]``.
 
 The ν-gap stage of the default problem (``jaxmode/robust/_nugapzoom.py``: a 4 097-point grid
-evaluated on its every 32nd point for all 64 perturbed plants, refined around the top plants'
-peaks and in the fastest phase steps) is compared, in one process, with
+evaluated on its every 64th point for all 64 perturbed plants, refined around the highest
+coarse peaks and in the fastest phase steps) is compared, in one process, with
 
 * the dense kernel (``shaped_nugap_max_planar``) at every point of the same 4 097-point grid:
   the zoom's reference, the same arithmetic at every point;

@@ -18,10 +18,10 @@ order nc = n + nK, N_pert perturbed plants, N_ω frequencies, N_t time samples.
   Gram products 3×3 complex (2·27·8), the closed-form chordal distance (≈ 3 more 3×3 complex
   products and a 3×3 Hermitian eigenvalue, ≈ 800) and det(I + Pi*·Ps) for the winding
   (≈ 27·8 + 14·8): ``NUGAP_POINT`` = 1 700 flops. The default problem evaluates them on the
-  zoom grid (``jaxmode/robust/_nugapzoom.py``): every plant on the coarse grid (129 points),
-  then ``n_peaks`` plants on two zoom levels (17 + 9 points, each a full point: the nominal's
-  graph factor is not shared there) and ``n_phase`` phase windows (9 points, the shaping and
-  the determinant, counted ``NUGAP_POINT / 4``); :func:`nugap_points` counts them.
+  zoom grid (``jaxmode/robust/_nugapzoom.py``): every plant on the coarse grid (65 points
+  for the UUV), then ``n_peaks`` peaks on two zoom levels (17 + 17 points, each a full point:
+  the nominal's graph factor is not shared there) and ``n_phase`` phase windows (9 points,
+  the shaping and the determinant, counted ``NUGAP_POINT / 4``); :func:`nugap_points` counts them.
 * simulation: per time segment (3) one expm of order nc + 1 (Padé 13: 6 products and a solve,
   plus ``n_squarings`` squarings, each 2 (nc+1)³), then N_t steps of z ← Ad z + Bd w
   (2 nc (nc + 1)) and the objectives' reductions (≈ 10 N_t).
@@ -63,9 +63,9 @@ def nugap_points(data) -> float:
         return float(n_pert * data.omega.shape[0])
     from jaxmode.robust._nugapzoom import ZOOM_SUB
 
-    sub = data.zoom.stride // ZOOM_SUB
-    n_peaks, n_phase = min(8, n_pert), min(32, 2 * n_pert)  # shaped_nugap_max_zoom's defaults
-    level_pts = (2 * ZOOM_SUB + 1) + (2 * sub + 1)
+    # shaped_nugap_max_zoom's defaults; two zoom levels of 2·ZOOM_SUB + 1 points a peak
+    n_peaks, n_phase = min(16, 2 * n_pert), min(32, 2 * n_pert)
+    level_pts = 2 * (2 * ZOOM_SUB + 1)
     return float(
         n_pert * data.zoom.omega_c.shape[0] + n_peaks * level_pts + n_phase * (ZOOM_SUB + 1) / 4
     )

@@ -91,9 +91,9 @@ def test_roofline_quick(outputs):
     assert math.isclose(r["flops_per_generation"], 8 * r["flops_per_candidate"], rel_tol=1e-12)
     assert _positive(r["peak_flops_matmul"]) and _positive(r["achieved_flops"])
     assert 0 < r["achieved_fraction"]
-    # ν-gap count by construction, on the zoom grid: 4 plants × 129 coarse points, 4 plants
-    # refined on 17 + 9 points, 8 phase windows of 9 points at a quarter of a point each
-    assert per["nugap"] == (4 * 129 + 4 * 26 + 8 * 9 / 4) * roofline.NUGAP_POINT
+    # ν-gap count by construction, on the zoom grid: 4 plants × 65 coarse points, 8 peaks
+    # refined on 17 + 17 points, 8 phase windows of 9 points at a quarter of a point each
+    assert per["nugap"] == (4 * 65 + 8 * 34 + 8 * 9 / 4) * roofline.NUGAP_POINT
     assert r["sizes"]["nc"] == 4 + r["sizes"]["nK"]
 
 

@@ -6,15 +6,18 @@ winding determinant at every point of its grid for every perturbed plant. On the
 candidates whose ν-gap is below 0.5 (2 000 candidates, 2026-12-20: half the candidates off by
 more than 1e-6; the parabola through the grid maximum does not follow the peaks of the
 lightly damped pitch mode). Evaluating the fine grid at every point costs 1 030 ms per 16
-candidates on one core, 38 × the 256-point grid's 26.8 ms; this kernel takes 17.3 ms.
+candidates on one core, 38 × the 256-point grid's 26.8 ms; this kernel took 17.3 ms with
+coarse steps of 32 fine points (2026-12-20) and takes about half that with steps of 64
+(2026-12-22: 27.6 → 14.1 ms for 16 candidates on the 2 cores, same values).
 
 Here the fine grid ``omega_f`` (``n_f = stride·(n_c − 1) + 1`` points) is evaluated on its
 every ``stride``-th point (the coarse grid, ``n_c`` points) for all plants, and finely only
 
-* around the peaks of κ: the ``n_peaks`` plants with the largest coarse maxima, each in two
-  zoom levels over the two coarse intervals beside its coarse maximum (every
-  ``stride/8``-th fine point, then every fine point around the best of those), and the peak
-  refined by the same parabola in ``log ω`` as the dense kernel;
+* around the peaks of κ: of each plant's two highest coarse local maxima (ranked by the
+  parabola through each and its neighbours) the ``n_peaks`` highest, each in two zoom levels
+  over the two coarse intervals beside it (every ``stride/8``-th fine point, then every fine
+  point around the best of those), and the peak refined by the same parabola in ``log ω`` as
+  the dense kernel;
 * in the coarse steps where the phase of ``f = det(I + Ps_i* Ps)`` turns fastest: per plant its
   two largest steps (by the cosine of the step), of those the ``n_phase`` largest, each
   resampled at every ``stride/8``-th fine point; the sum of the finer principal steps replaces
@@ -24,7 +27,9 @@ No bound proves that a skipped point cannot exceed the result (issue 18 asks for
 not built: a rigorous bound on the chordal distance between grid points needs derivative
 bounds of each shaped plant over the interval, which depend on its poles and the weights').
 Agreement is measured instead (tests/robust/test_nugapzoom.py, ``benchmarks/nugap_zoom.py``:
-equal to the dense fine grid to 4.4e-16 on 2 000 UUV candidates).
+equal to the dense fine grid to 4.4e-16 on two sets of 2 000 UUV candidates, and on 600
+weight sets of resonant 2 × 2 plants at each of ζ = 0.1, 0.05, 0.02 with the step of
+:func:`zoom_stride`; twice that step still agreed at ζ = 0.1 and 0.05 and did not at 0.02).
 """
 
 from __future__ import annotations
@@ -43,8 +48,8 @@ Array = jax.Array
 
 #: The default fine grid: 4 097 points over 1e-3 … 1e4 rad/s (steps of 0.39 %).
 ZOOM_OMEGA = np.logspace(-3.0, 4.0, 4097)
-#: Largest fine-points-per-coarse-step of the default grid (coarse steps of 13 %: 129 points).
-ZOOM_STRIDE = 32
+#: Largest fine-points-per-coarse-step of the default grid (coarse steps of 29 %: 65 points).
+ZOOM_STRIDE = 64
 #: Sub-steps of a zoom level (level 1 samples every ``stride / ZOOM_SUB``-th fine point).
 ZOOM_SUB = 8
 
@@ -103,17 +108,21 @@ def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -
     """Host: the coarse step of the zoom grid for a nominal plant, from its damping.
 
     The coarse grid must sample every resonance of the nominal plant at least once per
-    ``ζ`` in ``ln ω`` (a mode's κ peak between two plants is ``≈ 2ζ`` wide): the largest
-    power of two ``s ≤ max_stride``, at least :data:`ZOOM_SUB`, with ``s · Δln ω_f ≤ ζ_min``,
-    ``ζ_min`` the smallest damping ratio ``|Re λ| / |λ|`` of the plant's complex poles and
-    transmission zeros inside the grid. The UUV's pitch mode (ζ = 0.161) gives 32. Below
-    ζ ≈ 0.031 the rule cannot hold: the step stays at :data:`ZOOM_SUB` (3.2 % in ω), so a
-    resonance narrower than that may fall between coarse points (tested down to ζ = 0.02;
-    pass a dense grid, ``Problem.from_config(cfg, omega=…)``, for lighter modes).
+    width of its κ peak (a mode's κ peak between two plants is ``≈ 2ζ`` wide in ``ln ω``), so
+    that a coarse local maximum sits beside each peak for :func:`_peak_candidates` to refine:
+    the largest power of two ``s ≤ max_stride``, at least :data:`ZOOM_SUB`, with
+    ``s · Δln ω_f ≤ 2 ζ_min``, ``ζ_min`` the smallest damping ratio ``|Re λ| / |λ|`` of the
+    plant's complex poles and transmission zeros inside the grid. The UUV's pitch mode
+    (ζ = 0.161) gives 64. Below ζ ≈ 0.016 the rule cannot hold: the step stays at
+    :data:`ZOOM_SUB` (3.2 % in ω), so a resonance narrower than that may fall between coarse
+    points (tested down to ζ = 0.02, where twice the rule's step was off by up to 0.06; pass
+    a dense grid, ``Problem.from_config(cfg, omega=…)``, for lighter modes). Until 2026-12-22
+    the rule was ``s · Δln ω_f ≤ ζ_min`` (stride 32 for the UUV), with each plant refined
+    around its coarse maximum only.
 
     Perturbed plants are not taken into account: sampled within ±30 %, some of the UUV's
     cross the imaginary axis (ζ down to 0.002), and their narrow κ spikes are not the
-    maximum of any of 2 000 tested candidates (``benchmarks/nugap_zoom.py``).
+    maximum of any of 4 000 tested candidates (``benchmarks/nugap_zoom.py``).
     """
     import control  # host-only dependency of this rule
 
@@ -129,7 +138,7 @@ def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -
     zeta = float(np.min(np.abs(r.real) / np.abs(r))) if r.size else 1.0
     dln = float(np.log(omega_f[1] / omega_f[0]))
     s = max_stride
-    while s > ZOOM_SUB and s * dln > zeta:
+    while s > ZOOM_SUB and s * dln > 2.0 * zeta:
         s //= 2
     return s
 
@@ -154,6 +163,36 @@ def _first_max(x: Array, xmax: Array) -> Array:
     (2026-12-20, jaxlib 0.10.2, one core).
     """
     return jnp.argmax(x >= xmax[..., None], axis=-1)
+
+
+def _peak_candidates(kap: Array, n_peaks: int) -> tuple[Array, Array]:
+    """The ``n_peaks`` (plant, coarse index) pairs to refine, from κ ``[n_pert, n_c]``.
+
+    Each plant offers its two coarse local maxima with the largest parabolic estimates (the
+    vertex of the parabola through a maximum and its neighbours, in ``log ω``: the coarse
+    steps are equal there), and the ``n_peaks`` best of those ``2·n_pert`` are refined. Ranking
+    plants by their coarse maximum alone, and refining each around that one point, missed the
+    true maximum on 5 of 2 000 UUV candidates with coarse steps of 64 fine points (up to
+    3.5e-3 off): a plant ranked 13th by its coarse samples, or a plant whose other peak, a
+    decade away and a sample lower, was the higher one (2026-12-22,
+    ``benchmarks/nugap_zoom.py``).
+    """
+    n_pert, n_c = kap.shape
+    lo = jnp.full((n_pert, 1), -1.0)  # no neighbour beyond the grid's ends
+    yl = jnp.concatenate([lo, kap[:, :-1]], axis=1)
+    yr = jnp.concatenate([kap[:, 1:], lo], axis=1)
+    curv = 2.0 * kap - yl - yr  # ≥ |yr − yl| at a local maximum, so the shift is ≤ curv / 8
+    inner = (curv > 0) & (yl >= 0) & (yr >= 0)
+    est = kap + jnp.where(inner, (yr - yl) ** 2 / (8.0 * jnp.where(inner, curv, 1.0)), 0.0)
+    score = jnp.where((kap >= yl) & (kap >= yr), est, -1.0)
+    e1 = jnp.max(score, axis=1)
+    j1 = _first_max(score, e1)
+    score2 = jnp.where(jnp.arange(n_c)[None, :] == j1[:, None], -2.0, score)
+    e2 = jnp.max(score2, axis=1)
+    j2 = _first_max(score2, e2)
+    _, sel = jax.lax.top_k(jnp.concatenate([e1, e2]), min(n_peaks, 2 * n_pert))
+    plants = jnp.arange(n_pert)
+    return jnp.concatenate([plants, plants])[sel], jnp.concatenate([j1, j2])[sel]
 
 
 def _steps(re: Array, im: Array) -> tuple[Array, Array]:
@@ -181,7 +220,7 @@ def shaped_nugap_max_zoom(
     counts_nom: PoleCounts,
     counts_pert: PoleCounts,
     weights_at: Callable[[Array], tuple[Array, Array]],
-    n_peaks: int = 8,
+    n_peaks: int = 16,
     n_phase: int = 32,
 ) -> tuple[Array, Array]:
     """``max_i δν(W2 P W1, W2 P_i W1)`` for ONE weight candidate on the fine grid ``omega_f``,
@@ -196,7 +235,8 @@ def shaped_nugap_max_zoom(
         ``ω [k] → (w1 [k, m] complex, w2 [p] real or [k, p] complex)``: the candidate's diagonal
         weights (``LeadLagWeights.freqresp_diag`` with θ bound).
     n_peaks, n_phase : int
-        Plants refined around their κ peak; coarse steps resampled for the winding test.
+        κ peaks refined (:func:`_peak_candidates`); coarse steps resampled for the winding
+        test.
 
     Returns
     -------
@@ -222,7 +262,7 @@ def shaped_nugap_max_zoom(
     S = grid.stride
     sub = S // ZOOM_SUB
     n_f, n_c, n_pert = omega_f.shape[0], grid.omega_c.shape[0], Pi_f.shape[3]
-    n_peaks, n_phase = min(n_peaks, n_pert), min(n_phase, 2 * n_pert)
+    n_peaks, n_phase = min(n_peaks, 2 * n_pert), min(n_phase, 2 * n_pert)
 
     # --- coarse grid: every plant, every S-th point ---------------------------------------------
     w1, w2 = weights_at(grid.omega_c)
@@ -276,8 +316,7 @@ def shaped_nugap_max_zoom(
 
     # --- κ: two zoom levels around the coarse peaks of the top plants ---------------------------
     kmax = jnp.max(kap, axis=1)
-    karg = _first_max(kap, kmax)
-    _, top = jax.lax.top_k(kmax, n_peaks)
+    top, k_top = _peak_candidates(kap, n_peaks)
 
     n_lv = 2 * ZOOM_SUB + 1  # points of a zoom level
     lanes = jnp.arange(n_lv)
@@ -294,16 +333,16 @@ def shaped_nugap_max_zoom(
         best = idx[_first_max(k, jnp.max(k))]
         return best - ZOOM_SUB, jnp.ones_like(step), idx, k
 
-    def peak(i):
+    def peak(i, k):
         # level 1: every sub-th point over the two coarse steps beside the coarse maximum;
         # level 2: every fine point within ±ZOOM_SUB of level 1's best. One loop body: the
         # κ arithmetic is compiled once for both levels (a second copy cost 3 s of compile).
-        init = ((karg[i] - 1) * S, jnp.asarray(sub), lanes, jnp.zeros(n_lv))
+        init = ((k - 1) * S, jnp.asarray(sub), lanes, jnp.zeros(n_lv))
         _, _, idx, k = jax.lax.fori_loop(0, 2, lambda _, c: level(i, c), init)
         v, _ = _parabolic_peak(jnp.log(omega_f[idx]), k)
         return v
 
-    refined = jax.vmap(peak)(top)
+    refined = jax.vmap(peak)(top, k_top)
     per = kmax.at[top].max(refined)  # each plant's best estimate of its own peak
     per = jnp.where(ok, jnp.minimum(per, 1.0), 1.0)
     idx = jnp.argmax(per)

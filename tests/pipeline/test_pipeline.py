@@ -177,7 +177,7 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     ):
         assert key in saved
     g = saved["nugap_grid"]  # the default problem's ν-gap is on the zoom grid
-    assert (g["kind"], g["points"], g["coarse_points"], g["stride"]) == ("zoom", 4097, 129, 32)
+    assert (g["kind"], g["points"], g["coarse_points"], g["stride"]) == ("zoom", 4097, 65, 64)
     # this suite compiles with the elemental emitters (conftest), and the report says so
     assert saved["xla_fast_compile"]["on"] == jm.fast_compile_reason()[0]
     assert len(saved["runs"]) == 2 and len(saved["paper_candidates"]) == 5

@@ -37,10 +37,23 @@ THETA_OVER = [5.9796479709539, 395.4587654898985, 0.5508325154258029, 0.17123348
               0.0071719378477212775, 0.2118383372439975, 0.011038125282145952,
               0.007500162236144923]  # fmt: skip
 
+# UUV candidates where refining each plant around its coarse maximum only, on coarse steps of
+# 64 fine points, missed the maximum (2026-12-22): the true peak 0.1807 at 5.9 rad/s where
+# that plant's coarse maximum, 0.1765, sat at its other peak at 107 rad/s (3.5e-3 off), and
+# the maximizing plant 13th by its coarse samples (7.4e-4 off)
+THETA_TWO_PEAKS = [435.9637494300413, 388.0974212405438, 7.3650478386209635, 253.84350842066073,
+                   31.20142720293523, 279.8782102012829, 292.7634022350968, 183.74128193662216,
+                   59.718972270269845, 41.25252127832319, 150.01256398116047,
+                   461.4167089037715]  # fmt: skip
+THETA_RANK13 = [334.0013715758982, 242.83112329783918, 26.4817159833417, 271.8223288819313,
+                495.21992697555186, 64.42860630806251, 254.77250524188304, 316.334687124246,
+                84.23330461479011, 10.06581302043108, 115.42348988272083,
+                164.23923588299255]  # fmt: skip
+
 
 @functools.cache
 def _uuv():
-    return Problem.from_config(default_config())  # 64 plants, zoom grid of stride 32
+    return Problem.from_config(default_config())  # 64 plants, zoom grid of stride 64
 
 
 @functools.cache
@@ -54,7 +67,10 @@ def _thetas(rng, n):
     lin = lo + (hi - lo) * rng.random((n // 2, lo.size))
     s = 0.005  # log-uniform half: corner frequencies down to 0.005 rad/s, as the search reaches
     log = np.exp(np.log(lo + s) + np.log((hi + s) / (lo + s)) * rng.random((n - n // 2, lo.size)))
-    return np.concatenate([np.asarray(uuv.paper_candidates()), [THETA_PHASE], lin, log - s])
+    return np.concatenate(
+        [np.asarray(uuv.paper_candidates()), [THETA_PHASE, THETA_TWO_PEAKS, THETA_RANK13], lin,
+         log - s]
+    )  # fmt: skip
 
 
 def _dense(grid: ZoomGrid, cn, cp, at):
@@ -73,12 +89,13 @@ def _both(grid, cn, cp, weights, thetas, **kw):
 
 
 def test_uuv_zoom_equals_dense_fine_grid(rng):
-    """64 perturbed UUV plants, 29 candidates (the paper's five, a phase-window case, half
-    log-uniform): the value of every one and the maximizing plant wherever it matters."""
+    """64 perturbed UUV plants, 29 candidates (the paper's five, a phase-window case, two
+    peak-selection cases, half log-uniform): the value of every one and the maximizing plant
+    wherever it matters."""
     prob = _uuv()
     d = prob.data
-    assert d.zoom is not None and d.zoom.stride == 32 and d.zoom.omega_f.shape == (4097,)
-    th = _thetas(rng, 23)
+    assert d.zoom is not None and d.zoom.stride == 64 and d.zoom.omega_f.shape == (4097,)
+    th = _thetas(rng, 21)
     vz, iz, vd, idd = _both(d.zoom, d.counts_nom, d.counts_pert, prob.weights, th)
     assert np.all(np.isfinite(vz)) and np.all((vz >= 0.0) & (vz <= 1.0))
     np.testing.assert_allclose(vz, vd, rtol=0, atol=1e-12)
@@ -103,7 +120,7 @@ def test_dense_kernel_never_exceeds_one(rng):
         jnp.asarray([THETA_OVER])
     )
     assert 0.99 < float(v[0]) <= 1.0
-    th = _thetas(rng, 23)  # the shape the other test compiled
+    th = _thetas(rng, 21)  # the shape the other test compiled
     th[0], th[1], th[2] = THETA_OVER, 0.0, np.nan  # all-zero weights: 0/0 at s = 0
     v = np.asarray(_stage()(jnp.asarray(th))[0])
     assert np.all(np.isfinite(v)) and np.all((v >= 0.0) & (v <= 1.0))
@@ -131,14 +148,16 @@ def _resonant_family(zeta: float, n_pert: int, rng):
     return A, B, C, D, Ai
 
 
-@pytest.mark.parametrize("zeta", [0.05, 0.02])
-def test_lightly_damped_plants(zeta, rng):
-    """Resonances of ζ = 0.05 and 0.02: the coarse step comes down to 8 fine points (3 %),
-    and the zoom still equals the dense fine grid on 24 random lead-lag weight sets."""
+@pytest.mark.parametrize(("zeta", "stride"), [(0.05, 16), (0.02, 8)])
+def test_lightly_damped_plants(zeta, stride, rng):
+    """Resonances of ζ = 0.05 and 0.02: the coarse step comes down to 16 and 8 fine points
+    (6 % and 3 %), and the zoom still equals the dense fine grid on 24 random lead-lag weight
+    sets (at ζ = 0.02, twice that step was off by up to 0.06 on 600 sets, 2026-12-22)."""
     A, B, C, D, Ai = _resonant_family(zeta, 24, rng)
-    assert zoom_stride(A, B, C, D) == 8
+    assert zoom_stride(A, B, C, D) == stride
     Pi = np.stack([_resp(a, B, C, D, ZOOM_OMEGA) for a in Ai])
-    grid = ZoomGrid.from_fine(ZOOM_OMEGA, planar(_resp(A, B, C, D, ZOOM_OMEGA)), planar(Pi), 8)
+    P = planar(_resp(A, B, C, D, ZOOM_OMEGA))
+    grid = ZoomGrid.from_fine(ZOOM_OMEGA, P, planar(Pi), stride)
     cn = PoleCounts(jnp.asarray(0), jnp.asarray(0))
     n_rhp = [int(np.sum(np.linalg.eigvals(a).real > 0)) for a in Ai]
     cp = PoleCounts(jnp.asarray(n_rhp), jnp.zeros(len(Ai), int))
@@ -162,14 +181,15 @@ def _resp(A, B, C, D, w):
 
 def test_stride_rule():
     P = uuv.nominal_plant()
-    assert zoom_stride(*(np.asarray(x) for x in (P.A, P.B, P.C, P.D))) == 32  # ζ = 0.161
+    assert zoom_stride(*(np.asarray(x) for x in (P.A, P.B, P.C, P.D))) == 64  # ζ = 0.161
     real = (np.diag([-1.0, -10.0]), np.ones((2, 1)), np.ones((1, 2)), np.zeros((1, 1)))
-    assert zoom_stride(*real) == 32
-    # a pole of ζ = 0.1: 32 fine points (ln-step 0.126) are too many, 16 (0.063) fit
-    osc = (np.array([[0.0, 1.0], [-1.0, -0.2]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]),
+    assert zoom_stride(*real) == 64
+    # a pole of ζ = 0.05: 32 fine points (ln-step 0.126) are too many for its peak's width
+    # 2ζ, 16 (0.063) fit
+    osc = (np.array([[0.0, 1.0], [-1.0, -0.1]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]),
            np.zeros((1, 1)))  # fmt: skip
     assert zoom_stride(*osc) == 16
-    osc2 = (osc[0] * np.array([[1.0, 1.0], [1.0, 0.25]]), *osc[1:])  # ζ = 0.025
+    osc2 = (osc[0] * np.array([[1.0, 1.0], [1.0, 0.25]]), *osc[1:])  # ζ = 0.0125
     assert zoom_stride(*osc2) == 8
 
 
