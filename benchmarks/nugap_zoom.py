@@ -32,7 +32,7 @@ import numpy as np
 
 from benchmarks.generation import machine
 from jaxmode.pipeline._config import config_from_dict
-from jaxmode.pipeline._problem import Problem, nugap_stage
+from jaxmode.pipeline._problem import STAGES, Problem, nugap_stage
 from jaxmode.pipeline._xlaflags import fusion_emitter_options
 from jaxmode.plants import uuv
 from jaxmode.robust._nugap import shaped_nugap_max_planar
@@ -69,7 +69,7 @@ def _stage(prob: Problem):
     """The problem's ν-gap stage, compiled with the options the pipeline gives it."""
     return jax.jit(
         jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)),
-        compiler_options=prob._stage_functions[1][1],
+        compiler_options=prob._stage_functions[1][STAGES.index("nugap")],
     )
 
 

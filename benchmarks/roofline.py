@@ -111,11 +111,12 @@ def matmul_peak(n: int, repeats: int = 5) -> float:
 
 def xla_cost(prob, theta) -> dict:
     """HLO cost analysis (flops) of each stage for ``theta`` (while bodies counted once)."""
-    syn, nug, obj, ess, _ = prob._stages
+    syn, mar, nug, obj, ess, _ = prob._stages
     out = {}
     s = syn(theta, prob.data.plant)
     for name, f, args in (
         ("synthesis", syn, (theta, prob.data.plant)),
+        ("margin", mar, (s.Gs, s.Kinf)),
         ("nugap", nug, (theta, prob.data)),
         ("simulation", obj, (s.K2dof, prob.data.plant)),
         ("robust_ess", ess, (s.K2dof, prob.data)),

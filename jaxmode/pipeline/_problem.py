@@ -37,7 +37,7 @@ import numpy as np
 
 from ..lti import _smallla
 from ..lti._ss import SS, freqresp, ss
-from ..robust._lsdp import Reason, Synthesis, synthesize
+from ..robust._lsdp import Reason, Synthesis, margin_b, synthesize, with_margin
 from ..robust._nugap import (
     _UNROLL_MAX,
     PAIR_CLOSED_MAX,
@@ -237,8 +237,15 @@ class Problem:
 
     @cached_property
     def _stage_functions(self):
-        """The vmapped stages (synthesis, ν-gap, simulation, robust e_ss, merge) before
-        ``jax.jit``, and the XLA compiler options each is to be compiled with (None or a dict).
+        """The vmapped stages (:data:`STAGES`: synthesis, margin, ν-gap, simulation, robust
+        e_ss, merge) before ``jax.jit``, and the XLA compiler options each is to be compiled
+        with (None or a dict).
+
+        The margin b(Ps, K∞) is a stage of its own (``synthesize(..., margin=False)``, then
+        :func:`~jaxmode.robust._lsdp.margin_b` of its ``Gs`` and ``Kinf``; the merge applies
+        the closed loop's stability as :func:`~jaxmode.robust._lsdp.with_margin` does): it
+        was 6 of the synthesis program's 10 s of compile, and a first generation compiles the
+        two in two threads (:meth:`_compile_side_by_side`).
 
         ``jax.jit`` takes compiler options at the top level only, so a caller that wraps a
         stage in a program of its own (``_sharding``'s ``shard_map``) takes the functions and
@@ -251,27 +258,32 @@ class Problem:
             self.sim,
             self.gamma_max,
         )
-        syn = jax.vmap(lambda th, P: synthesize(P, weights, th, factor, track), in_axes=(0, None))
+        syn = jax.vmap(
+            lambda th, P: synthesize(P, weights, th, factor, track, margin=False),
+            in_axes=(0, None),
+        )
+        mar = jax.vmap(lambda G, K: margin_b(G, K))
         nug = jax.vmap(lambda th, data: nugap_stage(th, data, weights), in_axes=(0, None))
         obj = jax.vmap(lambda K, P: step_objectives(P, K, sim), in_axes=(0, None))
         ess_fn = robust_ess if self.data.dc_ok else robust_ess_closed_loop
         ess = jax.vmap(lambda K, data: ess_fn(K, data, sim), in_axes=(0, None))
-        merge = jax.vmap(lambda s, n, o, e: merge_stages(s, n, o, e, gmax))
+        merge = jax.vmap(lambda s, b, n, o, e: merge_stages(s, b, n, o, e, gmax))
         # the dense ν-gap runs a third faster with XLA's fusion emitters (_xlaflags); the
         # zoomed one does not: with the elemental emitters it compiles in 4.3–5.1 s instead
         # of 7.9–11.0 s and runs in 44–47 instead of 47–58 ms for 16 UUV candidates (one core
         # each, side by side, 2026-12-22): its coarse loops are short, and the emitters'
         # gain was on the long dense ones
         nug_opts = (fusion_emitter_options() or None) if self.data.zoom is None else None
-        # the synthesis and the e_ss compile sooner at LLVM's level 1 and run as fast
-        # (_xlaflags.low_opt_options); the simulation does not (22 % slower)
+        # the synthesis, its margin and the e_ss compile sooner at LLVM's level 1 and run as
+        # fast (_xlaflags.low_opt_options); the simulation does not (22 % slower)
         low = low_opt_options() or None
-        opts = (low, nug_opts, None, low, None)
-        return (syn, nug, obj, ess, merge), opts
+        opts = (low, low, nug_opts, None, low, None)
+        return (syn, mar, nug, obj, ess, merge), opts
 
     @cached_property
     def _stages(self):
-        """Jitted, vmapped stages (synthesis, ν-gap, simulation, robust e_ss) and their merge.
+        """Jitted, vmapped stages (synthesis, margin, ν-gap, simulation, robust e_ss) and their
+        merge.
 
         Compiled as separate programs: each compiles faster than the fused whole, and the
         intermediate arrays are small (controllers of order ~16). None contains a LAPACK
@@ -290,7 +302,7 @@ class Problem:
         fp = static_fingerprint(
             self.weights, self.factor, self.track, self.sim, self.gamma_max, self.data.dc_ok
         )
-        names = ("synthesis", "nugap", "simulation", "ess", "merge")
+        names = STAGES
         opts = self._stage_functions[1]
         return tuple(
             StoredStage(n, f, fp, o) for n, f, o in zip(names, self._stages, opts, strict=True)
@@ -405,29 +417,34 @@ class Problem:
         return set()
 
     def _compile_side_by_side(self, theta: Array, data: ProblemData, here) -> None:
-        """Compile (or load) the five stages for ``theta``'s shape in two threads at once.
+        """Compile (or load) the six stages for ``theta``'s shape in two threads at once.
 
-        XLA compiles a program on one core; the synthesis is the longest (about 8 s of the
-        13 s a chunk's stages take, cold), so one thread compiles it while the other compiles
-        the ν-gap, the simulation, the e_ss and the merge, these three run on zeros of the
-        synthesis output's shapes (their results are discarded; the caller then evaluates
-        the chunk for real). First chunk of the UUV, 2 cores: 13.3 → 11.1 s (2026-12-20;
-        tracing holds Python's lock, so the threads overlap only XLA's part). ``here`` wraps
-        what the threads run in the caller's JAX settings (:func:`_in_this_threads_settings`)."""
-        syn, nug, obj, ess, merge = self._stored_stages
+        The stages after the synthesis run on zeros of its output's shapes (their results are
+        discarded; the caller then evaluates the chunk for real). One thread compiles the
+        synthesis, the simulation and the e_ss, the other the ν-gap and the margin, then the
+        merge: about 9 and 10 s for the UUV, cold (tracing holds Python's lock, so the threads
+        overlap only XLA's part). With the margin inside the synthesis, one thread compiled
+        the synthesis (9–11 s) while the other compiled the rest: the first generation of
+        ``benchmarks.generation`` took 15.8–17.5 s, with the margin apart 13.9–15.2 s in
+        two runs of three (2026-12-22, alternating; one took 18.1 s). ``here`` wraps what the
+        threads run in the caller's JAX settings (:func:`_in_this_threads_settings`)."""
+        syn, mar, nug, obj, ess, merge = self._stored_stages
         # from the stored program where there is one: tracing the synthesis for its output
-        # shapes took 3–4 s of a second process's first generation
+        # shapes took 2–4 s of a second process's first generation
         shapes = syn.eval_shape(theta, data.plant)
         zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
 
-        def others():
-            n = nug(theta, data)
-            o, e = obj(zeros.K2dof, data.plant), ess(zeros.K2dof, data)
-            return merge(zeros, n, o, e)
+        def first():
+            syn(theta, data.plant)
+            return obj(zeros.K2dof, data.plant), ess(zeros.K2dof, data)
+
+        def second():
+            return nug(theta, data), mar(zeros.Gs, zeros.Kinf)
 
         with ThreadPoolExecutor(2) as pool:
-            a, b = pool.submit(here(syn), theta, data.plant), pool.submit(here(others))
-            jax.block_until_ready((a.result(), b.result()))
+            a, b = pool.submit(here(first)), pool.submit(here(second))
+            (o, e), (n, m) = a.result(), b.result()
+        jax.block_until_ready(merge(zeros, m, n, o, e))
 
     @cached_property
     def _stages_may_overlap(self) -> bool:
@@ -451,9 +468,12 @@ class Problem:
         Uses the same compiled program as :meth:`evaluate` (validation and reports call it
         after a design without compiling anything new).
         """
-        syn = self._stored_stages[0]
+        syn, mar = self._stored_stages[:2]
         chunks, pop = self._chunks(self._checked_theta(theta))
-        parts = [jax.block_until_ready(syn(th, self.data.plant)) for th in chunks]
+        parts = []
+        for th in chunks:
+            s = syn(th, self.data.plant)
+            parts.append(jax.block_until_ready(_with_margin(s, *mar(s.Gs, s.Kinf))))
         return _concat(parts, pop)
 
 
@@ -487,18 +507,26 @@ def _in_this_threads_settings():
     return wrap
 
 
+#: The population stages in the order :func:`evaluate_chunk` runs them (and their names in
+#: the stage store, :mod:`jaxmode.pipeline._exported`).
+STAGES = ("synthesis", "margin", "nugap", "simulation", "ess", "merge")
+
+#: :func:`~jaxmode.robust._lsdp.with_margin` over a batch (:meth:`Problem.synthesize`).
+_with_margin = jax.jit(jax.vmap(with_margin))
+
+
 def evaluate_chunk(stages, data: ProblemData, theta: Array, overlap: bool) -> Evaluation:
-    """One chunk through the stages ``(synthesis, ν-gap, simulation, e_ss, merge)``, finished
-    on return. With ``overlap`` (:attr:`Problem._stages_may_overlap`) the stages are dispatched
-    at once and XLA runs the independent ones side by side; without, each is awaited before
-    the next is dispatched."""
-    syn, nug, obj, ess, merge = stages
+    """One chunk through the stages (:data:`STAGES`), finished on return. With ``overlap``
+    (:attr:`Problem._stages_may_overlap`) the stages are dispatched at once and XLA runs the
+    independent ones side by side; without, each is awaited before the next is dispatched."""
+    syn, mar, nug, obj, ess, merge = stages
     wait = (lambda x: x) if overlap else jax.block_until_ready
     s = wait(syn(theta, data.plant))
     n = wait(nug(theta, data))
+    m = wait(mar(s.Gs, s.Kinf))
     o = wait(obj(s.K2dof, data.plant))
     e = wait(ess(s.K2dof, data))
-    return jax.block_until_ready(merge(s, n, o, e))
+    return jax.block_until_ready(merge(s, m, n, o, e))
 
 
 def _concat(parts: list, pop: int):
@@ -702,8 +730,10 @@ def robust_ess_closed_loop(K2dof: SS, data: ProblemData, sim: SimSettings) -> Ar
     return jnp.where(jnp.isfinite(e), e, jnp.inf)
 
 
-def merge_stages(syn, nug, obj, ess, gamma_max: float) -> Evaluation:
-    """Objectives, constraints and reason codes of ONE candidate from the stages."""
+def merge_stages(syn, margin, nug, obj, ess, gamma_max: float) -> Evaluation:
+    """Objectives, constraints and reason codes of ONE candidate from the stages (``syn`` from
+    ``synthesize(..., margin=False)``, ``margin = margin_b(syn.Gs, syn.Kinf)``)."""
+    syn = with_margin(syn, *margin)  # the closed loop's stability, ok and reason with it
     nu, nu_idx = nug
     obj = obj._replace(F=obj.F.at[2].set(ess))
     ok = syn.ok & obj.feasible
@@ -727,4 +757,4 @@ def merge_stages(syn, nug, obj, ess, gamma_max: float) -> Evaluation:
     )
 
 
-__all__ = ["EvalReason", "Evaluation", "Problem", "ProblemData", "Reason"]
+__all__ = ["STAGES", "EvalReason", "Evaluation", "Problem", "ProblemData", "Reason"]

@@ -155,7 +155,7 @@ _STAGE_CACHE: dict = {}
 
 
 def _mesh_stages(problem, mesh: Mesh):
-    """The problem's five stages, each under ``shard_map`` over ``mesh`` (cached).
+    """The problem's six stages, each under ``shard_map`` over ``mesh`` (cached).
 
     ``shard_map`` rather than a sharded ``jit``: the stages hold vmapped ``while_loop`` s
     (matrix-sign Newton iterations, golden-section peaks) whose batched predicate is an
@@ -182,7 +182,8 @@ def _mesh_stages(problem, mesh: Mesh):
             compiler_options=options,
         )
 
-    specs = ((row, rep), (row, rep), (row, rep), (row, rep), (row, row, row, row))
+    # synthesis, margin, ν-gap, simulation, e_ss, merge (_problem.STAGES)
+    specs = ((row, rep), (row, row), (row, rep), (row, rep), (row, rep), (row,) * 5)
     stages = tuple(wrap(f, sp, o) for f, sp, o in zip(fns, specs, opts, strict=True))
     _STAGE_CACHE[key] = (problem, stages)
     return stages

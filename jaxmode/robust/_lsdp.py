@@ -339,13 +339,14 @@ def _margin_b_jvp(primals, tangents):
 # --- the synthesis kernel -------------------------------------------------------------------
 
 
-@eager_jit(static_argnames=("factor", "care_tol"))
+@eager_jit(static_argnames=("factor", "care_tol", "margin"))
 def lsdp(
     Gs: SS,
     factor: float = 1.1,
     omega: Array | None = None,
     *,
     care_tol: float = 1e-9,
+    margin: bool = True,
 ) -> LSDPResult:
     """McFarlane–Glover loop-shaping synthesis for ONE shaped plant (general D).
 
@@ -366,6 +367,12 @@ def lsdp(
     care_tol : float
         Static. The relative residual each Riccati solution must reach
         (:func:`jaxmode.lti._riccati.care`).
+    margin : bool
+        Static. False: the margin b(Gs, K∞), and with it the closed loop's stability, is not
+        computed (``margin`` and ``omega_peak`` are 0 and ``ok`` does not include
+        stability); :func:`with_margin` completes the result from :func:`margin_b` of
+        ``Gs`` and ``Kinf``. The optimizer's stages compile the two apart (the margin was
+        6 of the synthesis's 10 s of compile).
 
     Returns
     -------
@@ -455,8 +462,12 @@ def lsdp(
         degenerate = (sv[k - 1] <= 1e-9 * sv[0]) | ~a22_ok if k > 0 else ~a22_ok
 
     finite = jnp.isfinite(gamma_min) & jnp.all(jnp.stack([jnp.all(jnp.isfinite(M)) for M in Kinf]))
-    b, w_peak = margin_b(Gs, _clean_ss(Kinf, finite), omega)
-    stable = b > 0
+    if margin:
+        b, w_peak = margin_b(Gs, _clean_ss(Kinf, finite), omega)
+        stable = b > 0
+    else:
+        b = w_peak = jnp.zeros((), A.dtype)
+        stable = jnp.asarray(True)
     reason = jnp.where(
         ~riccati_ok,
         jnp.where(xi.converged, _care_reason(zi), _care_reason(xi)),
@@ -509,7 +520,7 @@ def _close_2dof(P: SS, K2: SS) -> SS:
     return SS(A, B, Cy, Dy)
 
 
-@eager_jit(static_argnames=("weights", "factor", "track"))
+@eager_jit(static_argnames=("weights", "factor", "track", "margin"))
 def synthesize(
     P: SS,
     weights: Any,
@@ -517,6 +528,7 @@ def synthesize(
     factor: float = 1.1,
     track: tuple[int, ...] = (2,),
     omega: Array | None = None,
+    margin: bool = True,
 ) -> Synthesis:
     """Loop-shaping synthesis for ONE parameter vector θ: the kernel the MODE loop vmaps.
 
@@ -560,6 +572,9 @@ def synthesize(
         Static; indices of the tracked outputs (UUV: ``(2,)``, θ among y = (u, q, θ)).
     omega : Array, optional
         Margin grid; see :func:`lsdp`.
+    margin : bool
+        Static; see :func:`lsdp`. False leaves the margin (and the closed loop's stability)
+        to :func:`margin_b` of ``Gs`` and ``Kinf`` and :func:`with_margin`.
 
     Returns
     -------
@@ -582,7 +597,7 @@ def synthesize(
         raise ValueError(f"track must be distinct output indices in [0, {p}), got {track}")
     W1, W2 = weights(theta)
     Gs = series(series(W1, P), W2)
-    res = lsdp(Gs, factor, omega)
+    res = lsdp(Gs, factor, omega, margin=margin)
     Kinf = res.Kinf
     nt = len(track)
     Emat = jnp.zeros((p, nt), Gs.A.dtype).at[jnp.array(track), jnp.arange(nt)].set(1.0)
@@ -633,6 +648,49 @@ def synthesize(
         S=jnp.where(ok, Sc, 0.0),
         X=res.X,
         Z=res.Z,
+        lsdp=res,
+    )
+
+
+def with_margin(syn: Synthesis, b: Array, w_peak: Array) -> Synthesis:
+    """A ``synthesize(..., margin=False)`` result completed by its margin, for ONE θ.
+
+    ``(b, w_peak) = margin_b(syn.Gs, syn.Kinf)`` (the same call, on the same controller, as
+    ``synthesize`` makes); the result equals ``synthesize(..., margin=True)``: where the
+    loop is unstable (b = 0) after an otherwise successful synthesis, ``ok`` is False with
+    ``Reason.CLOSED_LOOP_UNSTABLE`` and the controllers are zeros, as there.
+
+    Examples
+    --------
+    >>> import jax, jaxmode as jm
+    >>> from jaxmode import uuv
+    >>> from jaxmode.robust._lsdp import with_margin
+    >>> P, th = jm.as_ss(uuv.nominal_plant()), uuv.paper_candidates()[0]
+    >>> s = jm.synthesize(P, jm.PaperWeights(), th, margin=False)
+    >>> full = with_margin(s, *jm.margin_b(s.Gs, s.Kinf))
+    >>> round(float(full.margin), 4), round(float(s.margin), 4)
+    (0.4031, 0.0)
+    """
+    res = syn.lsdp
+    unstable = res.ok & ~(b > 0)  # a successful synthesis whose loop the margin finds unstable
+    ok_l = res.ok & ~unstable
+    ok = syn.ok & ~unstable
+    res = res._replace(
+        Kinf=_clean_ss(res.Kinf, ok_l),
+        margin=jnp.where(ok_l, b, 0.0),
+        omega_peak=jnp.where(ok_l, w_peak, 0.0),
+        ok=ok_l,
+        reason=jnp.where(unstable, Reason.CLOSED_LOOP_UNSTABLE, res.reason).astype(jnp.int32),
+    )
+    return syn._replace(
+        margin=res.margin,
+        ok=ok,
+        reason=jnp.where(unstable, Reason.CLOSED_LOOP_UNSTABLE, syn.reason).astype(jnp.int32),
+        Kinf=res.Kinf,
+        Ks=_clean_ss(syn.Ks, ok_l),
+        K2dof=_clean_ss(syn.K2dof, ok),
+        Kff=jnp.where(ok, syn.Kff, 0.0),
+        S=jnp.where(ok, syn.S, 0.0),
         lsdp=res,
     )
 

@@ -81,13 +81,14 @@ def test_evaluation_parts_match_the_kernels(problem, paper_eval):
 
 
 def _lapack_calls(problem) -> set[str]:
-    syn, nug, obj, ess, _ = problem._stages
+    syn, mar, nug, obj, ess, _ = problem._stages
     lo, hi = problem.bounds
     th = jnp.asarray(np.stack([lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo)]))
     s = jax.eval_shape(syn, th, problem.data.plant)  # shapes only: nothing is compiled
     found: set[str] = set()
     for f, args in (
         (syn, (th, problem.data.plant)),
+        (mar, (s.Gs, s.Kinf)),
         (nug, (th, problem.data)),
         (obj, (s.K2dof, problem.data.plant)),
         (ess, (s.K2dof, problem.data)),
@@ -428,19 +429,19 @@ def test_a_new_problem_loads_the_stored_stages(problem, paper_eval, tmp_path):
 
     size = min(problem._compiled_sizes)  # a chunk size the module has compiled
     th = jnp.asarray(np.resize(uuv.paper_candidates(), (size, problem.n_params)))
-    syn, nug, obj, ess, merge = problem._stages
+    syn, mar, nug, obj, ess, merge = problem._stages
     sy = syn(th, problem.data.plant)
-    nu, ob = nug(th, problem.data), obj(sy.K2dof, problem.data.plant)
+    ma, nu, ob = mar(sy.Gs, sy.Kinf), nug(th, problem.data), obj(sy.K2dof, problem.data.plant)
     e_plain = ess(sy.K2dof, problem.data)
-    plain = merge(sy, nu, ob, e_plain)
+    plain = merge(sy, ma, nu, ob, e_plain)
     before = jax.config.jax_compilation_cache_dir
     try:
         jm.enable_cache(tmp_path / "c", store_stages=True)
         counts, outs = [_exported.stored_counts()], []
         for p in (problem, Problem.from_config()):
             _exported._LOADED.clear()  # a new process, as far as the store can tell
-            e = p._stored_stages[3](sy.K2dof, p.data)
-            outs.append((e, p._stored_stages[4](sy, nu, ob, e)))
+            e = p._stored_stages[4](sy.K2dof, p.data)
+            outs.append((e, p._stored_stages[5](sy, ma, nu, ob, e)))
             counts.append(_exported.stored_counts())
     finally:
         jm.enable_cache(before) if before else jm.disable_cache()

@@ -101,6 +101,7 @@ def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatc
     assert low == {"xla_backend_optimization_level": 1}  # CPU, no override by the user
     assert options(dense) == [
         ("synthesis", low),
+        ("margin", low),
         ("nugap", {"xla_cpu_use_fusion_emitters": True}),
         ("simulation", None),
         ("ess", low),

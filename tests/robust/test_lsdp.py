@@ -138,6 +138,26 @@ def test_batched_equals_loop(uuv_batch):
         _assert_same(one, out, k)
 
 
+def test_margin_apart_completes_to_the_whole_synthesis(uuv_batch):
+    """``synthesize(..., margin=False)`` completed by ``with_margin`` with ``margin_b`` of its
+    own ``Gs`` and ``Kinf`` is ``synthesize``; a margin of 0 (a loop found unstable) turns a
+    successful synthesis into ``CLOSED_LOOP_UNSTABLE`` with zero controllers, as there."""
+    from jaxmode.robust._lsdp import with_margin
+
+    P, _ = uuv_batch
+    ws, th = jm.PaperWeights(), jnp.asarray(_uuv_thetas()[1])
+    part = jm.synthesize(P, ws, th, margin=False)
+    assert bool(part.ok) and float(part.margin) == 0.0  # not computed
+    _assert_same(with_margin(part, *jm.margin_b(part.Gs, part.Kinf)), jm.synthesize(P, ws, th))
+    bad = with_margin(part, jnp.asarray(0.0), jnp.asarray(0.0))
+    assert not bool(bad.ok) and int(bad.reason) == Reason.CLOSED_LOOP_UNSTABLE
+    assert not bool(bad.lsdp.ok) and int(bad.lsdp.reason) == Reason.CLOSED_LOOP_UNSTABLE
+    for M in (*bad.Kinf, *bad.Ks, *bad.K2dof, bad.Kff, bad.S, bad.margin):
+        assert not np.any(np.asarray(M))
+    np.testing.assert_array_equal(bad.Gs.A, part.Gs.A)  # the plant side is kept
+    assert float(bad.gamma_min) == float(part.gamma_min)
+
+
 def _sp_example_9_3():
     G = control.tf([200.0], [10.0, 1.0]) * control.tf([1.0], [0.05, 1.0]) ** 2
     return G, control.tf([1.0, 2.0], [1.0, 0.0])
