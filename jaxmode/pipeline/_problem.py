@@ -422,11 +422,11 @@ class Problem:
         The stages after the synthesis run on zeros of its output's shapes (their results are
         discarded; the caller then evaluates the chunk for real). One thread compiles the
         synthesis, the simulation and the e_ss, the other the ν-gap and the margin, then the
-        merge: about 9 and 10 s for the UUV, cold (tracing holds Python's lock, so the threads
+        merge: about 11 and 12 s for the UUV, cold (tracing holds Python's lock, so the threads
         overlap only XLA's part). With the margin inside the synthesis, one thread compiled
         the synthesis (9–11 s) while the other compiled the rest: the first generation of
-        ``benchmarks.generation`` took 15.8–17.5 s, with the margin apart 13.9–15.2 s in
-        two runs of three (2026-12-22, alternating; one took 18.1 s). ``here`` wraps what the
+        ``benchmarks.generation``'s problem took 17.7 / 17.7 / 22.0 s, with the margin apart
+        16.9 / 16.3 / 16.3 s (2026-12-22, cold, the two alternating). ``here`` wraps what the
         threads run in the caller's JAX settings (:func:`_in_this_threads_settings`)."""
         syn, mar, nug, obj, ess, merge = self._stored_stages
         # from the stored program where there is one: tracing the synthesis for its output

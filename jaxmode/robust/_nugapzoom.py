@@ -7,8 +7,9 @@ candidates whose ν-gap is below 0.5 (2 000 candidates, 2026-12-20: half the can
 more than 1e-6; the parabola through the grid maximum does not follow the peaks of the
 lightly damped pitch mode). Evaluating the fine grid at every point costs 1 030 ms per 16
 candidates on one core, 38 × the 256-point grid's 26.8 ms; this kernel took 17.3 ms with
-coarse steps of 32 fine points (2026-12-20) and takes about half that with steps of 64
-(2026-12-22: 27.6 → 14.1 ms for 16 candidates on the 2 cores, same values).
+coarse steps of 32 fine points (2026-12-20) and a little over half that with steps of 64
+(2026-12-22, the pipeline's ν-gap stage for 16 candidates on one core with the elemental
+emitters it compiles with: 45.2 → 25.2 ms, same values).
 
 Here the fine grid ``omega_f`` (``n_f = stride·(n_c − 1) + 1`` points) is evaluated on its
 every ``stride``-th point (the coarse grid, ``n_c`` points) for all plants, and finely only
