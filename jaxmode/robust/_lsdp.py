@@ -51,7 +51,11 @@ Array = jax.Array
 #: (jaxmode.lti._peak). It covers the UUV designs (plant poles ~0.1–1 rad/s, weight corners up to
 #: ~500 rad/s, controller poles up to ~1e4 rad/s); pass your own grid for other plants. On 80
 #: UUV candidates (5 paper + 75 random) the margins equal those of a 20-a-decade grid with 4
-#: rounds of 24 to 1e-12: the four-block peak of a loop-shaping design is broad.
+#: rounds of 24 to 1e-12: the four-block peak of a loop-shaping design is broad. On 1 959
+#: feasible syntheses of 2 000 random UUV candidates (half log-uniform, 2026-12-22) 6 differ
+#: from a 40-a-decade grid by more than 1e-9, by at most 9.6e-6 (a narrow peak the coarse
+#: grid misses: b a little too large); 5 and 6.7 points a decade missed 16 and 13, by up to
+#: 7.9e-4 and 1.2e-4.
 DEFAULT_OMEGA = np.logspace(-4.0, 5.0, 91)
 #: Zoom rounds and points per round of the margin's peak refinement.
 MARGIN_ROUNDS, MARGIN_POINTS = 3, 16

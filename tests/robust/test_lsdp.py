@@ -139,23 +139,32 @@ def test_batched_equals_loop(uuv_batch):
 
 
 def test_margin_apart_completes_to_the_whole_synthesis(uuv_batch):
-    """``synthesize(..., margin=False)`` completed by ``with_margin`` with ``margin_b`` of its
-    own ``Gs`` and ``Kinf`` is ``synthesize``; a margin of 0 (a loop found unstable) turns a
-    successful synthesis into ``CLOSED_LOOP_UNSTABLE`` with zero controllers, as there."""
-    from jaxmode.robust._lsdp import with_margin
+    """The pipeline's synthesis stage leaves the margin out (``synthesize(..., margin=False)``);
+    ``with_margin`` with ``margin_b`` of its own ``Gs`` and ``Kinf`` completes it to
+    ``Problem.synthesize``, which test_batched_equals_loop holds equal to ``jm.synthesize``;
+    a margin of 0 (a loop found unstable) turns every successful synthesis into
+    ``CLOSED_LOOP_UNSTABLE`` with zero controllers, as ``synthesize`` makes it. The programs
+    are the ones ``uuv_batch`` compiled (its 8-row chunk)."""
+    from jaxmode.pipeline._problem import _with_margin
 
-    P, _ = uuv_batch
-    ws, th = jm.PaperWeights(), jnp.asarray(_uuv_thetas()[1])
-    part = jm.synthesize(P, ws, th, margin=False)
-    assert bool(part.ok) and float(part.margin) == 0.0  # not computed
-    _assert_same(with_margin(part, *jm.margin_b(part.Gs, part.Kinf)), jm.synthesize(P, ws, th))
-    bad = with_margin(part, jnp.asarray(0.0), jnp.asarray(0.0))
-    assert not bool(bad.ok) and int(bad.reason) == Reason.CLOSED_LOOP_UNSTABLE
-    assert not bool(bad.lsdp.ok) and int(bad.lsdp.reason) == Reason.CLOSED_LOOP_UNSTABLE
+    _, out = uuv_batch
+    prob = uuv_problem()
+    syn, mar = prob._stages[:2]
+    part = syn(jnp.asarray(_uuv_thetas()), prob.data.plant)
+    assert not np.any(np.asarray(part.margin))  # not computed
+    assert np.array_equal(np.asarray(part.ok), out.ok)  # the UUV rows' loops are all stable
+    _assert_same(_with_margin(part, *mar(part.Gs, part.Kinf)), out)
+    zero = jnp.zeros(part.ok.shape)
+    bad = jax.device_get(_with_margin(part, zero, zero))
+    was = out.lsdp.ok  # syntheses that succeeded
+    assert np.any(was) and not np.any(bad.ok) and not np.any(bad.lsdp.ok)
+    assert np.all(bad.reason[was] == Reason.CLOSED_LOOP_UNSTABLE)
+    assert np.all(bad.lsdp.reason[was] == Reason.CLOSED_LOOP_UNSTABLE)
+    np.testing.assert_array_equal(bad.reason[~was], out.reason[~was])  # earlier failures stay
     for M in (*bad.Kinf, *bad.Ks, *bad.K2dof, bad.Kff, bad.S, bad.margin):
-        assert not np.any(np.asarray(M))
-    np.testing.assert_array_equal(bad.Gs.A, part.Gs.A)  # the plant side is kept
-    assert float(bad.gamma_min) == float(part.gamma_min)
+        assert not np.any(M)
+    np.testing.assert_array_equal(bad.Gs.A, out.Gs.A)  # the plant side is kept
+    np.testing.assert_array_equal(bad.gamma_min, out.gamma_min)
 
 
 def _sp_example_9_3():
