@@ -117,6 +117,7 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="32 candidates, 8 plants")
     ap.add_argument("--n", type=int, default=2000, help="candidates (default 2000)")
+    ap.add_argument("--seed", type=int, default=0, help="candidate set (default 0)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     n, n_plants, repeats = (32, 8, 3) if args.quick else (args.n, 64, 9)
@@ -124,7 +125,7 @@ def main(argv=None) -> dict:
     zoom = Problem.from_config(cfg)
     dense256 = Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, 256))
     dense4096 = Problem.from_config(cfg, omega=np.logspace(-3.0, 4.0, 4096))
-    th = candidates(n)
+    th = candidates(n, args.seed)
     runs = {
         "zoom (default stage)": _run(_stage(zoom), th, repeats),
         "dense, same 4 097 points": _run(_dense_fine(zoom), th, repeats),
@@ -137,6 +138,7 @@ def main(argv=None) -> dict:
         "quick": args.quick,
         "machine": machine(),
         "candidates": n,
+        "seed": args.seed,
         "n_plants": n_plants,
         "zoom": {
             "fine_points": int(zoom.data.zoom.omega_f.shape[0]),
