@@ -676,9 +676,9 @@ def with_margin(syn: Synthesis, b: Array, w_peak: Array) -> Synthesis:
     (0.4031, 0.0)
     """
     res = syn.lsdp
-    unstable = res.ok & ~(b > 0)  # a successful synthesis whose loop the margin finds unstable
-    ok_l = res.ok & ~unstable
-    ok = syn.ok & ~unstable
+    stable = b > 0
+    unstable = res.ok & ~stable  # a successful synthesis whose loop the margin finds unstable
+    ok_l, ok = res.ok & stable, syn.ok & stable  # syn.ok implies res.ok
     res = res._replace(
         Kinf=_clean_ss(res.Kinf, ok_l),
         margin=jnp.where(ok_l, b, 0.0),

@@ -178,22 +178,26 @@ def _peak_candidates(kap: Array, n_peaks: int) -> tuple[Array, Array]:
     decade away and a sample lower, was the higher one (2026-12-22,
     ``benchmarks/nugap_zoom.py``).
     """
-    n_pert, n_c = kap.shape
-    lo = jnp.full((n_pert, 1), -1.0)  # no neighbour beyond the grid's ends
+    lo = jnp.full((kap.shape[0], 1), -1.0)  # no neighbour beyond the grid's ends
     yl = jnp.concatenate([lo, kap[:, :-1]], axis=1)
     yr = jnp.concatenate([kap[:, 1:], lo], axis=1)
     curv = 2.0 * kap - yl - yr  # ≥ |yr − yl| at a local maximum, so the shift is ≤ curv / 8
     inner = (curv > 0) & (yl >= 0) & (yr >= 0)
     est = kap + jnp.where(inner, (yr - yl) ** 2 / (8.0 * jnp.where(inner, curv, 1.0)), 0.0)
-    score = jnp.where((kap >= yl) & (kap >= yr), est, -1.0)
-    e1 = jnp.max(score, axis=1)
-    j1 = _first_max(score, e1)
-    score2 = jnp.where(jnp.arange(n_c)[None, :] == j1[:, None], -2.0, score)
-    e2 = jnp.max(score2, axis=1)
-    j2 = _first_max(score2, e2)
-    _, sel = jax.lax.top_k(jnp.concatenate([e1, e2]), min(n_peaks, 2 * n_pert))
-    plants = jnp.arange(n_pert)
-    return jnp.concatenate([plants, plants])[sel], jnp.concatenate([j1, j2])[sel]
+    return _two_best(jnp.where((kap >= yl) & (kap >= yr), est, -1.0), n_peaks)
+
+
+def _two_best(score: Array, n: int) -> tuple[Array, Array]:
+    """``(row, column)`` of the ``n`` highest among each row's two highest entries of
+    ``score [rows, cols ≥ 2]`` (finite; ties to the first column, then the first row)."""
+    rows = jnp.arange(score.shape[0])
+    s1 = jnp.max(score, axis=1)
+    k1 = _first_max(score, s1)
+    score2 = jnp.where(jnp.arange(score.shape[1])[None, :] == k1[:, None], -jnp.inf, score)
+    s2 = jnp.max(score2, axis=1)
+    k2 = _first_max(score2, s2)
+    _, sel = jax.lax.top_k(jnp.concatenate([s1, s2]), min(n, 2 * score.shape[0]))  # small
+    return jnp.concatenate([rows, rows])[sel], jnp.concatenate([k1, k2])[sel]
 
 
 def _steps(re: Array, im: Array) -> tuple[Array, Array]:
@@ -262,8 +266,7 @@ def shaped_nugap_max_zoom(
     omega_f, P_f, Pi_f = grid.omega_f, grid.P_f, grid.Pi_f
     S = grid.stride
     sub = S // ZOOM_SUB
-    n_f, n_c, n_pert = omega_f.shape[0], grid.omega_c.shape[0], Pi_f.shape[3]
-    n_peaks, n_phase = min(n_peaks, 2 * n_pert), min(n_phase, 2 * n_pert)
+    n_f, n_pert = omega_f.shape[0], Pi_f.shape[3]  # _two_best caps n_peaks, n_phase at 2·n_pert
 
     # --- coarse grid: every plant, every S-th point ---------------------------------------------
     w1, w2 = weights_at(grid.omega_c)
@@ -277,18 +280,7 @@ def shaped_nugap_max_zoom(
     big = jnp.maximum(jnp.abs(dot), jnp.abs(crs))  # scaled: |f|² may overflow or underflow
     dn, cn = dot / big, crs / big
     score = -dn * jax.lax.rsqrt(dn * dn + cn * cn)
-    score = jnp.where(jnp.isfinite(score), score, 2.0)
-    s1 = jnp.max(score, axis=1)
-    k1 = _first_max(score, s1)
-    score2 = jnp.where(jnp.arange(n_c - 1)[None, :] == k1[:, None], -3.0, score)
-    s2 = jnp.max(score2, axis=1)
-    k2 = _first_max(score2, s2)
-    plants = jnp.arange(n_pert)
-    cand_k = jnp.concatenate([k1, k2])
-    cand_p = jnp.concatenate([plants, plants])
-    cand_s = jnp.concatenate([s1, s2])
-    _, sel = jax.lax.top_k(cand_s, n_phase)  # small: 2·n_pert entries
-    wp, wk = cand_p[sel], cand_k[sel]
+    wp, wk = _two_best(jnp.where(jnp.isfinite(score), score, 2.0), n_phase)
 
     def phase_fix(i, k):
         st = k * S
@@ -315,7 +307,7 @@ def shaped_nugap_max_zoom(
         & ~failed
     )
 
-    # --- κ: two zoom levels around the coarse peaks of the top plants ---------------------------
+    # --- κ: two zoom levels around the highest coarse peaks ------------------------------------
     kmax = jnp.max(kap, axis=1)
     top, k_top = _peak_candidates(kap, n_peaks)
 
@@ -334,11 +326,11 @@ def shaped_nugap_max_zoom(
         best = idx[_first_max(k, jnp.max(k))]
         return best - ZOOM_SUB, jnp.ones_like(step), idx, k
 
-    def peak(i, k):
-        # level 1: every sub-th point over the two coarse steps beside the coarse maximum;
+    def peak(i, kc):
+        # level 1: every sub-th point over the two coarse steps beside the coarse peak kc;
         # level 2: every fine point within ±ZOOM_SUB of level 1's best. One loop body: the
         # κ arithmetic is compiled once for both levels (a second copy cost 3 s of compile).
-        init = ((k - 1) * S, jnp.asarray(sub), lanes, jnp.zeros(n_lv))
+        init = ((kc - 1) * S, jnp.asarray(sub), lanes, jnp.zeros(n_lv))
         _, _, idx, k = jax.lax.fori_loop(0, 2, lambda _, c: level(i, c), init)
         v, _ = _parabolic_peak(jnp.log(omega_f[idx]), k)
         return v
