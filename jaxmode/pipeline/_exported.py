@@ -237,6 +237,57 @@ class StoredStage:
                     call = _LOADED[key] = self._load_or_export(folder, key, args)
         return call(*args)
 
+    def prepare(self, *args) -> Callable[[], None]:
+        """Trace and lower the stage for ``args`` on this thread; return its XLA compile.
+
+        Tracing and lowering hold Python's lock, XLA's compile does not: a first generation
+        prepares its stages one after the other on one thread and runs the returned compiles
+        two at a time beside it (``Problem._compile_side_by_side``). Once the returned
+        function has run, a call with ``args``' shapes compiles nothing: JAX keeps the
+        executable of an ahead-of-time compile for the jitted function's own calls, and a
+        stored program's compiled call is kept here. The returned function never raises: a
+        failure anywhere (a damaged file, a program that does not export or compile) leaves
+        the stage as it was, and the first call then loads, exports or compiles it the
+        ordinary way (and raises there if it must).
+        """
+        folder = self._folder()
+        if folder is None:
+            lowered = self.jitted.trace(*args).lower()
+            return _quietly(lowered.compile)
+        args = jax.device_put(args, jax.devices()[0])  # as __call__ keys them
+        key = self._key(_signature(args))
+        if key in _LOADED:
+            return lambda: None
+        _register_namedtuples()
+        path = folder / f"{self.name}-{key}.bin"
+        try:
+            blob, fresh = path.read_bytes(), False
+        except FileNotFoundError:
+            try:
+                blob, fresh = jax.export.export(self.jitted)(*args).serialize(), True
+            except Exception:  # noqa: BLE001 - not exportable: the first call finds out
+                return lambda: None
+        except OSError:
+            return lambda: None
+        try:
+            lowered = _lowered(blob, args, self.compiler_options)
+        except Exception:  # noqa: BLE001 - a damaged file: the first call replaces it
+            return lambda: None
+
+        def finish() -> None:
+            compiled = lowered.compile()
+            with _lock(key):
+                if key in _LOADED:
+                    return
+                _LOADED[key] = compiled
+                if fresh:
+                    _write(path, blob)
+                else:
+                    _counts["loaded"] += 1
+                    os.utime(path)
+
+        return _quietly(finish)
+
     def _key(self, sig: tuple) -> str:
         h = hashlib.sha256()
         for part in (
@@ -297,8 +348,26 @@ def _compiled(blob: bytes, args, compiler_options: dict | None = None) -> Callab
     does not lower or compile (damaged bytes, another platform) fails inside the loader's
     ``try`` and is replaced, instead of raising from the user's evaluation.
     """
+    return _lowered(blob, args, compiler_options).compile()
+
+
+def _lowered(blob: bytes, args, compiler_options: dict | None = None):
+    """A serialized :class:`jax.export.Exported` lowered for ``args``' shapes (not compiled)."""
     call = jax.export.deserialize(bytearray(blob)).call
-    return jax.jit(call, compiler_options=compiler_options).lower(*args).compile()
+    return jax.jit(call, compiler_options=compiler_options).lower(*args)
+
+
+def _quietly(fn: Callable) -> Callable[[], None]:
+    """``fn()`` with every exception swallowed and its result dropped (a compile ahead of the
+    first call, which redoes whatever failed: :meth:`StoredStage.prepare`)."""
+
+    def run() -> None:
+        try:
+            fn()
+        except Exception:  # noqa: BLE001 - the first call compiles it again and raises there
+            pass
+
+    return run
 
 
 def _write(path: Path, blob: bytes) -> None:

@@ -245,7 +245,7 @@ class Problem:
         :func:`~jaxmode.robust._lsdp.margin_b` of its ``Gs`` and ``Kinf``; the merge applies
         the closed loop's stability as :func:`~jaxmode.robust._lsdp.with_margin` does): it
         was 6 of the synthesis program's 10 s of compile, and a first generation compiles the
-        two in two threads (:meth:`_compile_side_by_side`).
+        two side by side (:meth:`_compile_side_by_side`).
 
         ``jax.jit`` takes compiler options at the top level only, so a caller that wraps a
         stage in a program of its own (``_sharding``'s ``shard_map``) takes the functions and
@@ -417,33 +417,40 @@ class Problem:
         return set()
 
     def _compile_side_by_side(self, theta: Array, data: ProblemData, here) -> None:
-        """Compile (or load) the six stages for ``theta``'s shape in two threads at once.
+        """Compile (or load) the six stages for ``theta``'s shape, two compiles at a time.
 
-        The stages after the synthesis run on zeros of its output's shapes (their results are
-        discarded; the caller then evaluates the chunk for real). One thread compiles the
-        synthesis, the simulation and the e_ss, the other the ν-gap and the margin, then the
-        merge: about 11 and 12 s for the UUV, cold (tracing holds Python's lock, so the threads
-        overlap only XLA's part). With the margin inside the synthesis, one thread compiled
-        the synthesis (9–11 s) while the other compiled the rest: the first generation of
-        ``benchmarks.generation``'s problem took 17.7 / 17.7 / 22.0 s, with the margin apart
-        16.9 / 16.3 / 16.3 s (2026-12-22, cold, the two alternating). ``here`` wraps what the
-        threads run in the caller's JAX settings (:func:`_in_this_threads_settings`)."""
+        This thread traces and lowers the stages one after the other
+        (:meth:`~jaxmode.pipeline._exported.StoredStage.prepare`), each stage's XLA compile
+        starting in one of two worker threads as soon as it is lowered; the stages after the
+        synthesis are prepared on zeros of its output's shapes. Then the merge. Tracing and
+        lowering hold Python's lock and XLA's compile does not: until 2026-12-23 each of two
+        threads traced, lowered and compiled its own stages (the synthesis, simulation and
+        e_ss; the ν-gap and the margin), so the two traces contended for the lock and the
+        margin's trace waited for the ν-gap's compile. First step of ``benchmarks.generation``'s
+        problem, cold (``JAXMODE_NO_CACHE=1``), the two codes alternating three times: 18.7 /
+        20.8 / 17.6 → 16.9 / 19.1 / 16.2 s on a slow afternoon (15.2 / 16.0 / 16.9 → 13.8 /
+        14.6 / 15.1 s an hour before); with the stage store on and empty, as a first ``jaxmode
+        design``: 21.9 / 20.8 → 19.3 / 17.2 s. ``here`` wraps what the threads run in the
+        caller's JAX settings (:func:`_in_this_threads_settings`)."""
         syn, mar, nug, obj, ess, merge = self._stored_stages
         # from the stored program where there is one: tracing the synthesis for its output
         # shapes took 2–4 s of a second process's first generation
         shapes = syn.eval_shape(theta, data.plant)
         zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
-
-        def first():
-            syn(theta, data.plant)
-            return obj(zeros.K2dof, data.plant), ess(zeros.K2dof, data)
-
-        def second():
-            return nug(theta, data), mar(zeros.Gs, zeros.Kinf)
-
+        jobs = (
+            (syn, (theta, data.plant)),
+            (nug, (theta, data)),
+            (mar, (zeros.Gs, zeros.Kinf)),
+            (obj, (zeros.K2dof, data.plant)),
+            (ess, (zeros.K2dof, data)),
+        )
         with ThreadPoolExecutor(2) as pool:
-            a, b = pool.submit(here(first)), pool.submit(here(second))
-            (o, e), (n, m) = a.result(), b.result()
+            # each stage's compile starts as soon as this thread has traced and lowered it
+            compiles = [pool.submit(here(stage.prepare(*args))) for stage, args in jobs]
+            for c in compiles:
+                c.result()
+        m, n = mar(zeros.Gs, zeros.Kinf), nug(theta, data)
+        o, e = obj(zeros.K2dof, data.plant), ess(zeros.K2dof, data)
         jax.block_until_ready(merge(zeros, m, n, o, e))
 
     @cached_property

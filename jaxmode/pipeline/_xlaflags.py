@@ -169,9 +169,9 @@ def low_opt_options() -> dict:
     a design.
 
     The synthesis stage (Riccati sign iterations, the margin's Hessenberg solves, all small
-    ``while`` loops) is the longest compile of a design and sits on its critical path: one
-    thread compiles it while the other compiles every other stage
-    (``Problem._compile_side_by_side``). At level 1 it compiles 2.6–2.7 s sooner and runs
+    ``while`` loops) is the longest compile of a design and sat on its critical path (then,
+    2026-12-22, one thread compiled it while the other compiled every other stage;
+    ``Problem._compile_side_by_side``). At level 1 it compiles 2.6–2.7 s sooner and runs
     as fast; measured for 16 random UUV candidates, one core each, the two settings side by
     side, twice (2026-12-22): trace + compile 14.7 / 14.8 → 12.0 / 12.2 s, run 17.9 / 16.2 →
     15.8 / 15.5 ms. Level 0 compiles in 2.9 s but runs 7× slower; the simulation stage at level

@@ -7,6 +7,7 @@ import textwrap
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import jaxmode as jm
@@ -163,6 +164,80 @@ def test_stored_stage_writes_loads_and_survives_a_damaged_file(tmp_path, restore
     jm.disable_cache()
     out, written, loaded = run()
     assert same(out) and (written, loaded) == (0, 0)
+
+
+@pytest.fixture
+def compiles():
+    """A counter of the XLA compiles (and compilation-cache hits) JAX does from now on."""
+    from jax._src import dispatch
+
+    seen = []
+
+    def on_duration(event, _secs, **_kw):
+        if event == dispatch.BACKEND_COMPILE_EVENT:
+            seen.append(event)
+
+    def on_event(event, **_kw):
+        if event == "/jax/compilation_cache/cache_hits":
+            seen.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(on_duration)
+    jax.monitoring.register_event_listener(on_event)
+    yield seen
+    jax.monitoring.unregister_event_duration_listener(on_duration)
+    jax.monitoring.unregister_event_listener(on_event)
+
+
+def test_a_prepared_stage_is_compiled_before_its_first_call(tmp_path, restore_cache, compiles):
+    """``StoredStage.prepare`` traces and lowers here and returns the compile; once that has
+    run (in another thread, as a first generation runs it), the first call compiles nothing
+    and gives the jitted stage's answer, with the store off and on (written once, loaded by
+    a new process); a damaged stored file makes the compile a no-op and the first call
+    replaces the file, as it would have without ``prepare``."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from jaxmode.pipeline import _exported
+
+    def make_kernel():  # a new function each time: JAX keeps its traces and programs per one
+        def kernel(x, y):
+            return {"s": jnp.cumsum(jnp.cos(x) * y["a"]), "n": jnp.sum(x**3)}
+
+        return jax.jit(kernel)
+
+    args = (jnp.linspace(0.0, 3.0, 11), {"a": jnp.asarray(2.0)})
+    want = jax.tree.map(np.asarray, make_kernel()(*args))
+
+    def run(stage):
+        """(answer equal to want, compiles by prepare's function, compiles by the call)"""
+        finish = stage.prepare(*args)
+        n0 = len(compiles)
+        with ThreadPoolExecutor(1) as pool:
+            assert pool.submit(finish).result() is None
+        n1 = len(compiles)
+        out = jax.block_until_ready(stage(*args))
+        n2 = len(compiles)
+        same = all(np.array_equal(out[k], want[k]) for k in want)
+        return same, n1 - n0, n2 - n1
+
+    jm.disable_cache()
+    assert run(_exported.StoredStage("p", make_kernel(), "fp")) == (True, 1, 0)
+    jm.enable_cache(tmp_path / "c", min_compile_seconds=0.0, store_stages=True)
+
+    def counted(name="p"):
+        _exported._LOADED.clear()  # a new process, as far as the store can tell
+        c0 = _exported.stored_counts()
+        got = run(_exported.StoredStage(name, make_kernel(), "fp"))
+        c1 = _exported.stored_counts()
+        return (*got, c1["written"] - c0["written"], c1["loaded"] - c0["loaded"])
+
+    same, by_prepare, by_call, written, loaded = counted()
+    assert same and by_prepare >= 1 and by_call == 0 and (written, loaded) == (1, 0)
+    same, by_prepare, by_call, written, loaded = counted()  # a second process: loaded
+    assert same and by_prepare >= 1 and by_call == 0 and (written, loaded) == (0, 1)
+    for f in (tmp_path / "c" / _exported.SUBDIR).glob("p-*.bin"):
+        f.write_bytes(b"damaged")
+    same, by_prepare, by_call, written, loaded = counted()
+    assert same and by_prepare == 0 and by_call >= 1 and (written, loaded) == (1, 0)
 
 
 def test_stored_stage_shapes_come_from_the_stored_program(tmp_path, restore_cache):
