@@ -33,6 +33,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ._carry import batched_like
 from ._pairs import Cx, CxMat
 from ._ss import SS
 
@@ -124,8 +125,9 @@ def solve_jw(H: Array, B: Array, w: Array) -> tuple[Array, Array]:
         U_im = jax.lax.dynamic_update_index_in_dim(U_im, t_im, i, axis=0)
         return nb.re, nb.im, U_re, U_im
 
-    zeros = jnp.zeros((n, n + m, k), dt)
-    init = (re_row(0), im_row(0), zeros, zeros)
+    # carries batched from the start like the system and the frequencies (_carry)
+    zeros = batched_like(jnp.zeros((n, n + m, k), dt), Mre, w)
+    init = (batched_like(re_row(0), Mre, w), batched_like(im_row(0), Mre, w), zeros, zeros)
     r_re, r_im, U_re, U_im = jax.lax.fori_loop(0, n - 1, step, init)
     U_re = U_re.at[n - 1].set(r_re)
     U_im = U_im.at[n - 1].set(r_im)
@@ -147,7 +149,7 @@ def solve_jw(H: Array, B: Array, w: Array) -> tuple[Array, Array]:
         X_im = jax.lax.dynamic_update_index_in_dim(X_im, x.im, i, axis=0)
         return X_re, X_im
 
-    z = jnp.zeros((n, m, k), dt)
+    z = batched_like(jnp.zeros((n, m, k), dt), U_re, U_im)
     X_re, X_im = jax.lax.fori_loop(0, n, back, (z, z))
     if scalar:
         return X_re[..., 0], X_im[..., 0]

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _smallla
+from ._carry import batched_like
 from ._ss import SS, evalfr
 
 Array = jax.Array
@@ -27,6 +28,7 @@ def sup_over_frequency(
     rounds: int = 4,
     points: int = 24,
     vectorized: bool = False,
+    like=(),
 ) -> tuple[Array, Array]:
     """``sup_ω f(ω)`` for a scalar function of ω ≥ 0, and the ω where it is reached.
 
@@ -57,6 +59,10 @@ def sup_over_frequency(
         default it takes one frequency and is vmapped. A kernel that keeps the frequencies
         as the last axis of its intermediates vectorizes better on the CPU than its vmap
         (:func:`jaxmode.lti._hessfr.solve_jw`).
+    like : array or tuple of arrays
+        Values ``f`` depends on (the system it evaluates): under ``vmap`` the search's loop
+        carries start batched like them, so its body, ``f`` included, is traced once instead
+        of twice (:mod:`jaxmode.lti._carry`; the same values).
 
     Returns
     -------
@@ -129,8 +135,10 @@ def sup_over_frequency(
         vm, vp = jnp.where(r == last, v[0], vm), jnp.where(r == last, v[1], vp)
         return a, b, u_best, best_v, vm, vp, k
 
-    zero = jnp.zeros((), jnp.result_type(float))
-    init = (zero, zero, zero, jnp.asarray(-jnp.inf, zero.dtype), zero, zero, jnp.asarray(0))
+    like = like if isinstance(like, tuple | list) else (like,)
+    zero = batched_like(jnp.zeros((), jnp.result_type(float)), *like)
+    ninf = batched_like(jnp.asarray(-jnp.inf, zero.dtype), *like)
+    init = (zero, zero, zero, ninf, zero, zero, batched_like(jnp.asarray(0), *like))
     a, b, u_best, best_v, vm, vp, k = jax.lax.fori_loop(0, last + 1, body, init)
     use_log = omega[jnp.maximum(k - 1, 0)] > 0
     h = 0.5 * (b - a)

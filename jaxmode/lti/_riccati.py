@@ -47,6 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _smallla
+from ._carry import batched_like
 from ._eager import eager_jit
 
 Array = jax.Array
@@ -146,7 +147,8 @@ def matrix_sign(M: Array, max_iter: int = 100, tol: float = 1e-13) -> tuple[Arra
         done = (change <= tol) | stagnant | ~finite
         return S_new, k + 1, done, change, scaling & (change > 1e-2)
 
-    init = (M, jnp.asarray(0), jnp.asarray(False), jnp.asarray(jnp.inf), jnp.asarray(True))
+    # the scalar carries batched from the start like M, so vmap traces the body once (_carry)
+    init = (M, *(batched_like(v, M) for v in (0, False, jnp.inf, True)))
     S, k, done, change, _ = jax.lax.while_loop(cond, body, init)
     ok = done & jnp.all(jnp.isfinite(S)) & (change < 1e-6)
     return S, ok, k
@@ -195,7 +197,9 @@ def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
         done = (change <= 1e-13) | stagnant | ~finite
         return F_new, E_new, k + 1, done, change, scaling & (change > 1e-2)
 
-    init = (F, Q, jnp.asarray(0), jnp.asarray(False), jnp.asarray(jnp.inf), jnp.asarray(True))
+    # the scalar carries batched from the start like F (not like Q: see the stop above), so
+    # vmap traces the body once (_carry)
+    init = (F, Q, *(batched_like(v, F) for v in (0, False, jnp.inf, True)))
     Fs, Es, _, _, _, _ = jax.lax.while_loop(cond, body, init)
     finite = jnp.all(jnp.isfinite(Fs)) & jnp.all(jnp.isfinite(Es))
     hurwitz = finite & (_norm1(Fs + eye) < 1e-6)
@@ -415,7 +419,7 @@ def _care_reduced(
         )
 
     X, Res, rel, stabilizing = jax.lax.fori_loop(
-        0, n_refine, refine, (X, Res, rel, jnp.asarray(n_refine == 0))
+        0, n_refine, refine, (X, Res, rel, batched_like(n_refine == 0, X, Res))
     )
 
     finite = jnp.all(jnp.isfinite(X)) & jnp.isfinite(rel)

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from . import _pairs
+from ._carry import batched_like
 
 Array = jax.Array
 
@@ -80,7 +81,8 @@ def _eliminate(A: Array, B: Array) -> tuple[Array, Array, Array, Array]:
         phase = phase * unit * jnp.where(p == k, 1.0, -1.0)
         return A, B, logdet + jnp.log(apiv).astype(rdt), phase
 
-    init = (A, B, jnp.zeros((), rdt), jnp.ones((), dtype))
+    # the determinant's carries batched from the start like A and B (_carry)
+    init = (A, B, batched_like(jnp.zeros((), rdt), A, B), batched_like(jnp.ones((), dtype), A, B))
     return jax.lax.fori_loop(0, n, step, init)
 
 
@@ -148,7 +150,7 @@ def back_substitute(U: Array, B: Array) -> Array:
         xi = (bi - jnp.sum(jnp.where((idx > i)[:, None], ui[:, None] * X, 0.0), axis=0)) / uii
         return jax.lax.dynamic_update_index_in_dim(X, xi, i, axis=0)
 
-    return jax.lax.fori_loop(0, n, step, jnp.zeros_like(B))
+    return jax.lax.fori_loop(0, n, step, batched_like(jnp.zeros_like(B), U, B))
 
 
 def solve(A: Array, B: Array) -> Array:
@@ -204,7 +206,7 @@ def inv_logabsdet(A: Array) -> tuple[Array, Array]:
         M = jnp.where(is_k, pivot_row[None, :], M - colk[:, None] * pivot_row[None, :])
         return M, logdet + jnp.log(jnp.abs(piv)).astype(rdt)
 
-    M, logdet = jax.lax.fori_loop(0, n, step, (M, jnp.zeros((), rdt)))
+    M, logdet = jax.lax.fori_loop(0, n, step, (M, batched_like(jnp.zeros((), rdt), M)))
     return M[:, n:], logdet
 
 

@@ -298,7 +298,12 @@ def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
         return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
 
     peak, w_peak = sup_over_frequency(
-        f, omega, rounds=MARGIN_ROUNDS, points=MARGIN_POINTS, vectorized=True
+        f,
+        omega,
+        rounds=MARGIN_ROUNDS,
+        points=MARGIN_POINTS,
+        vectorized=True,
+        like=(Gh.A, Gh.B, Gh.C, Kh.A, Kh.B, Kh.C),
     )
     # the two ends as candidates of their own: no search below the grid, where G(jω), K(jω)
     # evaluated apart lose digits (a double integrator: relative error ~ ε/ω²)

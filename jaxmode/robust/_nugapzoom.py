@@ -43,6 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..lti import _pairs
+from ..lti._carry import batched_like
 from ._nugap import PoleCounts, _parabolic_peak, _shape_planar, _winding_ok_from_phase
 
 Array = jax.Array
@@ -330,7 +331,13 @@ def shaped_nugap_max_zoom(
         # level 1: every sub-th point over the two coarse steps beside the coarse peak kc;
         # level 2: every fine point within ±ZOOM_SUB of level 1's best. One loop body: the
         # κ arithmetic is compiled once for both levels (a second copy cost 3 s of compile).
-        init = ((kc - 1) * S, jnp.asarray(sub), lanes, jnp.zeros(n_lv))
+        # the window's carries batched from the start like the peak (_carry): traced once
+        init = (
+            (kc - 1) * S,
+            jnp.asarray(sub),
+            batched_like(lanes, i, kc),
+            batched_like(jnp.zeros(n_lv), i, kc),
+        )
         _, _, idx, k = jax.lax.fori_loop(0, 2, lambda _, c: level(i, c), init)
         v, _ = _parabolic_peak(jnp.log(omega_f[idx]), k)
         return v
