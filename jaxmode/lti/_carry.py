@@ -12,8 +12,13 @@ while the same kernel traces in 0.25 s for one sample (2026-12-23).
 
 An initial carry made with :func:`batched_like` of a value the body's result depends on is
 batched from the start wherever that value is, so the fixpoint holds at its first pass. Its
-value is unchanged, and so is the compiled program: XLA removes ``select(p, x, x)``, and the
-batched loop broadcast the initial value to the batch before as well.
+value is unchanged, and so is the compiled program: the predicate is ``(r != r) & False``,
+which JAX does not fold (so the result depends on ``r`` and is batched with it) and XLA does
+(``p & false`` is false, ``select(false, x, x)`` is ``x``), and the batched loop broadcast
+the initial value to the batch before as well. With ``r != r`` alone XLA kept a small
+``select`` fusion per carry in the margin's program; with the ``& False`` the optimized
+programs of the UUV's five stages hold the same instructions as without ``batched_like``
+(2026-12-23).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ def batched_like(x, *refs) -> Array:
     Returns
     -------
     Array
-        ``x`` itself (``select(p, x, x)``, with ``p`` read from each ref).
+        ``x`` itself (``select((r != r) & False, x, x)`` for each ref ``r``).
 
     Examples
     --------
@@ -50,8 +55,8 @@ def batched_like(x, *refs) -> Array:
     for r in refs:
         r = jnp.ravel(jnp.asarray(r))
         if r.size:
-            # NaN-safe and always x: both branches are x, only the dependence on r matters
-            x = jnp.where(r[0] != r[0], x, x)
+            # always x, NaN or not: only the dependence on r matters (module notes)
+            x = jnp.where((r[0] != r[0]) & False, x, x)
     return x
 
 

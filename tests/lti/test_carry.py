@@ -77,3 +77,27 @@ def test_a_batched_start_batches_the_loop_body_once(batch_passes, loop):
             assert jax.tree_util.tree_all(
                 jax.tree.map(lambda g, w, i=i: bool(jnp.array_equal(g[i], w)), got, want[i])
             ), name
+
+
+def test_the_compiled_program_is_the_one_without_it():
+    """XLA folds the predicate away: the vmapped loop compiles to the same instructions with
+    batched_like starts as with constant ones (only the trace is shorter)."""
+    import re
+
+    def kernel(a, start):
+        def body(_, c):
+            s, best = c
+            s = jnp.tanh(s * a + 1.0)
+            return s, jnp.maximum(best, jnp.sum(s))
+
+        return jax.lax.fori_loop(0, 5, body, (start(jnp.zeros(4), a), start(-jnp.inf, a)))
+
+    def instructions(start):
+        f = jax.jit(jax.vmap(lambda v: kernel(v, start)))
+        text = f.lower(jnp.linspace(0.0, 1.0, 6)).compile().as_text()
+        lines = [ln for ln in text.splitlines() if " = " in ln]
+        # names, metadata and stack frames differ between any two compiles: drop them
+        norm = [re.sub(r"%[\w.\-]+", "%v", re.sub(r", metadata=\{[^}]*\}", "", ln)) for ln in lines]
+        return sorted(norm)
+
+    assert instructions(batched_like) == instructions(lambda x, _: x)
