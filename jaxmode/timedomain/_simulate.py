@@ -369,9 +369,14 @@ def simulate_segments(
     z = z0
     zs, ts = [z0[None]], [jnp.zeros(1, z0.dtype)]
     t_start = 0.0
-    abscissa = None
-    for h, n in segments:
-        Ad, Bdd = _discretize(cl, jnp.asarray(h, z0.dtype))
+    # every segment's ZOH matrices from one vmapped expm: one copy of its code in the program
+    # instead of one per segment (UUV simulation stage for 16 candidates: compile 2.5–3.6 →
+    # 1.7–1.9 s, run time the same; with the steps now data, not constants XLA folds into the
+    # expm, the objectives move at rounding level: 4e-15 relative, 2026-12-23)
+    steps = jnp.asarray([h for h, _ in segments], z0.dtype)
+    Ads, Bds = jax.vmap(lambda h: _discretize(cl, h))(steps)
+    for j, (h, n) in enumerate(segments):
+        Ad, Bdd = Ads[j], Bds[j]
         b = Bdd @ w_const
 
         def step(zc, _, Ad=Ad, b=b):
@@ -382,7 +387,8 @@ def simulate_segments(
         zs.append(seg)
         ts.append(t_start + h * jnp.arange(1, n + 1, dtype=z0.dtype))
         t_start += h * n
-        abscissa = spectral_abscissa_zoh(Ad, jnp.asarray(h, z0.dtype), n_squarings)
+    # stability is judged on the last (longest) step
+    abscissa = spectral_abscissa_zoh(Ad, jnp.asarray(segments[-1][0], z0.dtype), n_squarings)
     z = jnp.concatenate(zs, axis=0)
     t = jnp.concatenate(ts)
     w = jnp.broadcast_to(w_const, (z.shape[0], w_const.shape[0]))
