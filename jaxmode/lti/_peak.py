@@ -136,9 +136,10 @@ def sup_over_frequency(
         return a, b, u_best, best_v, vm, vp, k
 
     like = like if isinstance(like, tuple | list) else (like,)
+    # one value that depends on every ref, and each carry on it
     zero = batched_like(jnp.zeros((), jnp.result_type(float)), *like)
-    ninf = batched_like(jnp.asarray(-jnp.inf, zero.dtype), *like)
-    init = (zero, zero, zero, ninf, zero, zero, batched_like(jnp.asarray(0), *like))
+    ninf = batched_like(jnp.asarray(-jnp.inf, zero.dtype), zero)
+    init = (zero, zero, zero, ninf, zero, zero, batched_like(jnp.asarray(0), zero))
     a, b, u_best, best_v, vm, vp, k = jax.lax.fori_loop(0, last + 1, body, init)
     use_log = omega[jnp.maximum(k - 1, 0)] > 0
     h = 0.5 * (b - a)

@@ -259,12 +259,12 @@ class StoredStage:
         if key in _LOADED:
             return lambda: None
         _register_namedtuples()
-        path = folder / f"{self.name}-{key}.bin"
+        path = self._path(folder, key)
         try:
             blob, fresh = path.read_bytes(), False
         except FileNotFoundError:
             try:
-                blob, fresh = jax.export.export(self.jitted)(*args).serialize(), True
+                blob, fresh = self._export(args), True
             except Exception:  # noqa: BLE001 - not exportable: the first call finds out
                 return lambda: None
         except OSError:
@@ -280,13 +280,17 @@ class StoredStage:
                 if key in _LOADED:
                     return
                 _LOADED[key] = compiled
-                if fresh:
-                    _write(path, blob)
-                else:
-                    _counts["loaded"] += 1
-                    os.utime(path)
+                _kept(path, blob, fresh)
 
         return _quietly(finish)
+
+    def _path(self, folder: Path, key: str) -> Path:
+        return folder / f"{self.name}-{key}.bin"
+
+    def _export(self, args) -> bytes:
+        # the program every later process will run, bit for bit (and the same compilation
+        # cache key: an in-process Exported lowers with other metadata than a loaded one)
+        return jax.export.export(self.jitted)(*args).serialize()
 
     def _key(self, sig: tuple) -> str:
         h = hashlib.sha256()
@@ -320,24 +324,22 @@ class StoredStage:
         """The compiled call for ``key``: loaded from its file, else exported and written,
         else (not exportable) the jitted stage."""
         _register_namedtuples()
-        path = folder / f"{self.name}-{key}.bin"
+        path = self._path(folder, key)
         try:
-            call = _compiled(path.read_bytes(), args, self.compiler_options)
-            _counts["loaded"] += 1
-            os.utime(path)  # recently used: the eviction keeps it
+            blob = path.read_bytes()
+            call = _compiled(blob, args, self.compiler_options)
+            _kept(path, blob, fresh=False)
             return call
         except FileNotFoundError:
             pass
         except Exception:  # noqa: BLE001 - a damaged or foreign file: remove it, export afresh
             path.unlink(missing_ok=True)
         try:
-            blob = jax.export.export(self.jitted)(*args).serialize()
-            # the program every later process will run, bit for bit (and the same compilation
-            # cache key: an in-process Exported lowers with other metadata than a loaded one)
+            blob = self._export(args)
             call = _compiled(blob, args, self.compiler_options)
         except Exception:  # noqa: BLE001 - not exportable: run the jitted stage from now on
             return self.jitted
-        _write(path, blob)
+        _kept(path, blob, fresh=True)
         return call
 
 
@@ -355,6 +357,16 @@ def _lowered(blob: bytes, args, compiler_options: dict | None = None):
     """A serialized :class:`jax.export.Exported` lowered for ``args``' shapes (not compiled)."""
     call = jax.export.deserialize(bytearray(blob)).call
     return jax.jit(call, compiler_options=compiler_options).lower(*args)
+
+
+def _kept(path: Path, blob: bytes, fresh: bool) -> None:
+    """Book a program just compiled from ``path``'s ``blob``: a fresh export is written, a
+    loaded file counted and marked recently used (the eviction keeps it)."""
+    if fresh:
+        _write(path, blob)
+    else:
+        _counts["loaded"] += 1
+        os.utime(path)
 
 
 def _quietly(fn: Callable) -> Callable[[], None]:

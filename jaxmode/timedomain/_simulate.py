@@ -388,7 +388,7 @@ def simulate_segments(
         ts.append(t_start + h * jnp.arange(1, n + 1, dtype=z0.dtype))
         t_start += h * n
     # stability is judged on the last (longest) step
-    abscissa = spectral_abscissa_zoh(Ad, jnp.asarray(segments[-1][0], z0.dtype), n_squarings)
+    abscissa = spectral_abscissa_zoh(Ads[-1], jnp.asarray(segments[-1][0], z0.dtype), n_squarings)
     z = jnp.concatenate(zs, axis=0)
     t = jnp.concatenate(ts)
     w = jnp.broadcast_to(w_const, (z.shape[0], w_const.shape[0]))

@@ -1,5 +1,7 @@
 """batched_like: the value unchanged, a loop body batched once under vmap (lti/_carry.py)."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -82,7 +84,6 @@ def test_a_batched_start_batches_the_loop_body_once(batch_passes, loop):
 def test_the_compiled_program_is_the_one_without_it():
     """XLA folds the predicate away: the vmapped loop compiles to the same instructions with
     batched_like starts as with constant ones (only the trace is shorter)."""
-    import re
 
     def kernel(a, start):
         def body(_, c):
