@@ -16,9 +16,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..lti._ss import SS
+from ..lti._ss import SS, series
 from ..plants import uuv
 from ..robust._lsdp import Reason
+from ..robust._nugapproof import ncfmargin_certify, nugap_certify
 from ..timedomain._signals import current_input_matrix, square_pitch, wave_disturbance
 from ..timedomain._simulate import simulate
 from . import _plots
@@ -175,7 +176,14 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
 
     ks = int(np.flatnonzero(red == result.selected)[0])
     K_sel = jax.tree_util.tree_map(lambda a: a[ks], syn.K2dof)
-    validation: dict[str, Any] = {}
+    validation: dict[str, Any] = {
+        "proof": _proof(
+            problem,
+            result.selected_x,
+            jax.tree_util.tree_map(lambda a: np.asarray(a[ks]), syn.Gs),
+            jax.tree_util.tree_map(lambda a: np.asarray(a[ks]), syn.Kinf),
+        )
+    }
     if is_uuv:
         # square pitch command 10°, 0.05 Hz (Figures 6-7)
         t_sq = np.arange(0, 60.0 + VALIDATION_DT / 2, VALIDATION_DT)
@@ -340,6 +348,71 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
     (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
     (out / "report.md").write_text(_markdown(results, cfg.name))
     return results
+
+
+def _proof(problem: Problem, theta, Gs: SS, Kinf: SS) -> dict[str, Any]:
+    """The selected design's ν-gap verdict proved with no frequency grid (robust._nugapproof):
+    ``max_i δν(Ps, W2 P_i W1)`` bracketed for the problem's perturbed plants and ``b(Ps, K∞)``
+    bounded below (positive feedback, as the synthesis), each over ``0 ≤ ω ≤ ∞``."""
+    W1, W2 = (jax.tree_util.tree_map(np.asarray, W) for W in problem.weights(jnp.asarray(theta)))
+    P = jax.tree_util.tree_map(np.asarray, problem.data.plant)
+    plants = [
+        series(series(W1, SS(a, b, P.C, P.D)), W2)
+        for a, b in zip(
+            np.asarray(problem.data.pert_A), np.asarray(problem.data.pert_B), strict=True
+        )
+    ]
+    if not plants:
+        return {}
+    try:
+        nug = nugap_certify(series(series(W1, P), W2), plants)
+        mar = ncfmargin_certify(Gs, Kinf, sign=+1)
+    except (ValueError, np.linalg.LinAlgError) as err:  # e.g. a Riccati equation with no
+        # stabilizing solution: the report says the proof was not made, and why
+        return {"error": f"{type(err).__name__}: {err}"}
+    return {
+        "method": "Hamiltonian level sets, 0 <= w <= inf, no grid (robust/_nugapproof.py)",
+        "n_plants": len(plants),
+        "nugap_attained": nug.value,
+        "nugap_bound": nug.bound,
+        "nugap_proven": bool(nug.proven),
+        "nugap_plant": nug.plant,
+        "nugap_omega": nug.omega,
+        "winding_failures": int(np.sum(~nug.winding_ok)),
+        "margin_lower": mar.lower,
+        "margin_attained": mar.upper,
+        "margin_omega": mar.omega,
+        "robust_proven": bool(nug.proven and mar.proven and nug.bound < mar.lower),
+    }
+
+
+def _proof_line(pr: dict | None, sel: dict) -> str:
+    """The report's sentence on :func:`_proof` (results written before 2026-12-23 have none)."""
+    if not pr:
+        return ""
+    if "error" in pr:
+        return f"Proof without a frequency grid: not made ({pr['error']})."
+    head = (
+        f"Proof without a frequency grid (Hamiltonian level sets over 0 ≤ ω ≤ ∞, "
+        f"jaxmode/robust/_nugapproof.py): max δν ≤ {pr['nugap_bound']:.6f} over the "
+        f"{pr['n_plants']} plants (attained {pr['nugap_attained']:.6f}"
+        + (
+            f" at ω = {pr['nugap_omega']:.4g} rad/s, plant {pr['nugap_plant']}"
+            if np.isfinite(pr["nugap_omega"])
+            else ""
+        )
+        + f"; the ν-gap stage's grid gave {sel['nugap_max']:.6f}) and b(Ps, K∞) ≥ "
+        f"{pr['margin_lower']:.6f} (attained {pr['margin_attained']:.6f}; the margin stage gave "
+        f"{sel['margin']:.6f})"
+    )
+    if pr["robust_proven"]:
+        return head + ": robust stability for every plant of the set is proven."
+    why = (
+        "a bracket did not close"
+        if not (pr["nugap_proven"] and pr["margin_lower"] > 0)
+        else "max δν is not below b"
+    )
+    return head + f": robust stability is NOT proven ({why})."
 
 
 def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict | None:
@@ -528,6 +601,9 @@ def _markdown(res: dict, name: str) -> str:
         "",
         f"Selected design **{sel['name']}** (rule: {sel['rule']}). It is {verdict}.",
     ]
+    proof = _proof_line(res["validation"].get("proof"), sel)
+    if proof:
+        L += ["", proof]
     rs = res.get("robstab")
     if rs:
         L += ["", f"μ analysis (robstab): {rs.get('report', '')}"]

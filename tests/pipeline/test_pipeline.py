@@ -193,6 +193,13 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     assert "Compilation cache:" in report and "XLA CPU emitters:" in report
     assert "ν-gap: 64 perturbed plants on 4097 frequencies" in report
     assert out["validation"]["monte_carlo"]["stable"] == 64
+    # the verdict proved with no grid (robust._nugapproof): the brackets hold the stages' values
+    pr = saved["validation"]["proof"]
+    assert pr["n_plants"] == 64 and pr["nugap_proven"] and pr["robust_proven"]
+    assert pr["nugap_attained"] <= pr["nugap_bound"] <= pr["nugap_attained"] * (1 + 3e-6)
+    assert abs(pr["nugap_attained"] - sel["nugap_max"]) < 1e-6
+    assert pr["margin_lower"] <= sel["margin"] + 1e-9 <= pr["margin_attained"] + 2e-9
+    assert "robust stability for every plant of the set is proven" in report
 
 
 def test_resume_gives_the_same_archive(problem, tmp_path):

@@ -1,0 +1,161 @@
+"""The grid-free brackets of robust._nugapproof against analytic values, slycot's AB13DD, the
+chordal distance written out, MATLAB's documented ν-gap and the pipeline's ν-gap stage."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+import jaxmode as jm
+from jaxmode.robust._margin import _hinf_norm
+from jaxmode.robust._nugapproof import (
+    _psi,
+    hinf_bracket,
+    ncfmargin_certify,
+    nugap_certify,
+)
+from tests.conftest import random_stable_ss
+
+
+def _np(sys):
+    s = control.ss(sys)
+    return s.A, s.B, s.C, s.D
+
+
+@pytest.mark.parametrize("zeta", [0.3, 0.01, 1e-4])
+def test_resonant_peak_analytic(zeta):
+    # ω_n² / (s² + 2ζω_n s + ω_n²): |G|² = ω_n⁴ / ((ω_n² − ω²)² + 4ζ²ω_n²ω²) peaks where the
+    # denominator's derivative in ω² vanishes, ω² = ω_n² (1 − 2ζ²), at 1 / (2ζ √(1 − ζ²)).
+    # At ζ = 1e-4 the peak is 2e-4 wide in ω: a 4 097-point log grid over 7 decades steps 0.4 %
+    wn = 3.0
+    b = hinf_bracket(*_np(control.tf([wn**2], [1.0, 2 * zeta * wn, wn**2])), rtol=1e-9)
+    peak = 1.0 / (2 * zeta * np.sqrt(1 - zeta**2))
+    assert b.proven
+    assert b.lower <= peak * (1 + 1e-9) and b.upper >= peak * (1 - 1e-12)
+    assert b.upper <= b.lower * (1 + 2e-9) + 1e-15
+    assert b.omega == pytest.approx(wn * np.sqrt(1 - 2 * zeta**2), rel=1e-4)
+    grid = np.logspace(-3, 4, 4097)
+    on_grid = np.abs(wn**2 / (wn**2 - grid**2 + 2j * zeta * wn * grid)).max()
+    if zeta < 1e-3:
+        assert on_grid < 0.5 * b.lower  # what a grid misses, the bracket does not
+
+
+def test_bracket_contains_slycot_ab13dd(rng):
+    for _ in range(25):
+        n, m, p = (int(x) for x in rng.integers(1, 7, 3))
+        A, B, C, D = _np(random_stable_ss(rng, n, m, p))
+        ref, _ = _hinf_norm(A, B, C, D)  # SLICOT AB13DD, tolerance 1e-10
+        b = hinf_bracket(A, B, C, D)
+        assert b.proven
+        assert b.lower <= ref * (1 + 1e-8) and b.upper >= ref * (1 - 1e-8)
+        assert b.upper <= b.lower * (1 + 2e-6) + 1e-15
+
+
+def test_bracket_input_errors():
+    with pytest.raises(ValueError, match="not stable"):
+        hinf_bracket([[1.0]], [[1.0]], [[1.0]], [[0.0]])
+    with pytest.raises(ValueError, match="not stable"):
+        hinf_bracket([[0.0]], [[1.0]], [[1.0]], [[0.0]])  # an integrator: the norm is infinite
+    b = hinf_bracket(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), [[3.0, 4.0]])
+    assert (b.lower, b.upper) == (5.0, 5.0)  # a static gain
+
+
+def _chordal(P1, P2):
+    """Vinnicombe 2001, eq. 3.6, with matrix square roots (scipy)."""
+    p, m = P1.shape
+    L = sla.sqrtm(np.linalg.inv(np.eye(p) + P2 @ P2.conj().T))
+    R = sla.sqrtm(np.linalg.inv(np.eye(m) + P1.conj().T @ P1))
+    return np.linalg.norm(L @ (P2 - P1) @ R, 2)
+
+
+def _fr(S, w):
+    A, B, C, D = S
+    return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+
+
+def test_psi_singular_value_is_the_chordal_distance(rng):
+    # MIMO, non-square, one plant unstable and one with an integrator
+    for _ in range(6):
+        p, m = (int(x) for x in rng.integers(1, 4, 2))
+        G1 = _np(random_stable_ss(rng, 4, m, p))
+        A2, B2, C2, D2 = _np(random_stable_ss(rng, 3, m, p))
+        A2 = A2 + 0.5 * np.abs(np.linalg.eigvals(A2).real).max() * np.eye(3) * rng.integers(0, 2)
+        Ai = np.zeros((1, 1))
+        G2 = (
+            sla.block_diag(A2, Ai),
+            np.vstack([B2, np.ones((1, m))]),
+            np.hstack([C2, np.ones((p, 1))]),
+            D2,
+        )
+        Psi = _psi(G1, G2)
+        for w in (1e-3, 0.37, 2.0, 55.0):
+            sv = np.linalg.norm(_fr(Psi, w), 2)
+            assert sv == pytest.approx(_chordal(_fr(G1, w), _fr(G2, w)), abs=1e-10)
+
+
+def test_nugap_textbook_and_matlab():
+    # δν(1/s, 1/(s+a)): κ(ω) = a / √((1 + ω²)(1 + a² + ω²)), largest at ω = 0 (written out
+    # from eq. 3.6), which no grid reaches
+    for a in (0.5, 0.05):
+        c = nugap_certify(control.tf([1.0], [1.0, 0.0]), [control.tf([1.0], [1.0, a])])
+        assert c.proven and c.omega == 0.0
+        assert c.value == pytest.approx(a / np.sqrt(1 + a**2), rel=1e-12)
+    # MATLAB gapmetric documentation: 1/(s − 0.001) and 1/(s + 0.001) are 0.0020 apart
+    c = nugap_certify(control.tf([1.0], [1.0, -0.001]), [control.tf([1.0], [1.0, 0.001])])
+    assert c.proven and round(c.value, 4) == 0.002 and c.bound <= 0.002 * (1 + 3e-6)
+    # a stable and an unstable pole at 10: the winding condition fails, δν = 1
+    c = nugap_certify(
+        control.tf([1.0], [1.0, 10.0]),
+        [control.tf([1.0], [1.0, -10.0]), control.tf([1.0], [1.0, 11.0])],
+    )
+    assert c.value == 1.0 and c.bound == 1.0 and c.plant == 0 and np.isnan(c.omega)
+    assert list(c.winding_ok) == [False, True] and 0 < c.per_plant[1] < 0.1
+
+
+def test_nugap_certify_brackets_jaxmode_nugap(rng):
+    G1 = random_stable_ss(rng, 4, 2, 2)
+    others = [
+        control.ss(G1.A + 0.2 * rng.standard_normal((4, 4)), G1.B, G1.C, G1.D) for _ in range(5)
+    ]
+    c = nugap_certify(G1, others)
+    for i, G2 in enumerate(others):
+        v, _ = jm.nugap(G1, G2)  # grid + golden section from the state space
+        if c.winding_ok[i]:
+            assert c.per_plant[i] >= v - 1e-9 and c.bound >= v
+            assert c.per_plant[i] == pytest.approx(v, abs=1e-7)
+        else:
+            assert v == 1.0
+    assert c.value == max(c.per_plant)
+
+
+def test_nugap_certify_input_errors():
+    with pytest.raises(ValueError, match="empty"):
+        nugap_certify(control.tf([1.0], [1.0, 1.0]), [])
+    with pytest.raises(ValueError, match=r"G2s\[1\] is 2x1"):
+        nugap_certify(
+            control.tf([1.0], [1.0, 1.0]),
+            [control.tf([1.0], [1.0, 2.0]), control.ss(-np.eye(1), [[1.0]], [[1.0], [1.0]], 0)],
+        )
+    with pytest.raises(TypeError, match="G2s"):
+        nugap_certify(control.tf([1.0], [1.0, 1.0]), ["not a system"])
+
+
+def test_ncfmargin_certify_brackets_ncfmargin(rng):
+    n_ok = 0
+    for _ in range(20):
+        P = random_stable_ss(rng, 3, 2, 2)
+        K = control.ss([], [], [], 0.3 * rng.standard_normal((2, 2)))
+        b, _ = jm.ncfmargin(P, K)  # AB13DD on the same four block
+        cert = ncfmargin_certify(P, K)
+        if b == 0.0:
+            assert cert.lower == cert.upper == 0.0 and np.isnan(cert.omega)
+            continue
+        n_ok += 1
+        assert cert.proven and cert.lower <= b * (1 + 1e-8) and cert.upper >= b * (1 - 1e-8)
+        assert cert.upper <= cert.lower * (1 + 3e-6)
+    assert n_ok >= 10
+    # unstable loop: 1/(s − 1) with u = −0.5 y
+    cert = ncfmargin_certify(control.tf([1.0], [1.0, -1.0]), 0.5)
+    assert (cert.lower, cert.upper, cert.proven) == (0.0, 0.0, False)
