@@ -11,6 +11,9 @@ coarse peaks and in the fastest phase steps) is compared, in one process, with
 * the dense kernel on the 256-point grid (the ν-gap stage until 2026-12-20) and on an
   independent 4 096-point grid;
 
+and, for the first ``--proof`` candidates (200), with the supremum over the whole axis
+(``0 ≤ ω ≤ ∞``, no grid) bracketed by ``jaxmode/robust/_nugapproof.py`` to 2e-6 relative;
+
 on ``n`` UUV candidates, half uniform in Table III's box and half log-uniform (corner
 frequencies down to 0.005 rad/s, as the log search reaches), the paper's five among them. It
 reports the largest differences (over all candidates and over those with ν-gap < 0.5, the
@@ -33,9 +36,11 @@ import numpy as np
 from benchmarks.generation import machine
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import STAGES, Problem, nugap_stage
+from jaxmode.pipeline._report import shaped_plants
 from jaxmode.pipeline._xlaflags import fusion_emitter_options
 from jaxmode.plants import uuv
 from jaxmode.robust._nugap import shaped_nugap_max_planar
+from jaxmode.robust._nugapproof import nugap_certify
 
 CHUNK = 16
 
@@ -113,11 +118,40 @@ def _compare(a: dict, ref: dict) -> dict:
     }
 
 
+def _against_proof(prob: Problem, th: np.ndarray, zoom: dict) -> dict:
+    """The zoom's values against the grid-free brackets of ``robust._nugapproof`` (the
+    supremum over the whole axis, 0 ≤ ω ≤ ∞, proven to 2e-6 relative) for the rows ``th``."""
+    att, bnd, oks, closed = [], [], [], []
+    t0 = time.perf_counter()
+    for t in th:
+        c = nugap_certify(*shaped_plants(prob, t))
+        att.append(c.value)
+        bnd.append(c.bound)
+        oks.append(bool(c.winding_ok.all()))
+        closed.append(c.proven)
+    sec = (time.perf_counter() - t0) / len(th)
+    att, bnd, z = np.asarray(att), np.asarray(bnd), zoom["values"][: len(th)]
+    fin = (z < 1.0) & (att < 1.0)
+    return {
+        "candidates": len(th),
+        "all_brackets_closed": int(np.sum(closed)),
+        "zoom_below_attained_max": float(np.max(att - z, initial=0.0)),
+        "zoom_above_bound_max": float(np.max(z - bnd, initial=0.0)),
+        "n_zoom_off_by_1e-6": int(np.sum(np.abs(att - z)[fin] > 1e-6)),
+        "n_zoom_off_by_1e-6_below_0_5": int(np.sum((np.abs(att - z) > 1e-6) & fin & (att < 0.5))),
+        "winding_verdicts_differ": int(np.sum((z >= 1.0) != ~np.asarray(oks))),
+        "seconds_per_candidate": sec,
+    }
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="32 candidates, 8 plants")
     ap.add_argument("--n", type=int, default=2000, help="candidates (default 2000)")
     ap.add_argument("--seed", type=int, default=0, help="candidate set (default 0)")
+    ap.add_argument(
+        "--proof", type=int, default=200, help="candidates also bracketed with no grid (200)"
+    )
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
     n, n_plants, repeats = (32, 8, 3) if args.quick else (args.n, 64, 9)
@@ -159,6 +193,18 @@ def main(argv=None) -> dict:
             f" plant differs {c['max_plant_differs']}"
             f" | vs dense 4096: max {c4['max_abs']:.1e} (<0.5: {c4['max_abs_below_0_5']:.1e}),"
             f" >1e-6: {c4['n_above_1e-6']} | > 1: {c['values_above_one']}"
+        )
+    n_proof = min(8 if args.quick else args.proof, n)
+    if n_proof:
+        pr = _against_proof(zoom, th[:n_proof], runs["zoom (default stage)"])
+        out["zoom_vs_grid_free_proof"] = pr
+        print(
+            f"zoom vs the grid-free bracket (0 <= w <= inf), {pr['candidates']} candidates, "
+            f"{pr['all_brackets_closed']} proven: zoom below the attained supremum by at most "
+            f"{pr['zoom_below_attained_max']:.1e}, above the proven bound by at most "
+            f"{pr['zoom_above_bound_max']:.1e}; off by > 1e-6: {pr['n_zoom_off_by_1e-6']} "
+            f"({pr['n_zoom_off_by_1e-6_below_0_5']} below 0.5); winding differs "
+            f"{pr['winding_verdicts_differ']}; {pr['seconds_per_candidate']:.2f} s a candidate"
         )
     if args.json:
         with open(args.json, "w") as fh:

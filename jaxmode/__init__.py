@@ -89,6 +89,14 @@ from .robust._nugap import (  # noqa: E402
     pole_counts,
     shaped_nugap_max,
 )
+from .robust._nugapproof import (  # noqa: E402
+    Bracket,
+    MarginCertificate,
+    NugapCertificate,
+    hinf_bracket,
+    ncfmargin_certify,
+    nugap_certify,
+)
 from .robust._robstab import RobStabResult, plot_mu, robstab  # noqa: E402
 from .robust._uncertain import USS, UMat, UReal, ureal, uss  # noqa: E402
 from .robust._weights import CustomWeights, LeadLagWeights, PaperWeights, WeightStructure  # noqa: E402
@@ -167,6 +175,12 @@ __all__ = [
     "pole_counts",
     "robustness_constraint",
     "shaped_nugap_max",
+    "Bracket",
+    "MarginCertificate",
+    "NugapCertificate",
+    "hinf_bracket",
+    "ncfmargin_certify",
+    "nugap_certify",
     "RobStabResult",
     "UMat",
     "UReal",

@@ -350,22 +350,28 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
     return results
 
 
+def shaped_plants(problem: Problem, theta) -> tuple[SS, list[SS]]:
+    """Host: ``W2 P W1`` and ``W2 P_i W1`` for the problem's nominal and perturbed plants
+    (numpy state space; the systems of the ν-gap stage)."""
+    W1, W2 = (jax.tree_util.tree_map(np.asarray, W) for W in problem.weights(jnp.asarray(theta)))
+    P = jax.tree_util.tree_map(np.asarray, problem.data.plant)
+
+    def shaped(A, B) -> SS:
+        return jax.tree_util.tree_map(np.asarray, series(series(W1, SS(A, B, P.C, P.D)), W2))
+
+    pert = zip(np.asarray(problem.data.pert_A), np.asarray(problem.data.pert_B), strict=True)
+    return shaped(P.A, P.B), [shaped(a, b) for a, b in pert]
+
+
 def _proof(problem: Problem, theta, Gs: SS, Kinf: SS) -> dict[str, Any]:
     """The selected design's ν-gap verdict proved with no frequency grid (robust._nugapproof):
     ``max_i δν(Ps, W2 P_i W1)`` bracketed for the problem's perturbed plants and ``b(Ps, K∞)``
     bounded below (positive feedback, as the synthesis), each over ``0 ≤ ω ≤ ∞``."""
-    W1, W2 = (jax.tree_util.tree_map(np.asarray, W) for W in problem.weights(jnp.asarray(theta)))
-    P = jax.tree_util.tree_map(np.asarray, problem.data.plant)
-    plants = [
-        series(series(W1, SS(a, b, P.C, P.D)), W2)
-        for a, b in zip(
-            np.asarray(problem.data.pert_A), np.asarray(problem.data.pert_B), strict=True
-        )
-    ]
+    nominal, plants = shaped_plants(problem, theta)
     if not plants:
         return {}
     try:
-        nug = nugap_certify(series(series(W1, P), W2), plants)
+        nug = nugap_certify(nominal, plants)
         mar = ncfmargin_certify(Gs, Kinf, sign=+1)
     except (ValueError, np.linalg.LinAlgError) as err:  # e.g. a Riccati equation with no
         # stabilizing solution: the report says the proof was not made, and why
