@@ -47,7 +47,13 @@ from ..robust._nugap import (
     shaped_nugap_max,
     shaped_nugap_max_planar,
 )
-from ..robust._nugapzoom import ZOOM_OMEGA, ZoomGrid, shaped_nugap_max_zoom, zoom_stride
+from ..robust._nugapzoom import (
+    ZOOM_ENDS,
+    ZOOM_OMEGA,
+    ZoomGrid,
+    shaped_nugap_max_zoom,
+    zoom_stride,
+)
 from ..robust._perturb import ParametricSet
 from ..robust._weights import LeadLagWeights, PaperWeights, WeightStructure
 from ..timedomain._objectives import SimSettings, step_objectives
@@ -594,11 +600,15 @@ def make_data(
         A, B, C, D = (np.asarray(x, float) for x in P)
         As = np.concatenate([A[None], np.asarray(Ai, float)])
         Bs = np.concatenate([B[None], np.asarray(Bi, float)])
-        R = _freqresp_np(As, Bs, C, D, ZOOM_OMEGA)
-        pl = np.stack([R.real, R.imag])  # planar: [2, k, n_ω, p, m] → [2, p, m, k, n_ω]
-        pl = np.moveaxis(pl, (3, 4), (1, 2))
+
+        def planar_np(w):  # planar: [2, k, n_ω, p, m] → [2, p, m, k, n_ω]
+            R = _freqresp_np(As, Bs, C, D, w)
+            return np.moveaxis(np.stack([R.real, R.imag]), (3, 4), (1, 2))
+
+        pl, pe = planar_np(ZOOM_OMEGA), planar_np(ZOOM_ENDS)
         stride = zoom_stride(A, B, C, D)
-        grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride)
+        ends = (ZOOM_ENDS, pe[:, :, :, 0], pe[:, :, :, 1:])
+        grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride, ends)
     counts_pert = pole_counts(
         SS(
             jnp.asarray(Ai),

@@ -54,6 +54,12 @@ ZOOM_OMEGA = np.logspace(-3.0, 4.0, 4097)
 ZOOM_STRIDE = 64
 #: Sub-steps of a zoom level (level 1 samples every ``stride / ZOOM_SUB``-th fine point).
 ZOOM_SUB = 8
+#: Frequencies beyond the grid's ends where κ is also evaluated for every plant: its limits at
+#: ω → 0 and ω → ∞ to O(ω/ω_slowest) and O(ω_fastest/ω). The supremum of the chordal distance
+#: can sit there: at ω = 0 for 2 of 150 UUV candidates, 5.2e-4 above the grid's maximum
+#: (the grid-free brackets of ``robust._nugapproof``, ``benchmarks/nugap_zoom.py --proof``,
+#: 2026-12-23).
+ZOOM_ENDS = np.array([1e-9, 1e12])
 
 
 class ZoomGrid(NamedTuple):
@@ -69,6 +75,7 @@ class ZoomGrid(NamedTuple):
     P_f : Array  # [2, p, m, n_f] nominal response, planar (:func:`jaxmode.robust._nugap.planar`)
     Pi_f : Array  # [2, p, m, n_pert, n_f] perturbed responses, planar
     omega_c, P_c, Pi_c : Array  # the same on every stride-th point (n_c points)
+    omega_e, P_e, Pi_e : Array or None  # the same at :data:`ZOOM_ENDS` (beyond the grid)
     """
 
     omega_f: Array
@@ -77,14 +84,18 @@ class ZoomGrid(NamedTuple):
     omega_c: Array
     P_c: Array
     Pi_c: Array
+    omega_e: Array | None = None
+    P_e: Array | None = None
+    Pi_e: Array | None = None
 
     @property
     def stride(self) -> int:
         return (self.omega_f.shape[0] - 1) // (self.omega_c.shape[0] - 1)
 
     @staticmethod
-    def from_fine(omega_f, P_f, Pi_f, stride: int = ZOOM_STRIDE) -> ZoomGrid:
-        """Host: the grid of fine responses (numpy or jax arrays) and their coarse copies."""
+    def from_fine(omega_f, P_f, Pi_f, stride: int = ZOOM_STRIDE, ends=None) -> ZoomGrid:
+        """Host: the grid of fine responses (numpy or jax arrays) and their coarse copies;
+        ``ends = (omega_e, P_e, Pi_e)``: responses beyond the grid, evaluated for every plant."""
         n_f = np.shape(omega_f)[0]
         if stride % ZOOM_SUB or not ZOOM_SUB <= stride <= ZOOM_SUB**2:
             # above ZOOM_SUB², the second zoom level (± ZOOM_SUB fine points) would no longer
@@ -103,6 +114,7 @@ class ZoomGrid(NamedTuple):
         return ZoomGrid(
             *(jnp.asarray(x) for x in (om, Pf, Pif)),
             *(jnp.asarray(np.ascontiguousarray(x[..., c])) for x in (om, Pf, Pif)),
+            *((None,) * 3 if ends is None else (jnp.asarray(np.asarray(x, float)) for x in ends)),
         )
 
 
@@ -344,6 +356,12 @@ def shaped_nugap_max_zoom(
 
     refined = jax.vmap(peak)(top, k_top)
     per = kmax.at[top].max(refined)  # each plant's best estimate of its own peak
+    if grid.omega_e is not None:  # the limits beyond the grid's ends (ZOOM_ENDS)
+        a, b = weights_at(grid.omega_e)
+        E1e = _shape_planar(grid.P_e, a, b)
+        per = jnp.maximum(
+            per, jnp.max(_kappa(E1e, _shape_planar(grid.Pi_e, a, b), _pairs.graph_factor(E1e)), 1)
+        )
     per = jnp.where(ok, jnp.minimum(per, 1.0), 1.0)
     idx = jnp.argmax(per)
     return per[idx], idx
