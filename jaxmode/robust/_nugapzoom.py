@@ -22,15 +22,17 @@ every ``stride``-th point (the coarse grid, ``n_c`` points) for all plants, and 
 * in the coarse steps where the phase of ``f = det(I + Ps_i* Ps)`` turns fastest: per plant its
   two largest steps (by the cosine of the step), of those the ``n_phase`` largest, each
   resampled at every ``stride/8``-th fine point; the sum of the finer principal steps replaces
-  the coarse one in the winding test.
+  the coarse one in the winding test;
+* at :data:`ZOOM_ENDS` for every plant (the limits at ω → 0 and ∞, where the supremum can lie).
 
-No bound proves that a skipped point cannot exceed the result (issue 18 asks for one; it is
-not built: a rigorous bound on the chordal distance between grid points needs derivative
-bounds of each shaped plant over the interval, which depend on its poles and the weights').
-Agreement is measured instead (tests/robust/test_nugapzoom.py, ``benchmarks/nugap_zoom.py``:
-equal to the dense fine grid to 4.4e-16 on two sets of 2 000 UUV candidates, and on 600
-weight sets of resonant 2 × 2 plants at each of ζ = 0.1, 0.05, 0.02 with the step of
-:func:`zoom_stride`; twice that step still agreed at ζ = 0.1 and 0.05 and did not at 0.02).
+No bound inside the kernel proves that a skipped point cannot exceed the result (issue 18 asks
+for one: the direction-free bounds tried inflate by 5e3–3e6 on the UUV, README "The ν-gap
+proved"); :mod:`jaxmode.robust._nugapproof` proves the selected design's value over the whole
+axis instead, with no grid. Agreement with the dense grid is measured
+(tests/robust/test_nugapzoom.py, ``benchmarks/nugap_zoom.py``: equal to the dense fine grid to
+4.4e-16 on two sets of 2 000 UUV candidates, and on 600 weight sets of resonant 2 × 2 plants at
+each of ζ = 0.1, 0.05, 0.02 with the step of :func:`zoom_stride`; twice that step still agreed
+at ζ = 0.1 and 0.05 and did not at 0.02).
 """
 
 from __future__ import annotations
