@@ -159,16 +159,17 @@ def _right_ncf(A, B, C, D):
     return A + B @ F, B @ Rh, np.vstack([F, C + D @ F]), np.vstack([Rh, D @ Rh])
 
 
-def _psi(S1, S2) -> tuple[np.ndarray, ...]:
+def _psi(S1, S2, right1=None) -> tuple[np.ndarray, ...]:
     """``Ψ = Ñ2 M1 − M̃2 N1``, whose largest singular value on the axis is ``κ(G1, G2)``.
 
     The left factors of ``G2`` are the transposed right factors of ``G2ᵀ``:
-    ``G2ᵀ = Nt Mt⁻¹`` gives ``G2 = Mtᵀ⁻¹ Ntᵀ``, ``M̃2 = Mtᵀ``, ``Ñ2 = Ntᵀ``.
+    ``G2ᵀ = Nt Mt⁻¹`` gives ``G2 = Mtᵀ⁻¹ Ntᵀ``, ``M̃2 = Mtᵀ``, ``Ñ2 = Ntᵀ``. ``right1``:
+    ``_right_ncf(*S1)`` when the caller has it (one nominal plant against many).
     """
-    A1, B1, C1, D1 = S1
     A2, B2, C2, D2 = S2
-    p, m = D1.shape
-    a, b, c, d = _right_ncf(A1, B1, C1, D1)  # outputs [M1 (m); N1 (p)]
+    p = D2.shape[0]
+    # outputs [M1 (m); N1 (p)]
+    a, b, c, d = _right_ncf(*S1) if right1 is None else right1
     at, bt, ct, dt = _right_ncf(A2.T, C2.T, B2.T, D2.T)  # G2ᵀ: outputs [Mt (p); Nt (m)]
     # [Ñ2, −M̃2] = [Ntᵀ, −Mtᵀ], inputs [M1-part (m); N1-part (p)]: transpose of [Nt; −Mt]
     cl = np.vstack([ct[p:], -ct[:p]])
@@ -237,6 +238,7 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
     """
     S1 = _as_checked_ss(G1, "G1")
     n1 = _numpy_ss(S1)
+    right1 = None  # G1's normalized right coprime factors, once for all plants
     if hasattr(G2s, "batch_shape") and G2s.batch_shape:
         G2s = [type(G2s)(*(M[k] for M in G2s)) for k in range(G2s.batch_shape[0])]
     G2s = list(G2s)
@@ -253,7 +255,8 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
         ok, _ = _winding_exact(S1, S2)
         oks.append(ok)
         if ok:
-            br = hinf_bracket(*_psi(n1, n2), rtol=rtol)
+            right1 = _right_ncf(*n1) if right1 is None else right1
+            br = hinf_bracket(*_psi(n1, n2, right1), rtol=rtol)
             closed.append(br.proven)
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
