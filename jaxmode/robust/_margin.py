@@ -66,6 +66,29 @@ def _four_block(P: SS, K: SS, sign: float) -> tuple[np.ndarray, ...] | None:
     return A, B, np.vstack([Cy, Cu]), np.vstack([Dy, Du])
 
 
+def _stable_four_block(P, K, sign, caller: str) -> tuple[np.ndarray, ...] | None:
+    """The checked loop's :func:`_four_block`, or None where the loop is ill-posed or not
+    internally stable (``b = 0``). Raises for inputs that are not one plant and one controller
+    of matching sizes, or a sign other than ±1."""
+    sign = _check_sign(sign)
+    S_P = _as_checked_ss(P, "P")
+    S_K = _as_checked_ss(K, "K")
+    if S_P.batch_shape or S_K.batch_shape:
+        raise ValueError(f"{caller} takes one plant and one controller, not batches")
+    if (S_K.ninputs, S_K.noutputs) != (S_P.noutputs, S_P.ninputs):
+        raise ValueError(
+            f"K must map the plant's {S_P.noutputs} outputs to its {S_P.ninputs} inputs, "
+            f"got {S_K.noutputs}x{S_K.ninputs}"
+        )
+    blk = _four_block(S_P, S_K, sign)
+    if blk is None:
+        return None
+    lam = np.linalg.eigvals(blk[0]) if blk[0].shape[0] else np.zeros(0, complex)
+    if np.any(lam.real >= -1e-12 * (1.0 + np.abs(lam))):
+        return None
+    return blk
+
+
 def _check_sign(sign) -> float:
     if sign not in (-1, 1):
         raise ValueError(f"sign must be -1 (negative feedback) or +1 (positive), got {sign!r}")
@@ -121,22 +144,8 @@ def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
     >>> round(b, 6), w  # b(ω)² = (4 + ω²) / (2 (2 + ω²)) decreases to 1/2 as ω → ∞
     (0.707107, inf)
     """
-    sign = _check_sign(sign)
-    S_P = _as_checked_ss(P, "P")
-    S_K = _as_checked_ss(K, "K")
-    if S_P.batch_shape or S_K.batch_shape:
-        raise ValueError("ncfmargin takes one plant and one controller, not batches")
-    if (S_K.ninputs, S_K.noutputs) != (S_P.noutputs, S_P.ninputs):
-        raise ValueError(
-            f"K must map the plant's {S_P.noutputs} outputs to its {S_P.ninputs} inputs, "
-            f"got {S_K.noutputs}x{S_K.ninputs}"
-        )
-    blk = _four_block(S_P, S_K, sign)
+    blk = _stable_four_block(P, K, sign, "ncfmargin")
     if blk is None:
-        return 0.0, math.nan
-    A = blk[0]
-    lam = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
-    if np.any(lam.real >= -1e-12 * (1.0 + np.abs(lam))):
         return 0.0, math.nan
     # b = 1/‖four block‖∞ with the norm exact (AB13DD), never from P(jω), K(jω) sampled
     # apart: an integrator in P or K makes those infinite at ω = 0 although the loop is fine

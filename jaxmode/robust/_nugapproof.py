@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg as sla
 
-from ._margin import _check_sign, _four_block
+from ._margin import _stable_four_block
 from ._nugap import _as_checked_ss, _numpy_ss, _winding_exact
 
 #: Eigenvalues of ``H(γ)`` taken as near the imaginary axis: ``|Re λ| ≤ NEAR_REL |λ|`` or
@@ -305,18 +305,8 @@ def ncfmargin_certify(P, K, sign: int = -1, rtol: float = 1e-6) -> MarginCertifi
     >>> round(b.upper, 6), b.lower <= b.upper  # 1/√2 at ω = ∞ (ncfmargin's example)
     (0.707107, True)
     """
-    sign = _check_sign(sign)
-    S_P, S_K = _as_checked_ss(P, "P"), _as_checked_ss(K, "K")
-    if (S_K.ninputs, S_K.noutputs) != (S_P.noutputs, S_P.ninputs):
-        raise ValueError(
-            f"K must map the plant's {S_P.noutputs} outputs to its {S_P.ninputs} inputs, "
-            f"got {S_K.noutputs}x{S_K.ninputs}"
-        )
-    blk = _four_block(S_P, S_K, sign)
+    blk = _stable_four_block(P, K, sign, "ncfmargin_certify")
     if blk is None:
-        return MarginCertificate(0.0, 0.0, math.nan)
-    lam = np.linalg.eigvals(blk[0]) if blk[0].shape[0] else np.zeros(0, complex)
-    if np.any(lam.real >= -1e-12 * (1.0 + np.abs(lam))):
         return MarginCertificate(0.0, 0.0, math.nan)
     br = hinf_bracket(*blk, rtol=rtol)  # a stable four block has norm ≥ 1
     return MarginCertificate(min(1.0 / br.upper, 1.0), min(1.0 / br.lower, 1.0), br.omega)
