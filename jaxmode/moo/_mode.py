@@ -74,7 +74,7 @@ PAPER_N_REDUCED = 5  # "the final fifty non-dominated solutions ... reduced to f
 
 _SELECTIONS = ("spmode", "gde3", "survival")
 _ADAPTS = ("none", "jde")
-_VARIATIONS = ("rand1", "pbest1")
+_VARIATIONS = ("rand1", "pbest1", "mix")
 _BOUND_RULES = ("clip", "midpoint", "reflect")
 ENGINES = ("default", "spmode")
 
@@ -119,7 +119,8 @@ class MODEConfig:
     p_archive : float
         Default probability that the base vector of DE/rand/1 is drawn from the archive
         instead of the population (spMODE draws its parents from population and archive);
-        copied into ``state.params``. ``0`` is textbook DE/rand/1.
+        copied into ``state.params``. ``0`` is textbook DE/rand/1. The default engine uses
+        ``0.5`` for the rand/1 trials of ``variation='mix'``.
     bound_rule : {'clip', 'midpoint', 'reflect'}
         Repair of a trial component outside ``[lower, upper]``: ``'clip'`` saturates it (the
         default: optima on a bound, as in ZDT1 or at DTLZ2's front edges, are reached exactly);
@@ -138,9 +139,14 @@ class MODEConfig:
         Reference point of the hypervolume metric; ``None`` disables it (metric ``hv`` = 0).
     n_mc : int
         Monte Carlo samples of the in-JAX hypervolume estimate.
-    variation : {'rand1', 'pbest1'}
+    variation : {'rand1', 'pbest1', 'mix'}
         ``'rand1'``: DE/rand/1 (spMODE). ``'pbest1'``: DE/current-to-pbest/1, the elite a
-        random archive member (JADE, Zhang & Sanderson 2009).
+        random archive member (JADE, Zhang & Sanderson 2009). ``'mix'`` (the default
+        engine): each member carries one of the two strategies (``state.Si``: pbest/1 where
+        true), drawn half and half at the start; with ``adapt='jde'`` a trial keeps its
+        parent's strategy or, with probability τ = 0.1, draws one afresh, the way jDE adapts F
+        and CR, so survival keeps the strategy that produces survivors on the problem at hand
+        (without ``'jde'`` every trial draws it afresh).
     pm_eta : float
         Distribution index of polynomial mutation applied after crossover (rate 1/n_var);
         ``0`` (default) disables it.
@@ -222,10 +228,12 @@ class MODEConfig:
 
     @classmethod
     def default(cls, n_var: int, n_obj: int, n_con: int = 0, **overrides) -> MODEConfig:
-        """The default engine: DE/current-to-pbest/1/bin (elite from the archive) with jDE
-        self-adaptive F and CR and polynomial mutation (η 20, rate 1/n_var), (μ + λ) survival
-        by constraint-domination rank with hypervolume-contribution (2 objectives) or
-        SPEA2+SDE (3 or more) truncation, and the spMODE archive beside it.
+        """The default engine: a self-adapted choice per member between
+        DE/current-to-pbest/1/bin (elite from the archive) and DE/rand/1/bin (base vector from
+        the archive half of the time), jDE self-adaptive F and CR, polynomial mutation (η 20,
+        rate 1/n_var), (μ + λ) survival by constraint-domination rank with
+        hypervolume-contribution (2 objectives) or SPEA2+SDE (3 or more) truncation, and the
+        spMODE archive beside it.
 
         Chosen by measurement against pymoo's NSGA-II, NSGA-III, MOEA/D, SMS-EMOA and
         pymoode's GDE3 (``benchmarks/suite.py``); the same settings for every problem class.
@@ -236,8 +244,16 @@ class MODEConfig:
         >>> cfg.selection, cfg.adapt
         ('survival', 'jde')
         """
+        # variation 'mix' since 2026-12-23 ('pbest1' before): on the issue-16 suite (31
+        # problems, 5 seeds) 23 problems won instead of 21 and the lowest ratio to the best
+        # peer 0.977 instead of 0.952; neither strategy alone does both (README "Search engine")
         base = dict(
-            selection="survival", adapt="jde", variation="pbest1", pm_eta=20.0, bound_rule="clip"
+            selection="survival",
+            adapt="jde",
+            variation="mix",
+            p_archive=0.5,
+            pm_eta=20.0,
+            bound_rule="clip",
         )
         base.update(overrides)
         return cls(n_var=n_var, n_obj=n_obj, n_con=n_con, **base)
@@ -317,6 +333,8 @@ class MODEState:
     CRi: Array  # [pop], jDE crossover rate of each member
     tFi: Array  # [pop], F of the trials of the last ask (carried to tell)
     tCRi: Array  # [pop], CR of the trials of the last ask
+    Si: Array  # [pop] bool, member's strategy is current-to-pbest/1 (variation 'mix')
+    tSi: Array  # [pop] bool, strategy of the trials of the last ask
     generation: Array  # int32 scalar, number of tells
     n_evals: Array  # int32 scalar
     hv_u: Array  # [n_mc, n_obj] fixed uniform samples of the MC hypervolume ([0, n_obj] if off)
@@ -415,6 +433,8 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
     else:
         Fi = jnp.full(cfg.pop_size, cfg.F, jnp.float64)
         CRi = jnp.full(cfg.pop_size, cfg.CR, jnp.float64)
+    # the strategy of each member under variation 'mix': a third stream, half of each
+    Si = jax.random.uniform(jax.random.fold_in(key, 2), (cfg.pop_size,)) < 0.5
     zero = jnp.zeros((), jnp.int32)
     metrics = MODEMetrics(
         generation=zero,
@@ -444,6 +464,8 @@ def init(key: Array, config: MODEConfig, bounds) -> MODEState:
         CRi=CRi,
         tFi=Fi,
         tCRi=CRi,
+        Si=Si,
+        tSi=Si,
         generation=zero,
         n_evals=zero,
         hv_u=hv_u,
@@ -476,6 +498,7 @@ class _DEDraws(NamedTuple):
     cross_u: Array  # [n_var] uniform [0, 1)
     F: Array  # scale factor of this trial
     CR: Array  # crossover rate of this trial
+    pbest: Array  # bool: this trial uses current-to-pbest/1 (variation 'mix')
 
 
 def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
@@ -483,8 +506,10 @@ def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
 
     v = x_r1 + F (x_r2 − x_r3) with r1, r2, r3 distinct and ≠ i (Storn & Price 1997); with
     probability ``p_archive`` the base vector is a uniformly drawn archive member instead of
-    x_r1. Binomial crossover takes each gene from v with probability CR, and gene j_rand
-    always, so the trial differs from its parent.
+    x_r1. With ``variation='pbest1'`` v is DE/current-to-pbest/1's instead, and with
+    ``'mix'`` the trial's strategy (``d.pbest``) picks one of the two. Binomial crossover
+    takes each gene from v with probability CR, and gene j_rand always, so the trial differs
+    from its parent.
     """
     cfg, p = state.config, state.params
     r1 = _draw_excluding(d.u1, [i])
@@ -496,15 +521,16 @@ def _de_trial(i: Array, d: _DEDraws, state: MODEState) -> Array:
     u = jnp.minimum(jnp.floor(d.slot_u * n_valid), jnp.maximum(n_valid - 1, 0))
     slot = jnp.argmax(jnp.cumsum(a.valid) > u)
     use_arch = (d.arch_u < p.p_archive) & (n_valid > 0)
-    if cfg.variation == "pbest1":
+    if cfg.variation in ("pbest1", "mix"):
         # DE/current-to-pbest/1 (Zhang & Sanderson, JADE, IEEE TEC 13(5), 2009, eq. 7) with
         # the elite drawn from the archive of non-dominated feasible points (the population
         # member r3 while the archive is empty)
         best = jnp.where(n_valid > 0, a.x[slot], state.x[r3])
         v = state.x[i] + d.F * (best - state.x[i]) + d.F * (state.x[r1] - state.x[r2])
-    else:
+    if cfg.variation in ("rand1", "mix"):
         base = jnp.where(use_arch, a.x[slot], state.x[r1])
-        v = base + d.F * (state.x[r2] - state.x[r3])
+        vr = base + d.F * (state.x[r2] - state.x[r3])
+        v = vr if cfg.variation == "rand1" else jnp.where(d.pbest, v, vr)
     cross = (d.cross_u < d.CR) | (jnp.arange(cfg.n_var) == d.j_rand)
     t = jnp.where(cross, v, state.x[i])
     lo, hi, xi = state.lower, state.upper, state.x[i]
@@ -560,7 +586,8 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
     # a single uniform draw for everything (threefry kernels are slow to compile on CPU);
     # an integer in [0, m) is floor(m u), whose bias for float64 u is below 2^-52 m
     pm = cfg.pm_eta > 0.0
-    u = jax.random.uniform(key, (n, nv + (10 if jde else 6) + (2 * nv if pm else 0)))
+    mix = cfg.variation == "mix"
+    u = jax.random.uniform(key, (n, nv + (10 if jde else 6) + (2 * nv if pm else 0) + 2 * mix))
     to_int = lambda col, m: jnp.minimum(jnp.floor(u[:, col] * m), m - 1).astype(jnp.int32)  # noqa: E731
     draws = _DEDraws(
         u1=to_int(0, n - 1),
@@ -572,7 +599,13 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
         cross_u=u[:, 6 : 6 + nv],
         F=jnp.broadcast_to(state.params.F, (n,)),
         CR=jnp.broadcast_to(state.params.CR, (n,)),
+        pbest=jnp.zeros(n, bool),
     )
+    if mix:  # the strategy, self-adapted as jDE adapts F and CR: kept, or redrawn with τ
+        redraw = u[:, -2] < _JDE_TAU1 if jde else jnp.ones(n, bool)
+        tS = jnp.where(redraw, u[:, -1] < 0.5, state.Si)
+        draws = draws._replace(pbest=tS)
+        state = dataclasses.replace(state, tSi=tS)
     if jde:  # jDE eq. (4)-(5): a trial keeps its parent's F / CR or draws new ones
         c = 6 + nv
         tF = jnp.where(u[:, c] < _JDE_TAU1, _JDE_FL + _JDE_FU * u[:, c + 1], state.Fi)
@@ -583,7 +616,12 @@ def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
     if pm:
         c = nv + (10 if jde else 6)
         trials = _polynomial_mutation(
-            trials, u[:, c : c + nv], u[:, c + nv :], state.lower, state.upper, cfg.pm_eta
+            trials,
+            u[:, c : c + nv],
+            u[:, c + nv : c + 2 * nv],
+            state.lower,
+            state.upper,
+            cfg.pm_eta,
         )
     trials = jnp.where(state.generation == 0, state.x, trials)
     return trials, state
@@ -669,11 +707,11 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
         nx, nF, nG, nv = _select_spmode(
             state.x, state.F, state.G, state.v, trials, tF, tG, tv, archived
         )
-        nFi, nCRi = state.Fi, state.CRi
+        nFi, nCRi, nSi = state.Fi, state.CRi, state.Si
     elif cfg.selection == "gde3":
         nx, nF, nv, order = _select_gde3(state.x, state.F, state.v, trials, tF, tv, cfg.pop_size)
         nG = jnp.concatenate([state.G, tG])[order]
-        nFi, nCRi = state.Fi, state.CRi
+        nFi, nCRi, nSi = state.Fi, state.CRi, state.Si
     else:
         pF = jnp.concatenate([state.F, tF])
         pv = jnp.concatenate([state.v, tv])
@@ -683,8 +721,10 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
         nG = jnp.concatenate([state.G, tG])[order]
         nFi = jnp.concatenate([state.Fi, state.tFi])[order]
         nCRi = jnp.concatenate([state.CRi, state.tCRi])[order]
+        nSi = jnp.concatenate([state.Si, state.tSi])[order]
     nFi = jnp.where(first, state.tFi, nFi)
     nCRi = jnp.where(first, state.tCRi, nCRi)
+    nSi = jnp.where(first, state.tSi, nSi)
     nx = jnp.where(first, trials, nx)
     nF = jnp.where(first, tF, nF)
     nG = jnp.where(first, tG, nG)
@@ -699,6 +739,7 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
         archive=archive,
         Fi=nFi,
         CRi=nCRi,
+        Si=nSi,
         generation=state.generation + 1,
         n_evals=state.n_evals + cfg.pop_size,
     )

@@ -89,7 +89,8 @@ def test_ask_carries_trial_parameters_and_stays_in_bounds():
 
 def test_presets():
     d = MODEConfig.engine("default", 12, 5, 2)
-    assert (d.selection, d.adapt, d.variation, d.pm_eta) == ("survival", "jde", "pbest1", 20.0)
+    assert (d.selection, d.adapt, d.variation, d.pm_eta) == ("survival", "jde", "mix", 20.0)
+    assert d.p_archive == 0.5
     sp = MODEConfig.engine("spmode", 12, 5, 2)
     assert sp == MODEConfig.paper()
     with pytest.raises(ValueError, match="engine"):
@@ -98,3 +99,58 @@ def test_presets():
         MODEConfig(n_var=2, n_obj=2, variation="best2")
     with pytest.raises(ValueError, match="adapt"):
         MODEConfig(n_var=2, n_obj=2, adapt="shade")
+
+
+def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():
+    """Under ``variation='mix'`` each trial is, bit for bit, the trial the pure strategy it
+    carries would make from the same draws; the strategy is inherited or redrawn (τ = 0.1)
+    and survives with its member."""
+    import dataclasses
+
+    state = mode_run(jax.random.key(2), _CFG, _BOUNDS, _HOLEY, 6).state
+    assert state.config.variation == "mix"
+    from jaxmode.moo import _mode
+
+    key = jax.random.key(11)
+    x, st = mode_ask(key, state)
+    s = np.asarray(st.tSi)
+    assert 0 < s.sum() < s.size  # both strategies present
+    # one set of draws through the trial kernel of each configuration
+    n, nv = _CFG.pop_size, _CFG.n_var
+    u = np.asarray(jax.random.uniform(jax.random.key(4), (n, 6 + nv + 2)))
+    to_int = lambda c, m: np.minimum(np.floor(u[:, c] * m), m - 1).astype(np.int32)  # noqa: E731
+    d = _mode._DEDraws(
+        *(to_int(0, n - 1), to_int(1, n - 2), to_int(2, n - 3), u[:, 3], u[:, 4]),
+        *(to_int(5, nv), u[:, 6 : 6 + nv], 0.2 + 0.7 * u[:, -2], u[:, -1]),
+        pbest=st.tSi,
+    )
+
+    def trials(name):
+        cfg_state = dataclasses.replace(st, config=dataclasses.replace(_CFG, variation=name))
+        return np.asarray(jax.vmap(_mode._de_trial, (0, 0, None))(jnp.arange(n), d, cfg_state))
+
+    t_mix = trials("mix")
+    np.testing.assert_array_equal(t_mix[s], trials("pbest1")[s])
+    np.testing.assert_array_equal(t_mix[~s], trials("rand1")[~s])
+    assert not np.array_equal(trials("pbest1")[~s], t_mix[~s])  # the strategies differ
+    # a trial keeps its parent's strategy unless it redrew it (then it may still match)
+    kept = s == np.asarray(state.Si)
+    assert kept.sum() >= 6
+    # over many asks about τ = 10 % redraw, so about 5 % change strategy
+    keys = jax.random.split(jax.random.key(3), 200)
+    changed = np.mean([np.mean(np.asarray(mode_ask(k, state)[1].tSi) != state.Si) for k in keys])
+    assert 0.02 < changed < 0.09, changed
+    # survivors carry their own strategy: after tell, Si is a selection of (Si, tSi)
+    from jaxmode import mode_tell
+
+    # (every trial's strategy flipped, so a survivor's tells where it came from)
+    st = dataclasses.replace(st, tSi=~state.Si)
+    new = mode_tell(x, *_HOLEY(x), st)
+    pool_x = np.concatenate([np.asarray(state.x), np.asarray(x)])
+    pool_s = np.concatenate([np.asarray(state.Si), ~np.asarray(state.Si)])
+    from_trials = 0
+    for xi, si in zip(np.asarray(new.x), np.asarray(new.Si), strict=True):
+        rows = np.flatnonzero(np.all(pool_x == xi, axis=1))
+        assert rows.size == 1 and pool_s[rows[0]] == si
+        from_trials += rows[0] >= n
+    assert 0 < from_trials < n  # parents and trials both survived
