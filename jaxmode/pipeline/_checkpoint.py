@@ -168,7 +168,9 @@ def load_checkpoint(path: str | Path, template: Any) -> tuple[Any, dict[str, Any
     arrays = _arrays(path, "leaf_")
     if len(arrays) != len(leaves):
         raise ValueError(
-            f"checkpoint {path} holds {len(arrays)} arrays, the current settings need {len(leaves)}"
+            f"checkpoint {path} holds {len(arrays)} arrays, the current settings need "
+            f"{len(leaves)} (written with other settings or by another jaxmode version, whose "
+            "engine state differs: delete it or run without --resume)"
         )
     restored = []
     for i, ref in enumerate(leaves):

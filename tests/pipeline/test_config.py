@@ -104,6 +104,9 @@ def test_checkpoint_roundtrip_and_mismatch(tmp_path):
         load_checkpoint(tmp_path / "ck.npz", {**state, "x": jnp.zeros((3, 3))})
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "none.npz", state)
+    # a state with more leaves (an engine of a later version, e.g. the strategy per member)
+    with pytest.raises(ValueError, match="holds 3 arrays.*need 4.*another jaxmode version"):
+        load_checkpoint(tmp_path / "ck.npz", {**state, "s": jnp.zeros(2, bool)})
     # named arrays of any shape beside the state: read back by prefix, ignored by the loader
     extra = {"seen_x": np.arange(10.0).reshape(5, 2), "seen_ok": np.array([True, False])}
     save_checkpoint(tmp_path / "ck.npz", state, {"generation": 4}, extra)
