@@ -24,12 +24,12 @@ def _pop_hv(state, ref):
 
 
 _CASES = [
-    # problem, reference, pop, generations, threshold (measured, seeds 0 and 1)
-    (problems.zdt1(30), (1.1, 1.1), 80, 100, 0.83),  # 0.843, 0.842
-    (problems.zdt(4), (1.1, 1.1), 100, 200, 0.80),  # 0.847, 0.859 (multimodal)
-    (problems.dtlz(1, 3), (0.55,) * 3, 92, 300, 0.135),  # 0.1397, 0.1399 (multimodal)
-    (problems.dtlz2(5), (1.1,) * 5, 80, 200, 1.20),  # 1.229, 1.223 (5 objectives)
-    (problems.c_dtlz("c2dtlz2", 3), (1.1,) * 3, 92, 150, 0.64),  # 0.666, 0.664 (constrained)
+    # problem, reference, pop, generations, threshold (measured, seeds 0 and 1, 2026-12-23)
+    (problems.zdt1(30), (1.1, 1.1), 80, 100, 0.85),  # 0.865, 0.865 (0.843 with 'pbest1')
+    (problems.zdt(4), (1.1, 1.1), 100, 200, 0.80),  # 0.871, 0.827 (multimodal)
+    (problems.dtlz(1, 3), (0.55,) * 3, 92, 300, 0.135),  # 0.1386, 0.1371 (multimodal)
+    (problems.dtlz2(5), (1.1,) * 5, 80, 200, 1.20),  # 1.231, 1.231 (5 objectives)
+    (problems.c_dtlz("c2dtlz2", 3), (1.1,) * 3, 92, 150, 0.64),  # 0.660, 0.674 (constrained)
 ]
 
 
