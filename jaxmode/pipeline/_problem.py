@@ -42,6 +42,8 @@ from ..robust._nugap import (
     _UNROLL_MAX,
     PAIR_CLOSED_MAX,
     PoleCounts,
+    _shape_plant,
+    chordal_distance,
     planar,
     pole_counts,
     shaped_nugap_max,
@@ -119,6 +121,9 @@ class ProblemData(NamedTuple):
     pert_xdc : Array  # [n_pert, n, m] DC state maps −A_i⁻¹ B_i (x∞ = pert_xdc u∞)
     zoom : ZoomGrid or None  # the ν-gap's fine grid and its coarse copies (robust._nugapzoom);
         # None: the ν-gap is evaluated on every point of ``omega``
+    omega_e : Array or None  # [2] :data:`ZOOM_ENDS`, where κ is also evaluated when ``zoom``
+        # is None (the zoom grid holds its own); None in a zoomed problem
+    P_e, Pi_e : Array or None  # [2, p, m], [n_pert, 2, p, m] complex responses there
     """
 
     plant: SS
@@ -135,6 +140,9 @@ class ProblemData(NamedTuple):
     pert_dc: Array
     pert_xdc: Array
     zoom: ZoomGrid | None = None
+    omega_e: Array | None = None
+    P_e: Array | None = None
+    Pi_e: Array | None = None
 
     @property
     def dc_ok(self) -> bool:
@@ -594,12 +602,15 @@ def make_data(
 
     P_jw, Pi_jw = responses(omega)
     grid = None
+    A, B, C, D = (np.asarray(x, float) for x in P)
+    As = np.concatenate([A[None], np.asarray(Ai, float)])
+    Bs = np.concatenate([B[None], np.asarray(Bi, float)])
+    # the limits at ω → 0 and ∞ for every plant (the supremum of κ can sit there, beyond any
+    # grid: ZOOM_ENDS); the zoom grid carries its own, a dense grid gets them here
+    R_e = None if zoom else _freqresp_np(As, Bs, C, D, ZOOM_ENDS)
     if zoom:
         # by NumPy: a jitted freqresp of 4 097 points compiles anew for every plant count
         # (1.6–2.5 s a problem), a batched solve takes a few ms
-        A, B, C, D = (np.asarray(x, float) for x in P)
-        As = np.concatenate([A[None], np.asarray(Ai, float)])
-        Bs = np.concatenate([B[None], np.asarray(Bi, float)])
 
         def planar_np(w):  # planar: [2, k, n_ω, p, m] → [2, p, m, k, n_ω]
             R = _freqresp_np(As, Bs, C, D, w)
@@ -634,6 +645,9 @@ def make_data(
         pert_dc=jnp.asarray(np.stack([g for g, _ in dcs])),
         pert_xdc=jnp.asarray(np.stack([h for _, h in dcs])),
         zoom=grid,
+        omega_e=None if zoom else jnp.asarray(ZOOM_ENDS),
+        P_e=None if zoom else jnp.asarray(R_e[0]),
+        Pi_e=None if zoom else jnp.asarray(R_e[1:]),
     )
 
 
@@ -665,17 +679,29 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
         return shaped_nugap_max_zoom(
             data.zoom, data.counts_nom, data.counts_pert, lambda om: at(theta, om)
         )
-    if hasattr(weights, "freqresp_diag"):
-        W1_jw, W2_jw = weights.freqresp_diag(theta, data.omega)
-    else:
-        W1_jw, W2_jw = weights.freqresp(theta, data.omega)
+    at = weights.freqresp_diag if hasattr(weights, "freqresp_diag") else weights.freqresp
+    W1_jw, W2_jw = at(theta, data.omega)
     if max(data.P_jw.shape[-2:]) <= PAIR_CLOSED_MAX:  # responses split on the host
-        return shaped_nugap_max_planar(
+        value, idx = shaped_nugap_max_planar(
             data.P_pl, data.Pi_pl, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
         )
-    return shaped_nugap_max(
-        data.P_jw, data.Pi_jw, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
-    )
+    else:
+        value, idx = shaped_nugap_max(
+            data.P_jw, data.Pi_jw, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
+        )
+    if data.omega_e is None:
+        return value, idx
+    # κ at the limits beyond the grid (ω = 1e-9 and 1e12 rad/s) for every plant. The
+    # supremum over plants of max(grid value, κ at the ends) is the larger of the two maxima:
+    # a plant that fails the winding test already counts 1 ≥ κ. Non-finite: 1, as on the grid.
+    W1_e, W2_e = at(theta, data.omega_e)
+    k_e = chordal_distance(
+        _shape_plant(data.P_e, W1_e, W2_e), _shape_plant(data.Pi_e, W1_e, W2_e)
+    )  # [n_pert, 2]
+    k_e = jnp.max(jnp.where(jnp.isfinite(k_e), k_e, 1.0), axis=1)
+    i_e = jnp.argmax(k_e)
+    beyond = k_e[i_e] > value
+    return jnp.where(beyond, k_e[i_e], value), jnp.where(beyond, i_e, idx)
 
 
 def robust_ess(K2dof: SS, data: ProblemData, sim: SimSettings) -> Array:

@@ -260,3 +260,34 @@ def test_a_non_finite_fine_sample_fails_the_winding_test():
     assert float(vd) == 1.0
     vz, iz = shaped_nugap_max_zoom(g, c0, cp, functools.partial(_flat, None), n_peaks=0)
     assert float(vz) == 1.0 and int(iz) == 1
+
+
+def test_a_dense_grid_also_gets_the_limits_beyond_its_ends():
+    """A grid the caller gives (evaluated at every point) also gets κ at ZOOM_ENDS for every
+    plant. Here a slow plant (pole at 0.01 rad/s) on a grid from 0.1 rad/s: the supremum is at
+    ω = 0, and without the ends the stage read a tenth of it (0.030 against 0.287), the unsafe
+    direction for the robustness constraint. Reference: the grid-free brackets over
+    0 ≤ ω ≤ ∞ (robust._nugapproof, Hamiltonian level sets)."""
+    from jaxmode import config_from_dict, nugap_certify
+    from jaxmode.pipeline._report import shaped_plants
+
+    cfg = config_from_dict({
+        "name": "slow",
+        "plant": {"A": [[-0.01]], "B": [[0.01]], "C": [[1.0]]},
+        "uncertainty": {"percent": 30.0, "n_plants": 6, "seed": 0},
+        "weights": {"integrators": [False], "lower": [0.0] * 4, "upper": [20.0, 1.0, 10.0, 10.0]},
+        "simulation": {"track": 0, "step": 1.0, "horizon": 20.0, "n_steps": 400},
+    })  # fmt: skip
+    prob = Problem.from_config(cfg, omega=np.logspace(-1.0, 2.0, 64))
+    assert prob.data.zoom is None and prob.data.omega_e is not None
+    th = np.array([[2.0, 0.5, 1.0, 1.0], [5.0, 0.05, 2.0, 0.5], [1.0, 1.0, 0.1, 2.0]])
+    stage = jax.jit(jax.vmap(lambda t, d: nugap_stage(t, d, prob.weights), (0, None)))
+    v, _ = stage(jnp.asarray(th), prob.data)
+    v_grid, _ = stage(jnp.asarray(th), prob.data._replace(omega_e=None))
+    for k in range(len(th)):
+        cert = nugap_certify(*shaped_plants(prob, th[k]))
+        assert cert.proven
+        # never below the proven supremum (the grid's parabola may read a little above it)
+        assert cert.value - 1e-9 <= float(v[k]) <= cert.bound + 1e-4
+    assert float(v_grid[0]) < 0.2 < 0.28 < float(v[0])  # the ends decide the first two rows
+    assert float(v_grid[1]) < 0.5 * float(v[1])
