@@ -66,7 +66,7 @@ def design(
     ),
     engine: str | None = typer.Option(
         None,
-        help="Search engine: 'default' (self-adaptive DE with SPEA2+SDE survival) "
+        help="Search engine: 'default' (DE self-adapting F, CR and strategy; SPEA2+SDE survival) "
         "or 'spmode' (the paper's algorithm: rand/1/bin, CR 0.5, F 0.5, spherical pruning).",
     ),
     runs: int | None = typer.Option(None, help="Independent MODE runs (paper: 6)."),
