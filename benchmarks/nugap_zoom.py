@@ -6,10 +6,11 @@ The ν-gap stage of the default problem (``jaxmode/robust/_nugapzoom.py``: a 4 0
 evaluated on its every 64th point for all 64 perturbed plants, refined around the highest
 coarse peaks and in the fastest phase steps) is compared, in one process, with
 
-* the dense kernel (``shaped_nugap_max_planar``) at every point of the same 4 097-point grid:
-  the zoom's reference, the same arithmetic at every point;
-* the dense kernel on the 256-point grid (the ν-gap stage until 2026-12-20) and on an
-  independent 4 096-point grid;
+* the dense kernel (``shaped_nugap_max_planar``) at every point of the same 4 097-point grid
+  and at the two limits beyond it (``ZOOM_ENDS``, as the zoom): the zoom's reference, the same
+  arithmetic at every point;
+* the dense stage on the 256-point grid (the ν-gap stage until 2026-12-20) and on an
+  independent 4 096-point grid, each with the two ends since the night of 2026-12-23;
 
 and, for the first ``--proof`` candidates (200), with the supremum over the whole axis
 (``0 ≤ ω ≤ ∞``, no grid) bracketed by ``jaxmode/robust/_nugapproof.py`` to 2e-6 relative;
@@ -37,9 +38,9 @@ from benchmarks.generation import machine
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import STAGES, Problem, nugap_stage
 from jaxmode.pipeline._report import shaped_plants
+from jaxmode.pipeline._surrogates import _end_responses
 from jaxmode.pipeline._xlaflags import fusion_emitter_options
 from jaxmode.plants import uuv
-from jaxmode.robust._nugap import shaped_nugap_max_planar
 from jaxmode.robust._nugapproof import nugap_certify
 
 CHUNK = 16
@@ -58,16 +59,16 @@ def candidates(n: int, seed: int = 0) -> np.ndarray:
 
 
 def _dense_fine(prob: Problem):
-    """The dense kernel at every point of the zoom's fine grid (jitted, vmapped)."""
+    """The dense kernel at every point of the zoom's fine grid and at its two ends beyond it
+    (the same points as the zoom's; the dense stage's path, jitted, vmapped)."""
     z, d, w = prob.data.zoom, prob.data, prob.weights
-
-    def one(th):
-        w1, w2 = w.freqresp_diag(th, z.omega_f)
-        return shaped_nugap_max_planar(
-            z.P_f, z.Pi_f, z.omega_f, d.counts_nom, d.counts_pert, w1, w2
-        )
-
-    return jax.jit(jax.vmap(one), compiler_options=fusion_emitter_options())
+    om_e, P_e, Pi_e = _end_responses(d)
+    dense = d._replace(
+        zoom=None, omega=z.omega_f, P_pl=z.P_f, Pi_pl=z.Pi_f, omega_e=om_e, P_e=P_e, Pi_e=Pi_e
+    )
+    return jax.jit(
+        jax.vmap(lambda th: nugap_stage(th, dense, w)), compiler_options=fusion_emitter_options()
+    )
 
 
 def _stage(prob: Problem):
@@ -163,7 +164,9 @@ def main(argv=None) -> dict:
     runs = {
         "zoom (default stage)": _run(_stage(zoom), th, repeats),
         "dense, same 4 097 points": _run(_dense_fine(zoom), th, repeats),
-        "dense, 256 points (before 2026-12-20)": _run(_stage(dense256), th, repeats),
+        "dense, 256 points and the ends (the grid before 2026-12-20)": _run(
+            _stage(dense256), th, repeats
+        ),
         "dense, 4 096 points": _run(_stage(dense4096), th, repeats),
     }
     ref = runs["dense, same 4 097 points"]

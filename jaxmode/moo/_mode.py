@@ -103,7 +103,7 @@ class MODEConfig:
         Capacity ``N_front`` of the external archive.
     alpha : int
         Spherical-pruning sectors per hyperspherical angle.
-    selection : {'spmode', 'gde3'}
+    selection : {'spmode', 'gde3', 'survival'}
         ``'spmode'``: the trial replaces its parent if it constraint-dominates it, or if neither
         dominates the other and the trial entered the archive (so the population follows the
         archive along the front instead of freezing, which in many objectives, where few
@@ -564,18 +564,22 @@ def _polynomial_mutation(x, u_apply, u, lo, hi, eta):
 
 @jax.jit
 def ask(key: Array, state: MODEState) -> tuple[Array, MODEState]:
-    """Points to evaluate next: the initial population first, then DE/rand/1/bin trials.
+    """Points to evaluate next: the initial population first, then DE trial vectors
+    (``config.variation``: rand/1, current-to-pbest/1 or each member's strategy, binomial
+    crossover, optional polynomial mutation).
 
     Parameters
     ----------
     key : jax.random key
-        Unused when ``state.generation == 0``.
+        Its draws are discarded when ``state.generation == 0`` (the trials are the initial
+        population; the trial parameters drawn with them are what the first tell stores).
     state : MODEState
 
     Returns
     -------
     (trials, state) : (Array  # [pop, n_var], MODEState)
-        Every trial lies inside the bounds. The state is returned unchanged.
+        Every trial lies inside the bounds. The state differs only in the trials' own
+        parameters (``tFi``, ``tCRi``, ``tSi``), which :func:`tell` gives to the survivors.
 
     Jitted (the configuration is static metadata of the state); inside ``lax.scan`` or a
     larger ``jit`` it is inlined.
@@ -643,7 +647,8 @@ def _select_spmode(x, F, G, v, tx, tF, tG, tv, archived):
     parent_wins = constraint_dominates(F, v, tF, tv)
     keep = ~(trial_wins | (~parent_wins & archived))
     m = keep[:, None]
-    return jnp.where(m, x, tx), jnp.where(m, F, tF), jnp.where(m, G, tG), jnp.where(keep, v, tv)
+    out = jnp.where(m, x, tx), jnp.where(m, F, tF), jnp.where(m, G, tG), jnp.where(keep, v, tv)
+    return *out, keep
 
 
 def _select_gde3(x, F, v, tx, tF, tv, pop):
@@ -704,14 +709,19 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
     )
 
     if cfg.selection == "spmode":
-        nx, nF, nG, nv = _select_spmode(
+        nx, nF, nG, nv, keep = _select_spmode(
             state.x, state.F, state.G, state.v, trials, tF, tG, tv, archived
         )
-        nFi, nCRi, nSi = state.Fi, state.CRi, state.Si
+        # a trial that replaces its parent brings its own F, CR and strategy
+        nFi = jnp.where(keep, state.Fi, state.tFi)
+        nCRi = jnp.where(keep, state.CRi, state.tCRi)
+        nSi = jnp.where(keep, state.Si, state.tSi)
     elif cfg.selection == "gde3":
         nx, nF, nv, order = _select_gde3(state.x, state.F, state.v, trials, tF, tv, cfg.pop_size)
         nG = jnp.concatenate([state.G, tG])[order]
-        nFi, nCRi, nSi = state.Fi, state.CRi, state.Si
+        nFi = jnp.concatenate([state.Fi, state.tFi])[order]
+        nCRi = jnp.concatenate([state.CRi, state.tCRi])[order]
+        nSi = jnp.concatenate([state.Si, state.tSi])[order]
     else:
         pF = jnp.concatenate([state.F, tF])
         pv = jnp.concatenate([state.v, tv])

@@ -236,6 +236,22 @@ def _parabolic_peak(x: Array, y: Array, k: Array) -> Array:
     return jnp.where(inner, yv, y1)
 
 
+def _end_responses(data: ProblemData):
+    """``(omega_e, P_e [n_e, p, m], Pi_e [n_pert, n_e, p, m])``, complex: the responses at the
+    limits beyond the grid (``ZOOM_ENDS``) that the ν-gap stage also evaluates, from the zoom
+    grid (planar) or the dense problem's own fields; ``None`` where there are none."""
+    z = data.zoom
+    if z is not None and z.omega_e is not None:
+
+        def cx(pl):  # planar [2, p, m, ..., n_e] -> complex [..., n_e, p, m]
+            return jnp.moveaxis(pl[0] + 1j * pl[1], (0, 1), (-2, -1))
+
+        return z.omega_e, cx(z.P_e), cx(z.Pi_e)
+    if data.omega_e is not None:
+        return data.omega_e, data.P_e, data.Pi_e
+    return None
+
+
 def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
     """``max_i δν(Ps, Ps_i)`` with the envelope-theorem tangent (differentiable a.e.).
 
@@ -246,18 +262,22 @@ def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
     derivative of a maximum over plants and frequencies is the derivative of the maximized
     function at the maximizer (Danskin), so only the worst plant's chordal distance at the
     three grid points around its peak is traced — with :func:`_chordal_smooth`'s tangent —
-    and refined like ``nugap_frd`` does. A failed winding test gives the constant 1.
+    and refined like ``nugap_frd`` does. A failed winding test gives the constant 1. As the
+    stage, κ is also taken at the limits beyond the grid (``ZOOM_ENDS``, every plant); where
+    one of them is the larger, it is the value and its tangent is that point's.
     """
-    if hasattr(problem.weights, "freqresp_diag"):
-        w1, w2 = problem.weights.freqresp_diag(theta, data.omega)
-        if w2.ndim == 1:
-            w2 = jnp.broadcast_to(w2, (w1.shape[0], w2.shape[0]))
-        shape = lambda G, j=slice(None): w2[j, :, None] * (G * w1[j, None, :])  # noqa: E731
-        W1c, W2c = jax.lax.stop_gradient((w1, w2))
-    else:
-        W1, W2 = problem.weights.freqresp(theta, data.omega)
-        shape = lambda G, j=slice(None): W2[j] @ G @ W1[j]  # noqa: E731
-        W1c, W2c = jax.lax.stop_gradient((W1, W2))
+
+    def shaper(om):
+        if hasattr(problem.weights, "freqresp_diag"):
+            w1, w2 = problem.weights.freqresp_diag(theta, om)
+            if w2.ndim == 1:
+                w2 = jnp.broadcast_to(w2, (w1.shape[0], w2.shape[0]))
+            fn = lambda G, j=slice(None): w2[j, :, None] * (G * w1[j, None, :])  # noqa: E731
+            return fn, jax.lax.stop_gradient((w1, w2))
+        W1, W2 = problem.weights.freqresp(theta, om)
+        return (lambda G, j=slice(None): W2[j] @ G @ W1[j]), jax.lax.stop_gradient((W1, W2))
+
+    shape, (W1c, W2c) = shaper(data.omega)
     value, i = shaped_nugap_max(
         data.P_jw, data.Pi_jw, data.omega, data.counts_nom, data.counts_pert, W1c, W2c
     )
@@ -272,7 +292,19 @@ def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
     v = _parabolic_peak(jnp.log(data.omega), y, k)
     # the traced value equals the kernel's (same grid, same refinement); keep the kernel's
     # where the winding test failed (value 1, no tangent)
-    return jnp.where((value < 1.0) & jnp.all(jnp.isfinite(y)), v, value)
+    out = jnp.where((value < 1.0) & jnp.all(jnp.isfinite(y)), v, value)
+    ends = _end_responses(data)
+    if ends is None:
+        return out
+    om_e, P_e, Pi_e = ends
+    shape_e, _ = shaper(om_e)
+    Pse, Psie = shape_e(P_e), shape_e(Pi_e)  # [n_e, p, m], [n_pert, n_e, p, m]
+    ke = chordal_distance(jax.lax.stop_gradient(Pse), jax.lax.stop_gradient(Psie))
+    ke = jnp.where(jnp.isfinite(ke), ke, 1.0)  # non-finite counts 1, as in the stage
+    ie, je = jnp.divmod(jnp.argmax(ke), ke.shape[1])
+    ye = _chordal_smooth(Pse[je], Psie[ie, je], ke[ie, je])
+    ye = jnp.where(jnp.isfinite(ye), ye, ke[ie, je])
+    return jnp.where((value < 1.0) & (ke[ie, je] > value), ye, out)
 
 
 def surrogates(

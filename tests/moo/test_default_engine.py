@@ -133,6 +133,31 @@ def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():
     np.testing.assert_array_equal(t_mix[s], trials("pbest1")[s])
     np.testing.assert_array_equal(t_mix[~s], trials("rand1")[~s])
     assert not np.array_equal(trials("pbest1")[~s], t_mix[~s])  # the strategies differ
+    # and ask wires it so: its trials are the kernel's from ask's own draws (one uniform
+    # matrix: the DE draws, jDE's four columns, polynomial mutation's 2 n_var, then the
+    # strategy's two), with each trial's strategy redrawn where its column is below τ
+    w = 6 + nv + 4 + 2 * nv + 2
+    u = jax.random.uniform(key, (n, w))
+    d_ask = d._replace(
+        u1=jnp.minimum(jnp.floor(u[:, 0] * (n - 1)), n - 2).astype(jnp.int32),
+        u2=jnp.minimum(jnp.floor(u[:, 1] * (n - 2)), n - 3).astype(jnp.int32),
+        u3=jnp.minimum(jnp.floor(u[:, 2] * (n - 3)), n - 4).astype(jnp.int32),
+        slot_u=u[:, 3],
+        arch_u=u[:, 4],
+        j_rand=jnp.minimum(jnp.floor(u[:, 5] * nv), nv - 1).astype(jnp.int32),
+        cross_u=u[:, 6 : 6 + nv],
+        F=st.tFi,
+        CR=st.tCRi,
+        pbest=st.tSi,
+    )
+    t = jax.vmap(_mode._de_trial, (0, 0, None))(jnp.arange(n), d_ask, st)
+    c = 10 + nv
+    lo, hi = st.lower, st.upper
+    t = _mode._polynomial_mutation(t, u[:, c : c + nv], u[:, c + nv : c + 2 * nv], lo, hi, 20.0)
+    # (to rounding: ask is one fused program, this is op by op)
+    np.testing.assert_allclose(np.asarray(x), np.asarray(t), rtol=1e-14, atol=0)
+    redrawn = np.where(np.asarray(u[:, -2]) < 0.1, np.asarray(u[:, -1]) < 0.5, state.Si)
+    np.testing.assert_array_equal(s, redrawn)
     # a trial keeps its parent's strategy unless it redrew it (then it may still match)
     kept = s == np.asarray(state.Si)
     assert kept.sum() >= 6
@@ -154,3 +179,30 @@ def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():
         assert rows.size == 1 and pool_s[rows[0]] == si
         from_trials += rows[0] >= n
     assert 0 < from_trials < n  # parents and trials both survived
+
+
+@pytest.mark.parametrize("selection", ["spmode", "gde3", "survival"])
+def test_every_selection_gives_survivors_their_own_parameters(selection):
+    """F, CR and the strategy travel with their member under each selection rule: a trial
+    that enters the population brings its own (spMODE's one-to-one replacement, GDE3's and
+    the survival's pool cut)."""
+    import dataclasses
+
+    from jaxmode import mode_tell
+
+    cfg = dataclasses.replace(_CFG, selection=selection)
+    state = mode_run(jax.random.key(4), cfg, _BOUNDS, _HOLEY, 5).state
+    x, st = mode_ask(jax.random.key(12), state)
+    n = cfg.pop_size
+    # recognizable values: parents' F in [0.1, 1], the trials' 10 + k
+    st = dataclasses.replace(st, tFi=10.0 + jnp.arange(n), tSi=~state.Si)
+    new = mode_tell(x, *_HOLEY(x), st)
+    pool_x = np.concatenate([np.asarray(state.x), np.asarray(x)])
+    pool_F = np.concatenate([np.asarray(state.Fi), 10.0 + np.arange(n)])
+    pool_S = np.concatenate([np.asarray(state.Si), ~np.asarray(state.Si)])
+    n_trials = 0
+    for xi, fi, si in zip(np.asarray(new.x), np.asarray(new.Fi), np.asarray(new.Si), strict=True):
+        rows = np.flatnonzero(np.all(pool_x == xi, axis=1))
+        assert rows.size == 1 and pool_F[rows[0]] == fi and pool_S[rows[0]] == si
+        n_trials += rows[0] >= n
+    assert 0 < n_trials < n

@@ -268,3 +268,34 @@ def test_cli_refine_bad_input(tmp_path):
     out = runner.invoke(app, ["refine", str(tmp_path)])
     assert out.exit_code == 2 and "front.theta must be" in out.output
     assert "Traceback" not in out.output
+
+
+def test_nugap_surrogate_takes_the_limits_beyond_the_grid():
+    """The refinement's ν-gap surrogate, like the stage, also takes κ at ω = 1e-9 and 1e12
+    rad/s: on a slow plant (pole at 0.01 rad/s) over a grid from 0.1 rad/s its value is the
+    stage's (the supremum at ω = 0: 0.287 where the grid alone reads 0.030), and its gradient
+    there is that point's, checked against central differences."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxmode.pipeline._problem import nugap_stage
+    from jaxmode.pipeline._surrogates import _nugap_worst
+
+    cfg = config_from_dict({
+        "name": "slow",
+        "plant": {"A": [[-0.01]], "B": [[0.01]], "C": [[1.0]]},
+        "uncertainty": {"percent": 30.0, "n_plants": 6, "seed": 0},
+        "weights": {"integrators": [False], "lower": [0.0] * 4, "upper": [20.0, 1.0, 10.0, 10.0]},
+        "simulation": {"track": 0, "step": 1.0, "horizon": 20.0, "n_steps": 400},
+    })  # fmt: skip
+    prob = Problem.from_config(cfg, omega=np.logspace(-1.0, 2.0, 64))
+    th = jnp.array([[2.0, 0.5, 1.0, 1.0], [5.0, 0.05, 2.0, 0.5], [1.0, 1.0, 0.1, 2.0]])
+    sur = jax.jit(jax.vmap(lambda t: _nugap_worst(t, prob, prob.data)))
+    stage = jax.jit(jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)[0]))
+    np.testing.assert_allclose(np.asarray(sur(th)), np.asarray(stage(th)), rtol=1e-12)
+    assert float(sur(th)[0]) > 0.28
+    grad = np.asarray(jax.jit(jax.vmap(jax.grad(lambda t: _nugap_worst(t, prob, prob.data))))(th))
+    h = 1e-6
+    for k in (0, 1):  # the rows whose supremum is at ω = 0
+        fd = [(sur(th.at[k, j].add(h)) - sur(th.at[k, j].add(-h)))[k] / (2 * h) for j in range(4)]
+        np.testing.assert_allclose(grad[k], np.asarray(fd), rtol=1e-5, atol=1e-9)
