@@ -479,7 +479,7 @@ def _nugap_line(g: dict | None) -> str:
     if g["kind"] == "dense":
         return (
             f"ν-gap: {g['n_plants']} perturbed plants on a grid of {g['points']} frequencies, "
-            "every point evaluated."
+            "every point evaluated, and at 1e-9 and 1e12 rad/s (the limits at 0 and ∞)."
         )
     lo, hi = g["range_rad_s"]
     return (
