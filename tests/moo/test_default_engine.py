@@ -181,11 +181,11 @@ def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():
     assert 0 < from_trials < n  # parents and trials both survived
 
 
-@pytest.mark.parametrize("selection", ["spmode", "gde3", "survival"])
+@pytest.mark.parametrize("selection", ["spmode", "gde3"])
 def test_every_selection_gives_survivors_their_own_parameters(selection):
-    """F, CR and the strategy travel with their member under each selection rule: a trial
-    that enters the population brings its own (spMODE's one-to-one replacement, GDE3's and
-    the survival's pool cut)."""
+    """F, CR and the strategy travel with their member under spMODE's one-to-one replacement
+    and GDE3's pool cut as under the survival's (test above): a trial that enters the
+    population brings its own."""
     import dataclasses
 
     from jaxmode import mode_tell

@@ -96,19 +96,28 @@ def test_uuv_zoom_equals_dense_fine_grid(rng):
     d = prob.data
     assert d.zoom is not None and d.zoom.stride == 64 and d.zoom.omega_f.shape == (4097,)
     th = _thetas(rng, 21)
-    vz, iz, vd, idd = _both(d.zoom, d.counts_nom, d.counts_pert, prob.weights, th)
+    # the pipeline's ν-gap stage (this kernel, shaped_nugap_max_zoom) against the dense kernel
+    # at every fine point (compiled apart: one zoom program serves this and the next test)
+    vz, iz = (np.asarray(a) for a in _stage()(jnp.asarray(th)))
+
+    def dense(t):
+        return _dense(
+            d.zoom, d.counts_nom, d.counts_pert, functools.partial(prob.weights.freqresp_diag, t)
+        )
+
+    vd, idd = (np.asarray(a) for a in jax.jit(jax.vmap(dense))(jnp.asarray(th)))
     assert np.all(np.isfinite(vz)) and np.all((vz >= 0.0) & (vz <= 1.0))
     np.testing.assert_allclose(vz, vd, rtol=0, atol=1e-12)
     below = vd < 1.0  # at 1 (winding failed) any failing plant is a right answer
     np.testing.assert_array_equal(iz[below], idd[below])
     assert vd[5] < 0.999 and 0.0 < vd[5]  # the phase-window case is not 1
     # without the phase windows, the coarse grid decides that case wrongly
-    vz0, _, _, _ = _both(d.zoom, d.counts_nom, d.counts_pert, prob.weights, th[5:6], n_phase=0)
-    assert vz0[0] == 1.0
-    # the pipeline's ν-gap stage is this kernel
-    v, i = _stage()(jnp.asarray(th))
-    np.testing.assert_array_equal(np.asarray(v), vz)
-    np.testing.assert_array_equal(np.asarray(i), iz)
+    # (the zoom alone: compiling the dense reference a second time costs more than the check)
+    at = functools.partial(prob.weights.freqresp_diag, jnp.asarray(th[5]))
+    vz0, _ = jax.jit(
+        lambda: shaped_nugap_max_zoom(d.zoom, d.counts_nom, d.counts_pert, at, n_phase=0)
+    )()
+    assert float(vz0) == 1.0
 
 
 def test_dense_kernel_never_exceeds_one(rng):
