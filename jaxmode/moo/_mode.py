@@ -639,30 +639,32 @@ def _ref_dirs(cfg: MODEConfig) -> np.ndarray | None:
     return reference_directions(cfg.n_obj, cfg.pop_size)
 
 
-def _select_spmode(x, F, G, v, tx, tF, tG, tv, archived):
+# Each selection rule returns the survivors as indices into the pool ``[parents; trials]``
+# (``2 pop`` rows): ``tell`` gathers every per-member array (x, F, G, v and the member's own F,
+# CR and strategy) with them, so a member's parameters always travel with it.
+
+
+def _select_spmode(F, v, tF, tv, archived):
     # the trial wins if it constraint-dominates its parent, or if neither dominates the other
     # and the trial entered the archive (it then is a non-dominated, pruned-in point, so the
     # population follows the archive into the sectors it covers)
     trial_wins = constraint_dominates(tF, tv, F, v)
     parent_wins = constraint_dominates(F, v, tF, tv)
     keep = ~(trial_wins | (~parent_wins & archived))
-    m = keep[:, None]
-    out = jnp.where(m, x, tx), jnp.where(m, F, tF), jnp.where(m, G, tG), jnp.where(keep, v, tv)
-    return *out, keep
+    i = jnp.arange(F.shape[0])
+    return jnp.where(keep, i, F.shape[0] + i)
 
 
-def _select_gde3(x, F, v, tx, tF, tv, pop):
+def _select_gde3(F, v, tF, tv, pop):
     trial_wins = constraint_dominates(tF, tv, F, v)
     parent_wins = constraint_dominates(F, v, tF, tv)
-    px = jnp.concatenate([x, tx])
     pF = jnp.concatenate([F, tF])
     pv = jnp.concatenate([v, tv])
     alive = jnp.concatenate([~trial_wins, ~parent_wins])
     rank = nondominated_rank(pF, pv, alive)
     crowd = crowding_distance(pF, rank, alive & (pv == 0.0))
     # lexicographic: alive first, then rank, then larger crowding (ties: lower index)
-    order = jnp.lexsort((-crowd, rank, ~alive))[:pop]
-    return px[order], pF[order], pv[order], order
+    return jnp.lexsort((-crowd, rank, ~alive))[:pop]
 
 
 @jax.jit
@@ -709,36 +711,26 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
     )
 
     if cfg.selection == "spmode":
-        nx, nF, nG, nv, keep = _select_spmode(
-            state.x, state.F, state.G, state.v, trials, tF, tG, tv, archived
-        )
-        # a trial that replaces its parent brings its own F, CR and strategy
-        nFi = jnp.where(keep, state.Fi, state.tFi)
-        nCRi = jnp.where(keep, state.CRi, state.tCRi)
-        nSi = jnp.where(keep, state.Si, state.tSi)
+        order = _select_spmode(state.F, state.v, tF, tv, archived)
     elif cfg.selection == "gde3":
-        nx, nF, nv, order = _select_gde3(state.x, state.F, state.v, trials, tF, tv, cfg.pop_size)
-        nG = jnp.concatenate([state.G, tG])[order]
-        nFi = jnp.concatenate([state.Fi, state.tFi])[order]
-        nCRi = jnp.concatenate([state.CRi, state.tCRi])[order]
-        nSi = jnp.concatenate([state.Si, state.tSi])[order]
+        order = _select_gde3(state.F, state.v, tF, tv, cfg.pop_size)
     else:
         pF = jnp.concatenate([state.F, tF])
         pv = jnp.concatenate([state.v, tv])
         order = survive(pF, pv, cfg.pop_size, _ref_dirs(cfg), cfg.niching)
-        nx = jnp.concatenate([state.x, trials])[order]
-        nF, nv = pF[order], pv[order]
-        nG = jnp.concatenate([state.G, tG])[order]
-        nFi = jnp.concatenate([state.Fi, state.tFi])[order]
-        nCRi = jnp.concatenate([state.CRi, state.tCRi])[order]
-        nSi = jnp.concatenate([state.Si, state.tSi])[order]
-    nFi = jnp.where(first, state.tFi, nFi)
-    nCRi = jnp.where(first, state.tCRi, nCRi)
-    nSi = jnp.where(first, state.tSi, nSi)
-    nx = jnp.where(first, trials, nx)
-    nF = jnp.where(first, tF, nF)
-    nG = jnp.where(first, tG, nG)
-    nv = jnp.where(first, tv, nv)
+    # the first tell takes the initial population whole
+    order = jnp.where(first, cfg.pop_size + jnp.arange(cfg.pop_size), order)
+
+    def survivors(parents, trial_rows):
+        return jnp.concatenate([parents, trial_rows])[order]
+
+    nx, nF, nG, nv = (
+        survivors(a, t) for a, t in ((state.x, trials), (state.F, tF), (state.G, tG), (state.v, tv))
+    )
+    nFi, nCRi, nSi = (
+        survivors(a, t)
+        for a, t in ((state.Fi, state.tFi), (state.CRi, state.tCRi), (state.Si, state.tSi))
+    )
 
     new = dataclasses.replace(
         state,
