@@ -38,7 +38,6 @@ from benchmarks.generation import machine
 from jaxmode.pipeline._config import config_from_dict
 from jaxmode.pipeline._problem import STAGES, Problem, nugap_stage
 from jaxmode.pipeline._report import shaped_plants
-from jaxmode.pipeline._surrogates import _end_responses
 from jaxmode.pipeline._xlaflags import fusion_emitter_options
 from jaxmode.plants import uuv
 from jaxmode.robust._nugapproof import nugap_certify
@@ -62,10 +61,7 @@ def _dense_fine(prob: Problem):
     """The dense kernel at every point of the zoom's fine grid and at its two ends beyond it
     (the same points as the zoom's; the dense stage's path, jitted, vmapped)."""
     z, d, w = prob.data.zoom, prob.data, prob.weights
-    om_e, P_e, Pi_e = _end_responses(d)
-    dense = d._replace(
-        zoom=None, omega=z.omega_f, P_pl=z.P_f, Pi_pl=z.Pi_f, omega_e=om_e, P_e=P_e, Pi_e=Pi_e
-    )
+    dense = d._replace(zoom=None, omega=z.omega_f, P_pl=z.P_f, Pi_pl=z.Pi_f)
     return jax.jit(
         jax.vmap(lambda th: nugap_stage(th, dense, w)), compiler_options=fusion_emitter_options()
     )

@@ -112,6 +112,29 @@ def uuv_problem():
     return Problem.from_config(config_from_dict({"uncertainty": {"n_plants": 8}}))
 
 
+#: Weights of :func:`slow_plant_problem` (θ = [k, z, p, g]: W1 = k (s + z)/(s + p), W2 = g);
+#: the first two rows have their ν-gap supremum at ω = 0, below that problem's grid.
+SLOW_THETA = np.array([[2.0, 0.5, 1.0, 1.0], [5.0, 0.05, 2.0, 0.5], [1.0, 1.0, 0.1, 2.0]])
+
+
+@functools.cache
+def slow_plant_problem():
+    """A slow first-order plant (pole at 0.01 rad/s, 6 plants within ±30 %) on a caller's
+    64-point grid from 0.1 rad/s: the ν-gap stage's dense path, where the limits beyond the
+    grid (ω = 1e-9 and 1e12 rad/s) decide the value."""
+    from jaxmode.pipeline._config import config_from_dict
+    from jaxmode.pipeline._problem import Problem
+
+    cfg = config_from_dict({
+        "name": "slow",
+        "plant": {"A": [[-0.01]], "B": [[0.01]], "C": [[1.0]]},
+        "uncertainty": {"percent": 30.0, "n_plants": 6, "seed": 0},
+        "weights": {"integrators": [False], "lower": [0.0] * 4, "upper": [20.0, 1.0, 10.0, 10.0]},
+        "simulation": {"track": 0, "step": 1.0, "horizon": 20.0, "n_steps": 400},
+    })  # fmt: skip
+    return Problem.from_config(cfg, omega=np.logspace(-1.0, 2.0, 64))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261213)

@@ -121,8 +121,8 @@ class ProblemData(NamedTuple):
     pert_xdc : Array  # [n_pert, n, m] DC state maps −A_i⁻¹ B_i (x∞ = pert_xdc u∞)
     zoom : ZoomGrid or None  # the ν-gap's fine grid and its coarse copies (robust._nugapzoom);
         # None: the ν-gap is evaluated on every point of ``omega``
-    omega_e : Array or None  # [2] :data:`ZOOM_ENDS`, where κ is also evaluated when ``zoom``
-        # is None (the zoom grid holds its own); None in a zoomed problem
+    omega_e : Array or None  # [2] :data:`ZOOM_ENDS`, the limits beyond any grid where the
+        # ν-gap stage and its surrogate also evaluate κ (the zoom grid holds a planar copy)
     P_e, Pi_e : Array or None  # [2, p, m], [n_pert, 2, p, m] complex responses there
     """
 
@@ -606,17 +606,16 @@ def make_data(
     As = np.concatenate([A[None], np.asarray(Ai, float)])
     Bs = np.concatenate([B[None], np.asarray(Bi, float)])
     # the limits at ω → 0 and ∞ for every plant (the supremum of κ can sit there, beyond any
-    # grid: ZOOM_ENDS); the zoom grid carries its own, a dense grid gets them here
-    R_e = None if zoom else _freqresp_np(As, Bs, C, D, ZOOM_ENDS)
+    # grid: ZOOM_ENDS)
+    R_e = _freqresp_np(As, Bs, C, D, ZOOM_ENDS)
     if zoom:
         # by NumPy: a jitted freqresp of 4 097 points compiles anew for every plant count
         # (1.6–2.5 s a problem), a batched solve takes a few ms
 
-        def planar_np(w):  # planar: [2, k, n_ω, p, m] → [2, p, m, k, n_ω]
-            R = _freqresp_np(As, Bs, C, D, w)
+        def planar_np(R):  # planar: [k, n_ω, p, m] complex → [2, p, m, k, n_ω]
             return np.moveaxis(np.stack([R.real, R.imag]), (3, 4), (1, 2))
 
-        pl, pe = planar_np(ZOOM_OMEGA), planar_np(ZOOM_ENDS)
+        pl, pe = planar_np(_freqresp_np(As, Bs, C, D, ZOOM_OMEGA)), planar_np(R_e)
         stride = zoom_stride(A, B, C, D)
         ends = (ZOOM_ENDS, pe[:, :, :, 0], pe[:, :, :, 1:])
         grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride, ends)
@@ -645,9 +644,9 @@ def make_data(
         pert_dc=jnp.asarray(np.stack([g for g, _ in dcs])),
         pert_xdc=jnp.asarray(np.stack([h for _, h in dcs])),
         zoom=grid,
-        omega_e=None if zoom else jnp.asarray(ZOOM_ENDS),
-        P_e=None if zoom else jnp.asarray(R_e[0]),
-        Pi_e=None if zoom else jnp.asarray(R_e[1:]),
+        omega_e=jnp.asarray(ZOOM_ENDS),
+        P_e=jnp.asarray(R_e[0]),
+        Pi_e=jnp.asarray(R_e[1:]),
     )
 
 

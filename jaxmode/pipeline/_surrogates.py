@@ -236,22 +236,6 @@ def _parabolic_peak(x: Array, y: Array, k: Array) -> Array:
     return jnp.where(inner, yv, y1)
 
 
-def _end_responses(data: ProblemData):
-    """``(omega_e, P_e [n_e, p, m], Pi_e [n_pert, n_e, p, m])``, complex: the responses at the
-    limits beyond the grid (``ZOOM_ENDS``) that the ν-gap stage also evaluates, from the zoom
-    grid (planar) or the dense problem's own fields; ``None`` where there are none."""
-    z = data.zoom
-    if z is not None and z.omega_e is not None:
-
-        def cx(pl):  # planar [2, p, m, ..., n_e] -> complex [..., n_e, p, m]
-            return jnp.moveaxis(pl[0] + 1j * pl[1], (0, 1), (-2, -1))
-
-        return z.omega_e, cx(z.P_e), cx(z.Pi_e)
-    if data.omega_e is not None:
-        return data.omega_e, data.P_e, data.Pi_e
-    return None
-
-
 def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
     """``max_i δν(Ps, Ps_i)`` with the envelope-theorem tangent (differentiable a.e.).
 
@@ -293,12 +277,10 @@ def _nugap_worst(theta: Array, problem: Problem, data: ProblemData) -> Array:
     # the traced value equals the kernel's (same grid, same refinement); keep the kernel's
     # where the winding test failed (value 1, no tangent)
     out = jnp.where((value < 1.0) & jnp.all(jnp.isfinite(y)), v, value)
-    ends = _end_responses(data)
-    if ends is None:
+    if data.omega_e is None:
         return out
-    om_e, P_e, Pi_e = ends
-    shape_e, _ = shaper(om_e)
-    Pse, Psie = shape_e(P_e), shape_e(Pi_e)  # [n_e, p, m], [n_pert, n_e, p, m]
+    shape_e, _ = shaper(data.omega_e)
+    Pse, Psie = shape_e(data.P_e), shape_e(data.Pi_e)  # [n_e, p, m], [n_pert, n_e, p, m]
     ke = chordal_distance(jax.lax.stop_gradient(Pse), jax.lax.stop_gradient(Psie))
     ke = jnp.where(jnp.isfinite(ke), ke, 1.0)  # non-finite counts 1, as in the stage
     ie, je = jnp.divmod(jnp.argmax(ke), ke.shape[1])

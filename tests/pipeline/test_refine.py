@@ -280,16 +280,10 @@ def test_nugap_surrogate_takes_the_limits_beyond_the_grid():
 
     from jaxmode.pipeline._problem import nugap_stage
     from jaxmode.pipeline._surrogates import _nugap_worst
+    from tests.conftest import SLOW_THETA, slow_plant_problem
 
-    cfg = config_from_dict({
-        "name": "slow",
-        "plant": {"A": [[-0.01]], "B": [[0.01]], "C": [[1.0]]},
-        "uncertainty": {"percent": 30.0, "n_plants": 6, "seed": 0},
-        "weights": {"integrators": [False], "lower": [0.0] * 4, "upper": [20.0, 1.0, 10.0, 10.0]},
-        "simulation": {"track": 0, "step": 1.0, "horizon": 20.0, "n_steps": 400},
-    })  # fmt: skip
-    prob = Problem.from_config(cfg, omega=np.logspace(-1.0, 2.0, 64))
-    th = jnp.array([[2.0, 0.5, 1.0, 1.0], [5.0, 0.05, 2.0, 0.5], [1.0, 1.0, 0.1, 2.0]])
+    prob = slow_plant_problem()
+    th = jnp.asarray(SLOW_THETA)
     sur = jax.jit(jax.vmap(lambda t: _nugap_worst(t, prob, prob.data)))
     stage = jax.jit(jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)[0]))
     np.testing.assert_allclose(np.asarray(sur(th)), np.asarray(stage(th)), rtol=1e-12)

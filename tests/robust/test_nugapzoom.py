@@ -277,19 +277,13 @@ def test_a_dense_grid_also_gets_the_limits_beyond_its_ends():
     ω = 0, and without the ends the stage read a tenth of it (0.030 against 0.287), the unsafe
     direction for the robustness constraint. Reference: the grid-free brackets over
     0 ≤ ω ≤ ∞ (robust._nugapproof, Hamiltonian level sets)."""
-    from jaxmode import config_from_dict, nugap_certify
+    from jaxmode import nugap_certify
     from jaxmode.pipeline._report import shaped_plants
+    from tests.conftest import SLOW_THETA, slow_plant_problem
 
-    cfg = config_from_dict({
-        "name": "slow",
-        "plant": {"A": [[-0.01]], "B": [[0.01]], "C": [[1.0]]},
-        "uncertainty": {"percent": 30.0, "n_plants": 6, "seed": 0},
-        "weights": {"integrators": [False], "lower": [0.0] * 4, "upper": [20.0, 1.0, 10.0, 10.0]},
-        "simulation": {"track": 0, "step": 1.0, "horizon": 20.0, "n_steps": 400},
-    })  # fmt: skip
-    prob = Problem.from_config(cfg, omega=np.logspace(-1.0, 2.0, 64))
+    prob = slow_plant_problem()
     assert prob.data.zoom is None and prob.data.omega_e is not None
-    th = np.array([[2.0, 0.5, 1.0, 1.0], [5.0, 0.05, 2.0, 0.5], [1.0, 1.0, 0.1, 2.0]])
+    th = SLOW_THETA
     stage = jax.jit(jax.vmap(lambda t, d: nugap_stage(t, d, prob.weights), (0, None)))
     v, _ = stage(jnp.asarray(th), prob.data)
     v_grid, _ = stage(jnp.asarray(th), prob.data._replace(omega_e=None))
