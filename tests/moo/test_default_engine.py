@@ -103,8 +103,8 @@ def test_presets():
 
 def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():
     """Under ``variation='mix'`` each trial is, bit for bit, the trial the pure strategy it
-    carries would make from the same draws; the strategy is inherited or redrawn (τ = 0.1)
-    and survives with its member."""
+    carries would make from the same draws; the strategy is inherited or redrawn (τ = 0.1).
+    That it survives with its member is the next test's."""
     import dataclasses
 
     state = mode_run(jax.random.key(2), _CFG, _BOUNDS, _HOLEY, 6).state
@@ -165,27 +165,14 @@ def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():
     keys = jax.random.split(jax.random.key(3), 200)
     changed = np.mean([np.mean(np.asarray(mode_ask(k, state)[1].tSi) != state.Si) for k in keys])
     assert 0.02 < changed < 0.09, changed
-    # survivors carry their own strategy: after tell, Si is a selection of (Si, tSi)
-    from jaxmode import mode_tell
-
-    # (every trial's strategy flipped, so a survivor's tells where it came from)
-    st = dataclasses.replace(st, tSi=~state.Si)
-    new = mode_tell(x, *_HOLEY(x), st)
-    pool_x = np.concatenate([np.asarray(state.x), np.asarray(x)])
-    pool_s = np.concatenate([np.asarray(state.Si), ~np.asarray(state.Si)])
-    from_trials = 0
-    for xi, si in zip(np.asarray(new.x), np.asarray(new.Si), strict=True):
-        rows = np.flatnonzero(np.all(pool_x == xi, axis=1))
-        assert rows.size == 1 and pool_s[rows[0]] == si
-        from_trials += rows[0] >= n
-    assert 0 < from_trials < n  # parents and trials both survived
+    # that survivors carry their own strategy: the test below
 
 
-@pytest.mark.parametrize("selection", ["spmode", "gde3"])
+@pytest.mark.parametrize("selection", ["survival", "spmode", "gde3"])
 def test_every_selection_gives_survivors_their_own_parameters(selection):
-    """F, CR and the strategy travel with their member under spMODE's one-to-one replacement
-    and GDE3's pool cut as under the survival's (test above): a trial that enters the
-    population brings its own."""
+    """F, CR and the strategy travel with their member under the default's survival,
+    spMODE's one-to-one replacement and GDE3's pool cut: a trial that enters the population
+    brings its own."""
     import dataclasses
 
     from jaxmode import mode_tell
