@@ -152,9 +152,14 @@ class MODEConfig:
         ``0`` (default) disables it.
     niching : {'sde', 'refdirs'}
         How ``'survival'`` cuts a front with 3 or more objectives: ``'sde'`` (default)
-        removes, one at a time, the point whose nearest neighbour after the shift of SPEA2+SDE
-        is closest (Li, Yang & Liu, IEEE TEC 18(3), 2014); ``'refdirs'`` is NSGA-III niching
-        on Das–Dennis reference directions (the default engine's rule until 2026-12-22).
+        removes, one at a time, the point whose nearest neighbours after the shift of
+        SPEA2+SDE are closest (``sde_k`` of them; Li, Yang & Liu, IEEE TEC 18(3), 2014);
+        ``'refdirs'`` is NSGA-III niching on Das–Dennis reference directions (the default
+        engine's rule until 2026-12-22).
+    sde_k : int
+        Neighbours in the density of ``niching='sde'``: the point removed is the one with the
+        least sum of its ``sde_k`` nearest shifted distances. ``1`` (the default here) is
+        SPEA2+SDE's nearest neighbour; the default engine uses ``3`` (since 2026-12-24).
     adapt : {'none', 'jde'}
         ``'none'``: every trial uses ``params.F`` and ``params.CR``. ``'jde'``: self-adaptive
         F and CR per member (Brest et al., IEEE TEC 2006), initialized uniformly in
@@ -186,9 +191,10 @@ class MODEConfig:
     variation: str = "rand1"
     pm_eta: float = 0.0
     niching: str = "sde"
+    sde_k: int = 1
 
     def __post_init__(self):
-        for name in ("n_var", "n_obj", "pop_size", "archive_size", "alpha", "n_mc"):
+        for name in ("n_var", "n_obj", "pop_size", "archive_size", "alpha", "n_mc", "sde_k"):
             v = getattr(self, name)
             if not isinstance(v, int | np.integer) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"MODEConfig.{name} must be a positive integer, got {v!r}")
@@ -196,6 +202,10 @@ class MODEConfig:
             raise ValueError(f"MODEConfig.n_con must be a non-negative integer, got {self.n_con}")
         if self.pop_size < 4:
             raise ValueError(f"MODEConfig.pop_size must be >= 4 for DE/rand/1, got {self.pop_size}")
+        if self.sde_k > self.pop_size:
+            raise ValueError(
+                f"MODEConfig.sde_k must be <= pop_size ({self.pop_size}), got {self.sde_k}"
+            )
         if self.archive_size < self.n_obj:
             raise ValueError("MODEConfig.archive_size must be >= n_obj (the extremes are kept)")
         if self.selection not in _SELECTIONS:
@@ -246,7 +256,10 @@ class MODEConfig:
         """
         # variation 'mix' since 2026-12-23 ('pbest1' before): on the issue-16 suite (31
         # problems, 5 seeds) 23 problems won instead of 21 and the lowest ratio to the best
-        # peer 0.977 instead of 0.952; neither strategy alone does both (README "Search engine")
+        # peer 0.977 instead of 0.952; neither strategy alone does both (README "Search engine").
+        # sde_k 3 since 2026-12-24 (1 before): of 10 seeds of the suite, 25 problems won
+        # instead of 22 and the lowest ratio to the best peer 0.981 instead of 0.953 (README
+        # "Suite"; 2 and 4 neighbours were measured too)
         base = dict(
             selection="survival",
             adapt="jde",
@@ -254,6 +267,7 @@ class MODEConfig:
             p_archive=0.5,
             pm_eta=20.0,
             bound_rule="clip",
+            sde_k=3,
         )
         base.update(overrides)
         return cls(n_var=n_var, n_obj=n_obj, n_con=n_con, **base)
@@ -717,7 +731,7 @@ def tell(trials: Array, F: Array, G: Array, state: MODEState) -> MODEState:
     else:
         pF = jnp.concatenate([state.F, tF])
         pv = jnp.concatenate([state.v, tv])
-        order = survive(pF, pv, cfg.pop_size, _ref_dirs(cfg), cfg.niching)
+        order = survive(pF, pv, cfg.pop_size, _ref_dirs(cfg), cfg.niching, cfg.sde_k)
     # the first tell takes the initial population whole
     order = jnp.where(first, cfg.pop_size + jnp.arange(cfg.pop_size), order)
 

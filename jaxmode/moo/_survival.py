@@ -17,7 +17,9 @@ taken while they fit; the front that does not fit is cut by a niching rule:
   (26 problems with 3 or 5 objectives, 5 seeds, README): DTLZ3 with 5 objectives 0.815 →
   0.986 of the best peer, DTLZ5 with 5 objectives 0.836 → 0.952, WFG3 0.947 → 0.980, WFG9
   0.998 → 1.127; 20 of the 26 won instead of 15; the UUV design's HV 0.6811 / 0.6810 / 0.6831
-  → 0.6832 / 0.6837 / 0.6848 (seeds 0 / 1 / 2).
+  → 0.6832 / 0.6837 / 0.6848 (seeds 0 / 1 / 2). Since 2026-12-24 the default engine scores
+  each point by its three nearest shifted neighbours instead of the nearest (``sde_k = 3``):
+  25 of the 31 problems won over 10 seeds instead of 22.
 - 3 or more objectives, ``niching="refdirs"``: NSGA-III niching (Deb & Jain, IEEE TEC 18(4),
   2014, Alg. 3–4) on Das–Dennis reference directions: objectives translated by the ideal point
   and scaled by the nadir of the first front, each point associated with the reference line of
@@ -164,9 +166,11 @@ NICHINGS = ("sde", "refdirs")
 _SDE_ROWS = 8
 
 
-def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need) -> Array:
+def _niche_sde(
+    F: Array, feas: Array, rank: Array, sel: Array, last: Array, need, k: int = 1
+) -> Array:
     """SPEA2+SDE truncation: keep ``need`` points of ``last`` by removing, one at a time, the
-    point whose shifted nearest neighbour is closest.
+    point whose ``k`` shifted nearest neighbours are closest (least sum of their distances).
 
     Li, Yang & Liu, "Shift-based density estimation for Pareto-based algorithms in
     many-objective optimization", IEEE TEC 18(3), 2014, with SPEA2's truncation (Zitzler,
@@ -176,16 +180,28 @@ def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need
     close by after the shift, so it looks crowded: the density carries the convergence
     pressure that Pareto rank loses in many objectives, and it needs no reference directions,
     so it does not assume a full-dimensional front (DTLZ5's and WFG3's are curves). The points
-    of the fronts already selected count as neighbours; of equal nearest distances
-    (duplicates) the first point in pool order goes.
+    of the fronts already selected count as neighbours; of equal scores (duplicates) the
+    first point in pool order goes.
 
-    Each point's nearest living distance is kept and, after a removal, recomputed only for
-    the points whose nearest neighbour was the removed one (in batches of
-    :data:`_SDE_ROWS` rows): a removal costs O(n) instead of the O(n²) of recomputing every
-    nearest distance (a pool of 160 points in 5 objectives cut to 80: 1.21 → 0.81 ms; of 2 000
-    cut to 1 000: 4.07 s → 108 ms; one core, 2026-12-22). The shifted distances are summed
-    one objective at a time (:func:`jaxmode.moo._archive.pairwise_sum`): the whole
-    :func:`survive` of 160 points then takes 0.77 ms instead of 1.08 ms.
+    ``k = 1`` is SPEA2's rule on the nearest neighbour alone. SPEA2 breaks its ties by the
+    second nearest, and so on; the shifted distance is not symmetric, so exact ties hardly
+    occur, and of the two points of the closest pair the one removed is decided by the
+    shift's asymmetry, not by which of them sits in the denser neighbourhood. With ``k > 1``
+    the point removed is the one crowded on several sides. The default engine uses ``k = 3``
+    (since 2026-12-24), chosen by measurement on the issue-16 suite (31 problems, pymoo's
+    peers; README "Suite"): of 10 seeds, ``k`` = 1 / 2 / 3 / 4 won 22 / 24 / 25 / 24 problems
+    and reached at least 0.953 / 0.980 / 0.981 / 0.965 of the best peer everywhere. More
+    neighbours weaken the pull towards the front that the shift gives: DTLZ3 with 5
+    objectives (multimodal) is the problem that loses first.
+
+    Each point's ``k`` nearest living distances are kept (their sum and the ``k``-th) and,
+    after a removal, recomputed only for the points the removed one was among the ``k``
+    nearest of (in batches of :data:`_SDE_ROWS` rows): a removal costs O(n) instead of the
+    O(n²) of recomputing every row (``k = 1``, a pool of 160 points in 5 objectives cut to
+    80: 1.21 → 0.81 ms; of 2 000 cut to 1 000: 4.07 s → 108 ms; one core, 2026-12-22). The
+    shifted distances are summed one objective at a time
+    (:func:`jaxmode.moo._archive.pairwise_sum`): the whole :func:`survive` of 160 points
+    then takes 0.77 ms instead of 1.08 ms.
     """
     n = F.shape[0]
     Fn, use = _normalized(F, feas, rank, sel | last)
@@ -195,25 +211,49 @@ def _niche_sde(F: Array, feas: Array, rank: Array, sel: Array, last: Array, need
     idx = jnp.arange(n)
     D = jnp.where((idx[:, None] == idx[None, :]) | ~use[None, :], big, D)
 
+    def nearest(Dr):
+        """Sum of the ``k`` smallest entries of each row, and the ``k``-th (+inf where a row
+        has fewer than ``k`` finite entries)."""
+        if k == 1:
+            d = jnp.min(Dr, axis=-1)
+            return d, d
+        # k passes over the distinct smallest values, each taken as often as it occurs (up to
+        # k in all): min reductions only (XLA's CPU top_k made the survival 4× slower)
+        total = jnp.zeros(Dr.shape[:-1], Dr.dtype)
+        kth = jnp.full(Dr.shape[:-1], big)
+        got = jnp.zeros(Dr.shape[:-1], jnp.int32)
+        prev = jnp.full(Dr.shape[:-1], -big)
+        for _ in range(k):
+            d = jnp.min(jnp.where(Dr > prev[..., None], Dr, big), axis=-1)
+            take = jnp.minimum(k - got, jnp.sum(Dr == d[..., None], axis=-1, dtype=jnp.int32))
+            total = total + jnp.where(take > 0, take * d, 0.0)
+            kth = jnp.where((got < k) & (got + take >= k), d, kth)
+            got, prev = got + take, d
+        return jnp.where(got >= k, total, big), kth
+
     def body(c):
-        alive, keep, d1 = c
-        j = jnp.argmin(jnp.where(keep, d1, big))
+        alive, keep, score, dk = c
+        j = jnp.argmin(jnp.where(keep, score, big))
         j = jnp.where(keep[j], j, jnp.argmax(keep))  # all +inf: the first kept point
         alive, keep = alive.at[j].set(False), keep.at[j].set(False)
 
         def refresh(c):
-            """Recompute the nearest living distance of up to ``_SDE_ROWS`` rows in ``todo``."""
-            d1, todo = c
+            """Recompute the nearest living distances of up to ``_SDE_ROWS`` rows in ``todo``."""
+            score, dk, todo = c
             rows = jnp.nonzero(todo, size=_SDE_ROWS, fill_value=n)[0]  # n: no row, dropped
-            new = jnp.min(jnp.where(alive[None, :], D[jnp.minimum(rows, n - 1)], big), axis=1)
-            return d1.at[rows].set(new, mode="drop"), todo.at[rows].set(False, mode="drop")
+            s_new, d_new = nearest(jnp.where(alive[None, :], D[jnp.minimum(rows, n - 1)], big))
+            return (
+                score.at[rows].set(s_new, mode="drop"),
+                dk.at[rows].set(d_new, mode="drop"),
+                todo.at[rows].set(False, mode="drop"),
+            )
 
-        todo = keep & (D[:, j] <= d1)  # the points whose nearest living neighbour was j
-        d1, _ = jax.lax.while_loop(lambda c: jnp.any(c[1]), refresh, (d1, todo))
-        return alive, keep, d1
+        todo = keep & (D[:, j] <= dk)  # the points j was among the k nearest living of
+        score, dk, _ = jax.lax.while_loop(lambda c: jnp.any(c[2]), refresh, (score, dk, todo))
+        return alive, keep, score, dk
 
-    init = (use, last & feas, jnp.min(D, axis=1))
-    _, keep, _ = jax.lax.while_loop(lambda c: jnp.sum(c[1]) > need, body, init)
+    init = (use, last & feas, *nearest(D))
+    _, keep, _, _ = jax.lax.while_loop(lambda c: jnp.sum(c[1]) > need, body, init)
     return keep
 
 
@@ -289,7 +329,12 @@ def _niche_refdirs(F: Array, feas: Array, rank: Array, sel: Array, last: Array, 
 
 
 def survive(
-    F: Array, v: Array, pop: int, ref_dirs: np.ndarray | None, niching: str = "sde"
+    F: Array,
+    v: Array,
+    pop: int,
+    ref_dirs: np.ndarray | None,
+    niching: str = "sde",
+    sde_k: int = 1,
 ) -> Array:
     """Indices of the ``pop`` survivors of a pool (in pool order).
 
@@ -305,6 +350,9 @@ def survive(
     niching : {'sde', 'refdirs'}
         The cut front's rule for ``m >= 3`` (static): SPEA2+SDE truncation (the default) or
         NSGA-III reference-direction niching.
+    sde_k : int
+        Neighbours in the SDE density (static, ``>= 1``): the point removed is the one with
+        the least sum of its ``sde_k`` nearest shifted distances (:func:`_niche_sde`).
 
     Returns
     -------
@@ -329,7 +377,7 @@ def survive(
     if m == 2:
         chosen = _niche_hv2(jnp.where(feas[:, None], F, 0.0), last & feas, need)
     elif niching == "sde":
-        chosen = _niche_sde(F, feas, rank, sel, last, need)
+        chosen = _niche_sde(F, feas, rank, sel, last, need, sde_k)
     else:
         chosen = _niche_refdirs(F, feas, rank, sel, last, need, jnp.asarray(ref_dirs))
     chosen = jnp.where(jnp.any(last & feas), chosen, last)

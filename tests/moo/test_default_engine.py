@@ -91,6 +91,7 @@ def test_presets():
     d = MODEConfig.engine("default", 12, 5, 2)
     assert (d.selection, d.adapt, d.variation, d.pm_eta) == ("survival", "jde", "mix", 20.0)
     assert d.p_archive == 0.5
+    assert (d.niching, d.sde_k) == ("sde", 3)
     sp = MODEConfig.engine("spmode", 12, 5, 2)
     assert sp == MODEConfig.paper()
     with pytest.raises(ValueError, match="engine"):
@@ -99,6 +100,10 @@ def test_presets():
         MODEConfig(n_var=2, n_obj=2, variation="best2")
     with pytest.raises(ValueError, match="adapt"):
         MODEConfig(n_var=2, n_obj=2, adapt="shade")
+    with pytest.raises(ValueError, match="sde_k"):
+        MODEConfig(n_var=2, n_obj=2, pop_size=8, sde_k=9)
+    with pytest.raises(ValueError, match="sde_k"):
+        MODEConfig(n_var=2, n_obj=2, sde_k=0)
 
 
 def test_mix_trial_is_the_pbest1_or_rand1_trial_of_its_strategy():

@@ -72,16 +72,18 @@ def _normalized_loop(F, feas, rank, sel, last):
     return use, (F - ideal) / span
 
 
-def _sde_loop(F, feas, rank, sel, last, need):
-    """SPEA2+SDE truncation as a loop (the kernel's normalization; ties: the first index)."""
+def _sde_loop(F, feas, rank, sel, last, need, k=1):
+    """SPEA2+SDE truncation as a loop: every score recomputed from all living points after
+    each removal (the kernel's normalization; the score is the sum of the ``k`` nearest
+    shifted distances, +inf with fewer than ``k`` others; ties: the first index)."""
     use, Fn = _normalized_loop(F, feas, rank, sel, last)
     alive, keep = use.copy(), last & feas
     while keep.sum() > need:
         best, out = np.inf, None
         for p in np.flatnonzero(keep):
             others = [q for q in np.flatnonzero(alive) if q != p]
-            shifted = (np.linalg.norm(np.maximum(Fn[q] - Fn[p], 0.0)) for q in others)
-            d = min(shifted, default=np.inf)
+            shifted = sorted(np.linalg.norm(np.maximum(Fn[q] - Fn[p], 0.0)) for q in others)
+            d = sum(shifted[:k]) if len(shifted) >= k else np.inf
             if d < best:
                 best, out = d, p
         out = np.flatnonzero(keep)[0] if out is None else out
@@ -89,17 +91,21 @@ def _sde_loop(F, feas, rank, sel, last, need):
     return keep
 
 
-@pytest.mark.parametrize("m,rows", [(3, _SDE_ROWS), (5, _SDE_ROWS), (3, 1)])
-def test_sde_truncation_equals_the_loop(m, rows, monkeypatch):
+@pytest.mark.parametrize(
+    "m,rows,k", [(3, _SDE_ROWS, 1), (5, _SDE_ROWS, 1), (3, 1, 1), (3, _SDE_ROWS, 2), (5, 1, 2)]
+)
+def test_sde_truncation_equals_the_loop(m, rows, k, monkeypatch):
     """Random pools with infeasible points, a selected front and duplicates (ties). With one
-    row per refresh pass, every removal that changes the nearest neighbour of two or more
-    points takes several passes (the batching of the refresh is then exercised)."""
+    row per refresh pass, every removal that changes the nearest neighbours of two or more
+    points takes several passes (the batching of the refresh is then exercised). With
+    ``k = 2`` a removal must refresh every point it was the first OR the second nearest of: a
+    kernel that refreshed only the first (the ``k = 1`` rule) keeps stale sums and fails."""
     from jaxmode.moo import _survival
 
     monkeypatch.setattr(_survival, "_SDE_ROWS", rows)
     rng = np.random.default_rng(4 + m + rows)
     # a jit of its own (a lambda), so no trace of another test's ``_SDE_ROWS`` is reused
-    f = jax.jit(lambda *a: _niche_sde(*a[:5], a[5]), static_argnums=(5,))
+    f = jax.jit(lambda *a: _niche_sde(*a[:5], a[5], k), static_argnums=(5,))
     for _ in range(4):
         n = 50
         # on the plane Σ f = 1, mutually non-dominated, as a cut front is; random points that
@@ -113,7 +119,7 @@ def test_sde_truncation_equals_the_loop(m, rows, monkeypatch):
         need = int((last & feas).sum()) // 2
         args = [jnp.asarray(a) for a in (F, feas, rank, sel, last)]
         got = np.asarray(f(*args, need))
-        want = _sde_loop(F, feas, rank, sel, last, need)
+        want = _sde_loop(F, feas, rank, sel, last, need, k)
         np.testing.assert_array_equal(got, want)
         assert got.sum() == need
 
