@@ -92,7 +92,8 @@ def _sde_loop(F, feas, rank, sel, last, need, k=1):
 
 
 @pytest.mark.parametrize(
-    "m,rows,k", [(3, _SDE_ROWS, 1), (5, _SDE_ROWS, 1), (3, 1, 1), (3, _SDE_ROWS, 2), (5, 1, 2)]
+    "m,rows,k",
+    [(3, _SDE_ROWS, 1), (5, _SDE_ROWS, 1), (3, 1, 1), (3, _SDE_ROWS, 2), (5, 1, 2), (3, 1, 3)],
 )
 def test_sde_truncation_equals_the_loop(m, rows, k, monkeypatch):
     """Random pools with infeasible points, a selected front and duplicates (ties). With one
