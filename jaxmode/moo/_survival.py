@@ -218,7 +218,7 @@ def _niche_sde(
             d = jnp.min(Dr, axis=-1)
             return d, d
         # k passes over the distinct smallest values, each taken as often as it occurs (up to
-        # k in all): min reductions only (XLA's CPU top_k made the survival 4× slower)
+        # k in all): min reductions only (with XLA's CPU top_k the suite ran 3.5× longer)
         total = jnp.zeros(Dr.shape[:-1], Dr.dtype)
         kth = jnp.full(Dr.shape[:-1], big)
         got = jnp.zeros(Dr.shape[:-1], jnp.int32)
