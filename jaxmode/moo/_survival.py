@@ -213,12 +213,13 @@ def _niche_sde(
 
     def nearest(Dr):
         """Sum of the ``k`` smallest entries of each row, and the ``k``-th (+inf where a row
-        has fewer than ``k`` finite entries)."""
+        has fewer than ``k`` finite entries: its +inf entries are among the ``k``)."""
         if k == 1:
             d = jnp.min(Dr, axis=-1)
             return d, d
         # k passes over the distinct smallest values, each taken as often as it occurs (up to
-        # k in all): min reductions only (with XLA's CPU top_k the suite ran 3.5× longer)
+        # k in all): min reductions only (with XLA's CPU top_k the suite ran 3.5× longer). A
+        # row has n > k entries (sde_k <= pop < n), so the k passes always take k of them
         total = jnp.zeros(Dr.shape[:-1], Dr.dtype)
         kth = jnp.full(Dr.shape[:-1], big)
         got = jnp.zeros(Dr.shape[:-1], jnp.int32)
@@ -229,7 +230,7 @@ def _niche_sde(
             total = total + jnp.where(take > 0, take * d, 0.0)
             kth = jnp.where((got < k) & (got + take >= k), d, kth)
             got, prev = got + take, d
-        return jnp.where(got >= k, total, big), kth
+        return total, kth
 
     def body(c):
         alive, keep, score, dk = c
