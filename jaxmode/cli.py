@@ -69,8 +69,12 @@ def design(
         help="Search engine: 'default' (DE self-adapting F, CR and strategy; SPEA2+SDE survival) "
         "or 'spmode' (the paper's algorithm: rand/1/bin, CR 0.5, F 0.5, spherical pruning).",
     ),
-    runs: int | None = typer.Option(None, help="Independent MODE runs (paper: 6)."),
-    generations: int | None = typer.Option(None, help="Generations per run (paper: 10)."),
+    runs: int | None = typer.Option(
+        None, help="Independent MODE runs (default engine: 1; spmode and the paper: 6)."
+    ),
+    generations: int | None = typer.Option(
+        None, help="Generations per run (default engine: 65; spmode and the paper: 10)."
+    ),
     pop_size: int | None = typer.Option(None, "--pop", help="Population size (paper: 80)."),
     seed: int | None = typer.Option(None, help="Random seed of the MODE runs."),
     rule: str | None = typer.Option(
@@ -95,8 +99,10 @@ def design(
 ) -> None:
     """Run the MODE-based H∞ loop-shaping design and write its report.
 
-    With no options: the paper's UUV pitch-control case with the paper's settings (6 runs ×
-    10 generations × population 80, CR 0.5, α 50, 50 kept, 5 after reduction). The results
+    With no options: the paper's UUV pitch-control case at the paper's budget of 5 280
+    evaluations, one run of population 80 over 65 generations (with --engine spmode the
+    paper's own 6 runs × 10 generations × 80, CR 0.5, α 50, 50 kept), 5 designs after the
+    reduction. The results
     folder receives results.json, report.md, figures/*.png and checkpoint.npz (saved after
     every generation; --resume continues from it).
     """

@@ -44,8 +44,10 @@ The file format (every table and key optional; omitted ones take the UUV default
                             # log for the parameters with lower ≥ 0, linear for the others;
                             # "linear". Bounds and results stay in the user's units (README
                             # "Search engine": higher UUV hypervolume than linear, 4 of 6 seeds)
-    runs = 6
-    generations = 10
+    runs = 1                # the paper's budget, 6 runs × (10 + 1) generations × 80 = 5 280
+    generations = 65        # evaluations, spent as one run of 80 × (65 + 1); with engine =
+                            # "spmode" the defaults are the paper's 6 runs × 10 (README
+                            # "Search engine": HV 0.689 → 0.700 at equal evaluations)
     pop_size = 80
     CR = 0.5                # spmode only (the default engine self-adapts F and CR)
     F = 0.5
@@ -84,6 +86,14 @@ class ConfigError(ValueError):
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
 ENGINES = ("default", "spmode")
+# Each engine's runs and generations where [mode] leaves them out: the paper's 6 runs ×
+# (10 + 1) generations × 80 = 5 280 evaluations (the initial population counts). spMODE keeps
+# the paper's split; the default engine spends them as one run of 80 × (65 + 1), which reaches
+# a higher UUV hypervolume at the same wall time (README "Search engine", 2026-12-24)
+ENGINE_BUDGETS = {
+    "default": {"runs": 1, "generations": 65},
+    "spmode": {"runs": 6, "generations": 10},
+}
 SEARCH_SCALES = ("auto", "linear", "log")
 # UUV defaults of [selection] limits: a pitch response still 27 % off at 20 s, or one with
 # 90-120 % overshoot, is no design an engineer would keep (issue 16); 10 s is half the horizon
@@ -135,8 +145,8 @@ class SimulationConfig:
 class ModeConfig:
     engine: str = "default"
     search: str = "auto"
-    runs: int = 6
-    generations: int = 10
+    runs: int = ENGINE_BUDGETS["default"]["runs"]
+    generations: int = ENGINE_BUDGETS["default"]["generations"]
     pop_size: int = 80
     CR: float = 0.5
     F: float = 0.5
@@ -175,7 +185,8 @@ class DesignConfig:
 
 
 def default_config() -> DesignConfig:
-    """The paper's UUV case with the paper's MODE settings (6 runs × 10 generations × 80)."""
+    """The paper's UUV case and budget (5 280 evaluations: one run of 80 × 66 generations
+    for the default engine, the paper's 6 runs × 11 for ``engine = "spmode"``)."""
     P = uuv.nominal_plant()
     plant = PlantConfig(
         A=np.asarray(P.A),
@@ -308,12 +319,22 @@ def with_overrides(
     --------
     >>> cfg = with_overrides(default_config(), mode={"generations": 3})
     >>> cfg.mode.generations, cfg.mode.runs
-    (3, 6)
+    (3, 1)
+    >>> cfg = with_overrides(default_config(), mode={"engine": "spmode"})
+    >>> cfg.mode.runs, cfg.mode.generations
+    (6, 10)
     """
     raw = cfg.to_dict()
+    mode = dict(mode or {})
+    if mode.get("engine", cfg.mode.engine) != cfg.mode.engine:
+        # a budget left at the old engine's default follows the new engine (`--engine spmode`
+        # alone gives the paper's 6 runs × 10); a budget set otherwise stays
+        for k, v in ENGINE_BUDGETS.get(cfg.mode.engine, {}).items():
+            if k not in mode and raw["mode"][k] == v:
+                del raw["mode"][k]
     merged = config_from_dict(
         {
-            "mode": {**raw["mode"], **(mode or {})},
+            "mode": {**raw["mode"], **mode},
             "selection": {**raw["selection"], **(selection or {})},
         }
     )
@@ -487,6 +508,9 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         if mo["engine"] not in ENGINES:
             raise ConfigError(f"mode.engine: expected one of {ENGINES}, got {mo['engine']!r}")
         kw["engine"] = mo["engine"]
+        # runs and generations the table leaves out take the engine's budget
+        for k, v in ENGINE_BUDGETS[mo["engine"]].items():
+            kw.setdefault(k, v)
     if "search" in mo:
         if mo["search"] not in SEARCH_SCALES:
             raise ConfigError(f"mode.search: expected one of {SEARCH_SCALES}, got {mo['search']!r}")

@@ -2,7 +2,8 @@
 selection, validation (paper Sections IV-V).
 
 ``design(cfg)`` runs ``cfg.mode.runs`` independent MODE runs at once (the run axis is vmapped,
-so 6 runs of 80 are one evaluation of 480 candidates per generation), checkpoints the state
+so spMODE's 6 runs of 80 are one evaluation of 480 candidates per generation; the default
+engine spends the same budget as one run of 80 over 65 generations), checkpoints the state
 after every generation, keeps the non-dominated set of every feasible design evaluated as the
 front (spMODE, the paper's engine: the merged final archives), reduces it to
 ``cfg.mode.reduce_to`` representatives and picks one by the selection rule.
@@ -445,7 +446,8 @@ def design(
     Parameters
     ----------
     cfg : DesignConfig, optional
-        Default: the paper's UUV case and settings (6 runs × 10 generations × 80).
+        Default: the paper's UUV case at the paper's budget (one run of 80 × 65 generations;
+        6 runs × 10 with ``engine = "spmode"``).
     checkpoint : path, optional
         Where the state is saved (atomically) after every generation.
     resume : bool

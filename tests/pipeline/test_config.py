@@ -34,7 +34,11 @@ integrators = [true, true]
 def test_default_is_the_paper():
     cfg = default_config()
     np.testing.assert_array_equal(cfg.plant.A, uuv.A_PAPER)
-    assert cfg.mode.runs == 6 and cfg.mode.generations == 10 and cfg.mode.pop_size == 80
+    # the paper's budget, 6 runs × (10 + 1) generations × 80 = 5 280 evaluations, spent by the
+    # default engine as one run of 80 × (65 + 1)
+    assert cfg.mode.runs == 1 and cfg.mode.generations == 65 and cfg.mode.pop_size == 80
+    m = cfg.mode
+    assert m.runs * (m.generations + 1) * m.pop_size == 6 * (10 + 1) * 80
     assert cfg.mode.CR == 0.5 and cfg.mode.alpha == 50 and cfg.mode.archive_size == 50
     assert cfg.mode.reduce_to == 5 and cfg.synthesis.gamma_max == 3.0
     assert config_from_dict({}).to_dict() == cfg.to_dict()

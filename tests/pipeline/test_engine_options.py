@@ -21,6 +21,20 @@ def test_defaults_and_overrides():
     assert cfg.selection.limits == UUV_LIMITS == (("ts_theta", 10.0), ("overshoot", 30.0))
     sp = with_overrides(cfg, mode={"engine": "spmode"})
     assert sp.mode.engine == "spmode" and sp.selection.limits == UUV_LIMITS
+    # each engine's budget where none is set: spMODE the paper's 6 runs × 10 generations
+    assert (sp.mode.runs, sp.mode.generations) == (6, 10)
+    assert (cfg.mode.runs, cfg.mode.generations) == (1, 65)
+    back = with_overrides(sp, mode={"engine": "default"})
+    assert (back.mode.runs, back.mode.generations) == (1, 65)
+    # a budget the user sets stays, whichever engine runs it
+    sp20 = with_overrides(cfg, mode={"engine": "spmode", "generations": 20})
+    assert (sp20.mode.runs, sp20.mode.generations) == (6, 20)
+    three = with_overrides(with_overrides(cfg, mode={"runs": 3}), mode={"engine": "spmode"})
+    assert (three.mode.runs, three.mode.generations) == (3, 10)
+    from_file = config_from_dict({"mode": {"engine": "spmode"}})
+    assert (from_file.mode.runs, from_file.mode.generations) == (6, 10)
+    from_file = config_from_dict({"mode": {"engine": "spmode", "runs": 2}})
+    assert (from_file.mode.runs, from_file.mode.generations) == (2, 10)
     off = config_from_dict({"selection": {"limits": {}}})
     assert off.selection.limits == ()
     one = config_from_dict({"selection": {"limits": {"max_du": 5000}}})
