@@ -198,6 +198,149 @@ def bench_problem(name, algos, seeds, pop, gens=None, log=print, sms_max_obj=3):
     return row
 
 
+# --- the UUV at the paper's budget ------------------------------------------------------------
+
+#: Optimizers of the UUV row: jaxmode's default ``jaxmode design``, the paper's spMODE
+#: (``--engine spmode``), and pymoo's / pymoode's on a numpy wrapper of the same evaluator.
+#: MOEA/D is left out (pymoo's refuses constraints), SMS-EMOA too (exact 5-objective
+#: contributions: minutes a generation).
+UUV_ALGOS = ("jaxmode", "spmode", "nsga2", "nsga3", "gde3")
+UUV_POP = 80
+#: The paper's budget: 6 runs × (10 + 1) generations × 80 (the initial populations count).
+UUV_EVALS = 6 * 11 * UUV_POP
+#: Finite stand-in for a failed candidate's +inf objectives and constraints (pymoo's sorts
+#: need finite numbers; such a candidate is infeasible anyway).
+_BIG = 1e30
+
+
+def _uuv_setup():
+    from jaxmode.pipeline._design import hv_reference, search_space
+
+    cfg = jm.default_config()
+    problem = jm.Problem.from_config(cfg)
+    # every batch in the design's chunks of 16 (pymoo's batches after duplicate elimination
+    # can be any size; padded, they reuse the compiled program)
+    problem.reuse_chunk_of(UUV_POP)
+    return cfg, problem, search_space(cfg, problem), hv_reference(problem)
+
+
+def _nondominated(F):
+    from jaxmode.pipeline._design import _dominated_by
+
+    return F[~_dominated_by(F, F)] if len(F) else F
+
+
+def _dominance(front, K_F, K_feasible):
+    """Names of the paper's candidates the front weakly dominates, and those it
+    constraint-dominates (Deb: a feasible front beats an infeasible candidate)."""
+    weak, cons = [], []
+    for name, f, ok in zip(jm.uuv.CANDIDATE_NAMES, K_F, K_feasible, strict=True):
+        le = np.all(front <= f, axis=1) if len(front) else np.zeros(0, bool)
+        if le.any():
+            weak.append(name)
+        if (not ok and len(front)) or (le & np.any(front < f, axis=1)).any():
+            cons.append(name)
+    return weak, cons
+
+
+def _uuv_pymoo(algo, problem, space, seed):
+    """A pymoo optimizer on the UUV in the engine's coordinates (the same box and the same
+    initial distribution, uniform in the user's box, as ``jaxmode design``); returns the
+    feasible objective rows of the first :data:`UUV_EVALS` evaluations."""
+    from pymoo.core.problem import Problem as PymooProblem
+    from pymoo.optimize import minimize
+
+    zl, zh = (np.asarray(b, float) for b in space.bounds())
+    told = []
+
+    class UUV(PymooProblem):
+        def __init__(self):
+            super().__init__(
+                n_var=len(zl), n_obj=problem.n_obj, n_ieq_constr=problem.n_con, xl=zl, xu=zh
+            )
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            ev = problem.evaluate(np.asarray(space.to_user(np.asarray(X, float))))
+            F, G = np.asarray(ev.F, float), np.asarray(ev.G, float)
+            ok = np.all(G <= 0.0, axis=1) & np.all(np.isfinite(F), axis=1)
+            told.append((F, ok))
+            out["F"] = np.where(np.isfinite(F), F, _BIG)
+            out["G"] = np.where(np.isfinite(G), G, _BIG)
+
+    rng = np.random.default_rng(seed)
+    X0 = np.asarray(space.initial(zl + rng.random((UUV_POP, len(zl))) * (zh - zl)))
+    if algo == "nsga2":
+        from pymoo.algorithms.moo.nsga2 import NSGA2
+
+        a = NSGA2(pop_size=UUV_POP, sampling=X0)
+    elif algo == "nsga3":
+        from pymoo.algorithms.moo.nsga3 import NSGA3
+
+        a = NSGA3(ref_dirs=reference_directions(problem.n_obj, UUV_POP), sampling=X0)
+    elif algo == "gde3":
+        from pymoode.algorithms import GDE3
+
+        a = GDE3(pop_size=UUV_POP, sampling=X0)
+    else:
+        raise ValueError(f"unknown UUV algorithm {algo!r}")
+    minimize(UUV(), a, ("n_eval", UUV_EVALS), seed=seed, verbose=False)
+    F = np.concatenate([f for f, _ in told])[:UUV_EVALS]
+    ok = np.concatenate([k for _, k in told])[:UUV_EVALS]
+    return F[ok], len(ok)
+
+
+def bench_uuv(algos, seeds, log=print):
+    """The UUV row: normalized HV (``jaxmode design``'s measure, reference point
+    :func:`~jaxmode.pipeline._design.hv_reference`) of the non-dominated set of every
+    feasible design each optimizer evaluated within the paper's budget; spMODE's is its
+    merged final archives, the front ``--engine spmode`` reports (the paper's)."""
+    from jaxmode.pipeline._design import normalized_hv
+
+    cfg, problem, space, ref = _uuv_setup()
+    K = problem.evaluate(jm.uuv.paper_candidates())
+    K_F = np.asarray(K.F)
+    K_ok = np.all(np.asarray(K.G) <= 0, axis=1) & np.all(np.isfinite(K_F), axis=1)
+    row = dict(problem="uuv", n_var=problem.n_params, n_obj=problem.n_obj, pop=UUV_POP)
+    row.update(evals=UUV_EVALS, ref=ref.tolist(), algos={})
+    for algo in algos:
+        if algo not in UUV_ALGOS:
+            raise ValueError(f"unknown UUV algorithm {algo!r} (known: {UUV_ALGOS})")
+        hvs, walls, weak, cons, sizes = [], [], [], [], []
+        for s in seeds:
+            t0 = time.perf_counter()
+            if algo in ("jaxmode", "spmode"):
+                over = {"seed": s} | ({"engine": "spmode"} if algo == "spmode" else {})
+                c = jm.with_overrides(cfg, mode=over)
+                m = c.mode
+                assert m.runs * (m.generations + 1) * m.pop_size == UUV_EVALS
+                front = np.asarray(jm.design(c, problem=problem).front.F)
+            else:
+                F, n = _uuv_pymoo(algo, problem, space, s)
+                assert n == UUV_EVALS, n
+                front = _nondominated(F)
+            walls.append(time.perf_counter() - t0)
+            hvs.append(normalized_hv(front, ref))
+            w, c_ = _dominance(front, K_F, K_ok)
+            weak.append(w)
+            cons.append(c_)
+            sizes.append(len(front))
+        row["algos"][algo] = dict(
+            hv=hvs,
+            median=float(np.median(hvs)),
+            worst=float(np.min(hvs)),
+            wall_s=float(np.median(walls)),
+            compile_s=0.0,
+            front_size=sizes,
+            weakly_dominates=weak,
+            constraint_dominates=cons,
+        )
+        log(
+            f"uuv        {algo:8s} median HV {np.median(hvs):.5f} worst {np.min(hvs):.5f} "
+            f"wall {np.median(walls):7.2f} s  weakly dominates {weak}"
+        )
+    return row
+
+
 def checks(rows, engine="jaxmode"):
     """The issue's three checks per problem, and the fraction of problems won."""
     out = []
@@ -232,7 +375,7 @@ def checks(rows, engine="jaxmode"):
 
 def markdown_table(rows, chk):
     by = {c["problem"]: c for c in chk}
-    algos = [a for a in ALGOS if any(a in r["algos"] for r in rows)]
+    algos = [a for a in ALGOS + ("spmode",) if any(a in r["algos"] for r in rows)]
     head = "| problem | evals | " + " | ".join(algos) + " | ratio to best peer |"
     lines = [head, "|" + "---|" * (len(algos) + 3)]
     for r in rows:
@@ -249,7 +392,11 @@ def markdown_table(rows, chk):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--problems", default="all", help="comma-separated names, or 'all'")
-    ap.add_argument("--algos", default=",".join(ALGOS))
+    ap.add_argument(
+        "--algos",
+        default=None,
+        help=f"comma-separated (default: {','.join(ALGOS)}; on the UUV {','.join(UUV_ALGOS)})",
+    )
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--pop", type=int, default=100)
     ap.add_argument("--gens", type=int, default=None, help="override every problem's budget")
@@ -263,26 +410,31 @@ def main(argv=None):
         "takes minutes per run: 142 s for 5 100 evaluations on this machine)",
     )
     args = ap.parse_args(argv)
+    known = [*_PROBLEMS, "uuv"]
     if args.list:
-        print("\n".join(_PROBLEMS))
+        print("\n".join(known))
         return None
-    names = list(_PROBLEMS) if args.problems == "all" else args.problems.split(",")
-    unknown = [n for n in names if n not in _PROBLEMS]
+    names = known if args.problems == "all" else args.problems.split(",")
+    unknown = [n for n in names if n not in known]
     if unknown:
         ap.error(f"unknown problem(s) {unknown}; --list shows them")
-    algos = args.algos.split(",")
+    given = None if args.algos is None else args.algos.split(",")
     rows = []
     for name in names:
-        rows.append(
-            bench_problem(
-                name,
-                algos,
-                list(range(args.seeds)),
-                args.pop,
-                args.gens,
-                sms_max_obj=args.sms_max_obj,
+        if name == "uuv":  # the paper's budget and population, whatever --pop / --gens say
+            algos = list(UUV_ALGOS) if given is None else [a for a in given if a in UUV_ALGOS]
+            rows.append(bench_uuv(algos, list(range(args.seeds))))
+        else:
+            rows.append(
+                bench_problem(
+                    name,
+                    [a for a in (given or ALGOS) if a in ALGOS],
+                    list(range(args.seeds)),
+                    args.pop,
+                    args.gens,
+                    sms_max_obj=args.sms_max_obj,
+                )
             )
-        )
         if args.json:  # written after every problem, so a cut run keeps what it measured
             chk, summary = checks(rows)
             out = dict(benchmark="suite", backend=jax.default_backend(), rows=rows)
