@@ -151,8 +151,8 @@ def design(
     if ckpt.exists() and not resume:
         ckpt.unlink()
     typer.echo(
-        f"jaxmode design '{cfg.name}': {cfg.mode.runs} runs × {cfg.mode.generations} "
-        f"generations × {cfg.mode.pop_size} → {out_dir}/"
+        f"jaxmode design '{cfg.name}': {cfg.mode.runs} run{'' if cfg.mode.runs == 1 else 's'}"
+        f" × {cfg.mode.generations} generations × {cfg.mode.pop_size} → {out_dir}/"
     )
     bar = None
     if not quiet:

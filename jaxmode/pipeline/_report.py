@@ -550,8 +550,10 @@ def _markdown(res: dict, name: str) -> str:
         f"Created {res['created']} with jaxmode {res['versions']['jaxmode']} "
         f"(jax {res['versions']['jax']}, {res['versions']['backend']}).",
         "",
-        f"MODE ({s.get('engine', 'spmode')} engine): {s['runs']} runs × {s['generations']} "
-        f"generations × population {s['pop_size']}, "
+        f"MODE ({s.get('engine', 'spmode')} engine): {s['runs']} run"
+        f"{'' if s['runs'] == 1 else 's'} × {s['generations']} generations × population "
+        f"{s['pop_size']} ({s['runs'] * (s['generations'] + 1) * s['pop_size']} evaluations, "
+        "the initial population included), "
         + (f"CR {s['CR']}, F {s['F']}, " if s.get("engine", "spmode") == "spmode" else "")
         + f"α {s['alpha']}, archive {s['archive_size']}, "
         f"reduced to {s['reduce_to']}; seed {s['seed']}. Total time "
