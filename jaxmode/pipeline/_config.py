@@ -47,12 +47,12 @@ The file format (every table and key optional; omitted ones take the UUV default
     runs = 1                # the paper's budget, 6 runs × (10 + 1) generations × 80 = 5 280
     generations = 65        # evaluations, spent as one run of 80 × (65 + 1); with engine =
                             # "spmode" the defaults are the paper's 6 runs × 10 (README
-                            # "Search engine": HV 0.689 → 0.700 at equal evaluations)
+                            # "Search engine": HV 0.689 → 0.701 at equal evaluations)
     pop_size = 80
     CR = 0.5                # spmode only (the default engine self-adapts F and CR)
     F = 0.5
     alpha = 50
-    archive_size = 50
+    archive_size = 80       # the default engine's elite archive; spmode: the paper's 50 kept
     reduce_to = 5
     seed = 0
 
@@ -86,13 +86,16 @@ class ConfigError(ValueError):
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
 ENGINES = ("default", "spmode")
-# Each engine's runs and generations where [mode] leaves them out: the paper's 6 runs ×
-# (10 + 1) generations × 80 = 5 280 evaluations (the initial population counts). spMODE keeps
-# the paper's split; the default engine spends them as one run of 80 × (65 + 1), which reaches
-# a higher UUV hypervolume at the same wall time (README "Search engine", 2026-12-24)
-ENGINE_BUDGETS = {
-    "default": {"runs": 1, "generations": 65},
-    "spmode": {"runs": 6, "generations": 10},
+# Each engine's runs, generations and archive where [mode] leaves them out. The budget is the
+# paper's 6 runs × (10 + 1) generations × 80 = 5 280 evaluations (the initial population
+# counts): spMODE keeps the paper's split and its 50 kept designs; the default engine spends
+# them as one run of 80 × (65 + 1), with an archive (its elite for current-to-pbest/1 and
+# rand/1's base vectors) of one population, as in the benchmark suite where its settings were
+# chosen. Both reach a higher UUV hypervolume at the same wall time (README "Search engine",
+# "The budget as one run", 2026-12-24)
+ENGINE_DEFAULTS = {
+    "default": {"runs": 1, "generations": 65, "archive_size": 80},
+    "spmode": {"runs": 6, "generations": 10, "archive_size": 50},
 }
 SEARCH_SCALES = ("auto", "linear", "log")
 # UUV defaults of [selection] limits: a pitch response still 27 % off at 20 s, or one with
@@ -145,13 +148,13 @@ class SimulationConfig:
 class ModeConfig:
     engine: str = "default"
     search: str = "auto"
-    runs: int = ENGINE_BUDGETS["default"]["runs"]
-    generations: int = ENGINE_BUDGETS["default"]["generations"]
+    runs: int = ENGINE_DEFAULTS["default"]["runs"]
+    generations: int = ENGINE_DEFAULTS["default"]["generations"]
     pop_size: int = 80
     CR: float = 0.5
     F: float = 0.5
     alpha: int = 50
-    archive_size: int = 50
+    archive_size: int = ENGINE_DEFAULTS["default"]["archive_size"]
     reduce_to: int = 5
     seed: int = 0
 
@@ -327,9 +330,9 @@ def with_overrides(
     raw = cfg.to_dict()
     mode = dict(mode or {})
     if mode.get("engine", cfg.mode.engine) != cfg.mode.engine:
-        # a budget left at the old engine's default follows the new engine (`--engine spmode`
-        # alone gives the paper's 6 runs × 10); a budget set otherwise stays
-        for k, v in ENGINE_BUDGETS.get(cfg.mode.engine, {}).items():
+        # a setting left at the old engine's default follows the new engine (`--engine spmode`
+        # alone gives the paper's 6 runs × 10 and 50 kept); a setting made otherwise stays
+        for k, v in ENGINE_DEFAULTS.get(cfg.mode.engine, {}).items():
             if k not in mode and raw["mode"][k] == v:
                 del raw["mode"][k]
     merged = config_from_dict(
@@ -508,8 +511,8 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         if mo["engine"] not in ENGINES:
             raise ConfigError(f"mode.engine: expected one of {ENGINES}, got {mo['engine']!r}")
         kw["engine"] = mo["engine"]
-        # runs and generations the table leaves out take the engine's budget
-        for k, v in ENGINE_BUDGETS[mo["engine"]].items():
+        # runs, generations and archive_size the table leaves out take the engine's
+        for k, v in ENGINE_DEFAULTS[mo["engine"]].items():
             kw.setdefault(k, v)
     if "search" in mo:
         if mo["search"] not in SEARCH_SCALES:

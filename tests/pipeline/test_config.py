@@ -39,7 +39,8 @@ def test_default_is_the_paper():
     assert cfg.mode.runs == 1 and cfg.mode.generations == 65 and cfg.mode.pop_size == 80
     m = cfg.mode
     assert m.runs * (m.generations + 1) * m.pop_size == 6 * (10 + 1) * 80
-    assert cfg.mode.CR == 0.5 and cfg.mode.alpha == 50 and cfg.mode.archive_size == 50
+    # the default engine's elite archive holds one population; spMODE's the paper's 50
+    assert cfg.mode.CR == 0.5 and cfg.mode.alpha == 50 and cfg.mode.archive_size == 80
     assert cfg.mode.reduce_to == 5 and cfg.synthesis.gamma_max == 3.0
     assert config_from_dict({}).to_dict() == cfg.to_dict()
 

@@ -22,10 +22,10 @@ def test_defaults_and_overrides():
     sp = with_overrides(cfg, mode={"engine": "spmode"})
     assert sp.mode.engine == "spmode" and sp.selection.limits == UUV_LIMITS
     # each engine's budget where none is set: spMODE the paper's 6 runs × 10 generations
-    assert (sp.mode.runs, sp.mode.generations) == (6, 10)
-    assert (cfg.mode.runs, cfg.mode.generations) == (1, 65)
+    assert (sp.mode.runs, sp.mode.generations, sp.mode.archive_size) == (6, 10, 50)
+    assert (cfg.mode.runs, cfg.mode.generations, cfg.mode.archive_size) == (1, 65, 80)
     back = with_overrides(sp, mode={"engine": "default"})
-    assert (back.mode.runs, back.mode.generations) == (1, 65)
+    assert (back.mode.runs, back.mode.generations, back.mode.archive_size) == (1, 65, 80)
     # a budget the user sets stays, whichever engine runs it
     sp20 = with_overrides(cfg, mode={"engine": "spmode", "generations": 20})
     assert (sp20.mode.runs, sp20.mode.generations) == (6, 20)
