@@ -163,9 +163,14 @@ def design(
     def progress(info: dict) -> None:
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(
-                hv=f"{info['hv']:.4f}", feasible=f"{info['feasible']:.0%}", archive=info["archive"]
-            )
+            # the archive's HV (the front of every evaluated design, larger, is scored at
+            # the end); the front's size shows how it grows
+            post = {"archive_hv": f"{info['hv']:.4f}", "feasible": f"{info['feasible']:.0%}"}
+            if info.get("front"):
+                post["front"] = info["front"]
+            else:
+                post["archive"] = info["archive"]
+            bar.set_postfix(post)
 
     try:
         result = run_design(cfg, checkpoint=ckpt, resume=resume, progress=progress, devices=devices)

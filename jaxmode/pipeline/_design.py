@@ -556,6 +556,10 @@ def design(
                     "hv": float(np.mean(hv_g)),
                     "feasible": float(np.mean(feas)),
                     "archive": int(valid.sum()),
+                    # the front so far (every non-dominated feasible design evaluated; the
+                    # default engine only, else 0): its HV is reported at the end, as an
+                    # exact HV of ~2 600 points costs ~50 ms, a fifth of a generation
+                    "front": 0 if seen is None else int(seen[0].shape[0]),
                     "seconds": time.perf_counter() - tg,
                     # feasible archived points of every run, e.g. to see when they first
                     # dominate a given design (the front, every non-dominated feasible design

@@ -204,7 +204,12 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
 
 def test_resume_gives_the_same_archive(problem, tmp_path):
     ck = tmp_path / "ck.npz"
-    full = design(_tiny(seed=5, generations=3), problem=problem)
+    sizes = []
+    full = design(
+        _tiny(seed=5, generations=3), problem=problem, progress=lambda i: sizes.append(i["front"])
+    )
+    # the progress reports the size of the front so far; the last one is the result's
+    assert len(sizes) == 4 and min(sizes) >= 1 and sizes[-1] == len(full.front_x)
 
     calls = []
 
