@@ -297,15 +297,20 @@ def bench_uuv(algos, seeds, log=print):
     from jaxmode.pipeline._design import normalized_hv
 
     cfg, problem, space, ref = _uuv_setup()
-    K = problem.evaluate(jm.uuv.paper_candidates())
+    t0 = time.perf_counter()
+    K = problem.evaluate(jm.uuv.paper_candidates())  # compiles (or loads) the evaluator
+    eval_compile_s = time.perf_counter() - t0
     K_F = np.asarray(K.F)
     K_ok = np.all(np.asarray(K.G) <= 0, axis=1) & np.all(np.isfinite(K_F), axis=1)
     row = dict(problem="uuv", n_var=problem.n_params, n_obj=problem.n_obj, pop=UUV_POP)
-    row.update(evals=UUV_EVALS, ref=ref.tolist(), algos={})
+    # the evaluator's compile (or cache load) and a first evaluation of the 5 candidates,
+    # before any timed run: every optimizer's wall clock excludes it
+    row.update(evals=UUV_EVALS, ref=ref.tolist(), evaluator_compile_s=eval_compile_s, algos={})
     for algo in algos:
         if algo not in UUV_ALGOS:
             raise ValueError(f"unknown UUV algorithm {algo!r} (known: {UUV_ALGOS})")
         hvs, walls, weak, cons, sizes = [], [], [], [], []
+        compile_s = 0.0
         for s in seeds:
             t0 = time.perf_counter()
             if algo in ("jaxmode", "spmode"):
@@ -313,7 +318,11 @@ def bench_uuv(algos, seeds, log=print):
                 c = jm.with_overrides(cfg, mode=over)
                 m = c.mode
                 assert m.runs * (m.generations + 1) * m.pop_size == UUV_EVALS
-                front = np.asarray(jm.design(c, problem=problem).front.F)
+                res = jm.design(c, problem=problem)
+                front = np.asarray(res.front.F)
+                if s == seeds[0]:  # the engine's ask/tell compile: first generation − a mean one
+                    t = res.timings
+                    compile_s = max(t["first_generation_s"] - t["loop_s"] / (m.generations + 1), 0)
             else:
                 F, n = _uuv_pymoo(algo, problem, space, s)
                 assert n == UUV_EVALS, n
@@ -329,14 +338,16 @@ def bench_uuv(algos, seeds, log=print):
             median=float(np.median(hvs)),
             worst=float(np.min(hvs)),
             wall_s=float(np.median(walls)),
-            compile_s=0.0,
+            compile_s=compile_s,
             front_size=sizes,
             weakly_dominates=weak,
             constraint_dominates=cons,
         )
         log(
             f"uuv        {algo:8s} median HV {np.median(hvs):.5f} worst {np.min(hvs):.5f} "
-            f"wall {np.median(walls):7.2f} s  weakly dominates {weak}"
+            f"wall {np.median(walls):7.2f} s"
+            + (f" (+compile {compile_s:.1f} s)" if compile_s else "")
+            + f"  weakly dominates {weak}"
         )
     return row
 

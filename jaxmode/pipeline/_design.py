@@ -17,7 +17,9 @@ schedule of :func:`jaxmode.mode_run`, so one run here equals ``mode_run`` with `
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -242,6 +244,41 @@ def _keys(seed: int, runs: int) -> tuple[Array, Array]:
     return pairs[:, 0], pairs[:, 1]
 
 
+def _ask_one(state, k_loop, g):
+    return _mode.ask(jax.random.fold_in(k_loop, g), state)
+
+
+def _tell_one(x, F, G, state):
+    return _mode.tell(x, F, G, state)  # looked up when traced (a test may wrap it)
+
+
+@functools.cache
+def _batched_ask_tell(opts: tuple) -> tuple[Callable, Callable]:
+    """The design's ask and tell, vmapped over runs and jitted once a process (per compiler
+    options, ``opts`` as sorted items): a later design of the same sizes reuses the compiled
+    programs. Until 2026-12-24 every :func:`design` call jitted its own, so each compiled
+    them again (about 3 s a design without the persistent cache: a test module's tiny designs,
+    the benchmark suite's five seeds, a notebook's second run)."""
+    options = dict(opts) or None
+    ask = jax.jit(jax.vmap(_ask_one, in_axes=(0, 0, None)), compiler_options=options)
+    tell = jax.jit(jax.vmap(_tell_one), compiler_options=options)
+    return ask, tell
+
+
+#: Tells compiled ahead of time in a first generation's thread (``_step_fn``), by compiler
+#: options and argument signature: the AOT-compiled program does not enter the jit's own
+#: cache, so it is kept here for the next design of the same sizes.
+_COMPILED_TELLS: dict[tuple, Any] = {}
+_COMPILED_TELLS_LOCK = threading.Lock()
+
+
+def _signature(*trees) -> tuple:
+    leaves, treedef = jax.tree_util.tree_flatten(trees)
+    # the tree structure itself, not its text: it compares the static fields too (the
+    # MODEConfig of the state), so two engines of equal shapes never share a program
+    return (treedef, tuple((tuple(np.shape(x)), str(jnp.result_type(x))) for x in leaves))
+
+
 def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpace | None = None):
     """One generation of every run: ask (jitted, vmapped over runs), evaluate all runs'
     trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
@@ -251,30 +288,40 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
     the trials in the user's units (``[runs · pop, n_params]``)."""
     # at LLVM level 1 both compile sooner and run as fast (_xlaflags.low_opt_options): a
     # first generation compiles them one before and one after the evaluation
-    opts = low_opt_options() or None
-    ask = jax.jit(
-        jax.vmap(lambda st, k, g: _mode.ask(jax.random.fold_in(k, g), st), in_axes=(0, 0, None)),
-        compiler_options=opts,
-    )
-    tell = jax.jit(jax.vmap(_mode.tell), compiler_options=opts)
+    opts = tuple(sorted(low_opt_options().items()))
+    ask, tell = _batched_ask_tell(opts)
     compiled: dict = {}
 
     def step(states, k_loop, g):
         trials, states = ask(states, k_loop, g)
         if mesh is None and "tell" not in compiled:
-            # the first generation compiles the tell in a thread while the evaluation is
-            # compiled: the evaluation's compile starts with the synthesis's trace, which
-            # holds Python's lock and leaves the second core idle for 2–3 s. The tell is
-            # traced here, before it (traced in the thread, it slowed the synthesis's trace)
             f64 = jnp.result_type(float)
             shapes = (
                 jax.ShapeDtypeStruct((runs, pop, problem.n_obj), f64),
                 jax.ShapeDtypeStruct((runs, pop, problem.n_con), f64),
             )
-            lowered = tell.lower(trials, *shapes, states)
-            pool = ThreadPoolExecutor(1)
-            compiled["tell"] = pool.submit(lowered.compile)
-            pool.shutdown(wait=False)
+            key = (opts, _signature(trials, shapes, states))
+            with _COMPILED_TELLS_LOCK:
+                done = _COMPILED_TELLS.get(key)
+            if done is not None:  # an earlier design of these sizes compiled it
+                compiled["tell"] = done
+            else:
+                # the first generation compiles the tell in a thread while the evaluation is
+                # compiled: the evaluation's compile starts with the synthesis's trace, which
+                # holds Python's lock and leaves the second core idle for 2–3 s. The tell is
+                # traced here, before it (traced in the thread, it slowed the synthesis's
+                # trace)
+                lowered = tell.lower(trials, *shapes, states)
+
+                def compile_and_keep():
+                    out = lowered.compile()
+                    with _COMPILED_TELLS_LOCK:
+                        _COMPILED_TELLS[key] = out
+                    return out
+
+                pool = ThreadPoolExecutor(1)
+                compiled["tell"] = pool.submit(compile_and_keep)
+                pool.shutdown(wait=False)
         flat = trials.reshape(runs * pop, -1)
         if space is not None:
             flat = space.to_user(flat)

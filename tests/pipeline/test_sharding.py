@@ -79,7 +79,8 @@ SCRIPT = textwrap.dedent(
         np.array_equal(np.isfinite(ev1.F), np.isfinite(ev3.F)) and np.array_equal(ev1.ok, ev3.ok)
     )
 
-    # count the traces of the MODE tell (one per design: each builds its own jitted step)
+    # count the traces of the MODE tell (the design's jitted ask and tell are shared by the
+    # designs of a process, _design._batched_ask_tell)
     from jaxmode.moo import _mode
     tell, traces = _mode.tell, []
     _mode.tell = lambda *a: (traces.append(1), tell(*a))[1]
@@ -148,9 +149,10 @@ def test_sharded_design_same_archive(two_device_run):
     assert r["archive_x_max_abs"] == 0.0
     assert r["archive_F_max_abs"] <= 1e-9
     assert r["front_equal"] and r["selected_equal"]
-    # ask and tell see the same placements in every generation, sharded or not: the first
-    # generation of the sharded design used to trace (and compile) tell a second time
-    assert r["tell_traces"] == 2
+    # ask and tell see the same placements in every generation, sharded or not: the sharded
+    # design reuses the tell the first design traced and compiled (before 2026-12-24 each
+    # design traced its own, and the sharded one's first generation once more than that)
+    assert r["tell_traces"] == 1
 
 
 def test_mesh_arguments_validated():
