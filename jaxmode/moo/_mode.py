@@ -243,7 +243,7 @@ class MODEConfig:
         the archive half of the time), jDE self-adaptive F and CR, polynomial mutation (η 20,
         rate 1/n_var), (μ + λ) survival by constraint-domination rank with
         hypervolume-contribution (2 objectives) or SPEA2+SDE (3 or more) truncation, and the
-        spMODE archive beside it.
+        spMODE archive beside it, of one population unless ``archive_size`` is given.
 
         Chosen by measurement against pymoo's NSGA-II, NSGA-III, MOEA/D, SMS-EMOA and
         pymoode's GDE3 (``benchmarks/suite.py``); the same settings for every problem class.
@@ -251,8 +251,8 @@ class MODEConfig:
         Examples
         --------
         >>> cfg = MODEConfig.default(n_var=12, n_obj=3)
-        >>> cfg.selection, cfg.adapt
-        ('survival', 'jde')
+        >>> cfg.selection, cfg.adapt, cfg.archive_size == cfg.pop_size
+        ('survival', 'jde', True)
         """
         # variation 'mix' since 2026-12-23 ('pbest1' before): on the issue-16 suite (31
         # problems, 5 seeds) 23 problems won instead of 21 and the lowest ratio to the best
@@ -270,6 +270,12 @@ class MODEConfig:
             sde_k=3,
         )
         base.update(overrides)
+        # the archive (elite and base vectors) holds one population unless set: the suite
+        # chose the settings so (archive_size = pop), and the UUV design gains by it (README
+        # "The budget as one run"; 50, the class default, is spMODE's "50 kept")
+        base.setdefault(
+            "archive_size", base.get("pop_size", cls.__dataclass_fields__["pop_size"].default)
+        )
         return cls(n_var=n_var, n_obj=n_obj, n_con=n_con, **base)
 
     @classmethod

@@ -92,6 +92,10 @@ def test_presets():
     assert (d.selection, d.adapt, d.variation, d.pm_eta) == ("survival", "jde", "mix", 20.0)
     assert d.p_archive == 0.5
     assert (d.niching, d.sde_k) == ("sde", 3)
+    # the archive holds one population unless given (the suite's setting)
+    assert d.archive_size == d.pop_size == 80
+    assert MODEConfig.default(12, 5, pop_size=40).archive_size == 40
+    assert MODEConfig.default(12, 5, pop_size=40, archive_size=200).archive_size == 200
     sp = MODEConfig.engine("spmode", 12, 5, 2)
     assert sp == MODEConfig.paper()
     with pytest.raises(ValueError, match="engine"):
