@@ -276,7 +276,9 @@ def _uuv_pymoo(algo, problem, space, seed):
     elif algo == "nsga3":
         from pymoo.algorithms.moo.nsga3 import NSGA3
 
-        a = NSGA3(ref_dirs=reference_directions(problem.n_obj, UUV_POP), sampling=X0)
+        a = NSGA3(
+            ref_dirs=reference_directions(problem.n_obj, UUV_POP), pop_size=UUV_POP, sampling=X0
+        )
     elif algo == "gde3":
         from pymoode.algorithms import GDE3
 
@@ -320,9 +322,10 @@ def bench_uuv(algos, seeds, log=print):
                 assert m.runs * (m.generations + 1) * m.pop_size == UUV_EVALS
                 res = jm.design(c, problem=problem)
                 front = np.asarray(res.front.F)
-                if s == seeds[0]:  # the engine's ask/tell compile: first generation − a mean one
+                if s == seeds[0]:  # the engine's ask/tell compile: first generation − a later one
                     t = res.timings
-                    compile_s = max(t["first_generation_s"] - t["loop_s"] / (m.generations + 1), 0)
+                    later = (t["loop_s"] - t["first_generation_s"]) / m.generations
+                    compile_s = max(t["first_generation_s"] - later, 0.0)
             else:
                 F, n = _uuv_pymoo(algo, problem, space, s)
                 assert n == UUV_EVALS, n

@@ -146,6 +146,9 @@ class SimulationConfig:
 
 @dataclass(frozen=True)
 class ModeConfig:
+    # runs, generations and archive_size default to the default engine's (ENGINE_DEFAULTS);
+    # config_from_dict and with_overrides give another engine its own, dataclasses.replace
+    # does not
     engine: str = "default"
     search: str = "auto"
     runs: int = ENGINE_DEFAULTS["default"]["runs"]
@@ -496,6 +499,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         "seed": 0,
     }
     kw: dict[str, Any] = {}
+    from_engine: set[str] = set()
     for k, lo in ints.items():
         if k in mo:
             kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True)
@@ -513,15 +517,23 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         kw["engine"] = mo["engine"]
         # runs, generations and archive_size the table leaves out take the engine's
         for k, v in ENGINE_DEFAULTS[mo["engine"]].items():
-            kw.setdefault(k, v)
+            if k not in kw:
+                kw[k] = v
+                from_engine.add(k)
     if "search" in mo:
         if mo["search"] not in SEARCH_SCALES:
             raise ConfigError(f"mode.search: expected one of {SEARCH_SCALES}, got {mo['search']!r}")
         kw["search"] = mo["search"]
     md = replace(md, **kw)
     if md.reduce_to > md.archive_size:
+        why = (
+            f", the {md.engine!r} engine's default: set mode.archive_size"
+            if "archive_size" in from_engine
+            else ""
+        )
         raise ConfigError(
-            f"mode.reduce_to ({md.reduce_to}) cannot exceed mode.archive_size ({md.archive_size})"
+            f"mode.reduce_to ({md.reduce_to}) cannot exceed mode.archive_size "
+            f"({md.archive_size}{why})"
         )
 
     se = raw.get("selection", {})

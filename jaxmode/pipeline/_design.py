@@ -275,8 +275,13 @@ _COMPILED_TELLS_LOCK = threading.Lock()
 def _signature(*trees) -> tuple:
     leaves, treedef = jax.tree_util.tree_flatten(trees)
     # the tree structure itself, not its text: it compares the static fields too (the
-    # MODEConfig of the state), so two engines of equal shapes never share a program
-    return (treedef, tuple((tuple(np.shape(x)), str(jnp.result_type(x))) for x in leaves))
+    # MODEConfig of the state), so two engines of equal shapes never share a program; and
+    # the leaves' placements, so a design under another default device gets its own
+    return (
+        treedef,
+        tuple((tuple(np.shape(x)), str(jnp.result_type(x))) for x in leaves),
+        tuple(getattr(x, "sharding", None) for x in leaves),
+    )
 
 
 def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpace | None = None):

@@ -35,6 +35,10 @@ def test_defaults_and_overrides():
     assert (from_file.mode.runs, from_file.mode.generations) == (6, 10)
     from_file = config_from_dict({"mode": {"engine": "spmode", "runs": 2}})
     assert (from_file.mode.runs, from_file.mode.generations) == (2, 10)
+    # an archive the engine chose, too small for the reduction, is named as the engine's
+    wide = config_from_dict({"mode": {"reduce_to": 60}})
+    with pytest.raises(ConfigError, match=r"\(50, the 'spmode' engine's default: set mode"):
+        with_overrides(wide, mode={"engine": "spmode"})
     off = config_from_dict({"selection": {"limits": {}}})
     assert off.selection.limits == ()
     one = config_from_dict({"selection": {"limits": {"max_du": 5000}}})

@@ -97,6 +97,13 @@ SCRIPT = textwrap.dedent(
     out["archive_F_inf_same"] = bool(np.array_equal(np.isfinite(f1), np.isfinite(f2)))
     out["front_equal"] = bool(np.array_equal(r1.front_x, r2.front_x))
     out["selected_equal"] = r1.selected == r2.selected
+    # a design under another default device does not take the tell compiled for the first
+    # (kept by argument signature, placements included): its state stays on that device
+    with jax.default_device(jax.devices()[1]):
+        r3 = design(cfg, problem=prob)
+    out["other_device"] = sorted(str(d) for d in r3.state.mode.archive.F.devices())
+    out["second_device"] = str(jax.devices()[1])
+    out["other_device_same_front"] = bool(np.array_equal(r1.front_x, r3.front_x))
     print("RESULT" + json.dumps(out))
     """
 )
@@ -153,6 +160,7 @@ def test_sharded_design_same_archive(two_device_run):
     # design reuses the tell the first design traced and compiled (before 2026-12-24 each
     # design traced its own, and the sharded one's first generation once more than that)
     assert r["tell_traces"] == 1
+    assert r["other_device"] == [r["second_device"]] and r["other_device_same_front"]
 
 
 def test_mesh_arguments_validated():
