@@ -183,18 +183,7 @@ def bench_problem(name, algos, seeds, pop, gens=None, log=print, sms_max_obj=3):
         if algo == "jaxmode":
             # the warm-up = compile + 2 generations; a generation costs wall/(n_gen + 1)
             compile_s = max(t_warm - 2 * np.median(walls) / (n_gen + 1), 0.0)
-        row["algos"][algo] = dict(
-            hv=hvs,
-            median=float(np.median(hvs)),
-            worst=float(np.min(hvs)),
-            wall_s=float(np.median(walls)),
-            compile_s=compile_s,
-        )
-        log(
-            f"{name:10s} {algo:8s} median HV {np.median(hvs):.5f} worst {np.min(hvs):.5f} "
-            f"wall {np.median(walls):7.2f} s"
-            + (f" (+compile {compile_s:.1f} s)" if compile_s else "")
-        )
+        row["algos"][algo] = _algo_entry(name, algo, hvs, walls, compile_s, log)
     return row
 
 
@@ -232,15 +221,36 @@ def _nondominated(F):
 
 def _dominance(front, K_F, K_feasible):
     """Names of the paper's candidates the front weakly dominates, and those it
-    constraint-dominates (Deb: a feasible front beats an infeasible candidate)."""
-    weak, cons = [], []
-    for name, f, ok in zip(jm.uuv.CANDIDATE_NAMES, K_F, K_feasible, strict=True):
-        le = np.all(front <= f, axis=1) if len(front) else np.zeros(0, bool)
-        if le.any():
-            weak.append(name)
-        if (not ok and len(front)) or (le & np.any(front < f, axis=1)).any():
-            cons.append(name)
+    constraint-dominates: the report's rules (``paper_candidates`` of results.json)."""
+    from jaxmode.pipeline._report import constraint_dominated, weakly_dominated
+
+    names = jm.uuv.CANDIDATE_NAMES
+    weak = [n for n, f in zip(names, K_F, strict=True) if weakly_dominated(front, f)]
+    cons = [
+        n
+        for n, f, ok in zip(names, K_F, K_feasible, strict=True)
+        if constraint_dominated(front, f, bool(ok))
+    ]
     return weak, cons
+
+
+def _algo_entry(name, algo, hvs, walls, compile_s, log, tail="", **extra):
+    """One optimizer's cells of a row (median and worst HV, median wall, compile) and its
+    log line."""
+    log(
+        f"{name:10s} {algo:8s} median HV {np.median(hvs):.5f} worst {np.min(hvs):.5f} "
+        f"wall {np.median(walls):7.2f} s"
+        + (f" (+compile {compile_s:.1f} s)" if compile_s else "")
+        + tail
+    )
+    return dict(
+        hv=hvs,
+        median=float(np.median(hvs)),
+        worst=float(np.min(hvs)),
+        wall_s=float(np.median(walls)),
+        compile_s=compile_s,
+        **extra,
+    )
 
 
 def _uuv_pymoo(algo, problem, space, seed):
@@ -336,21 +346,17 @@ def bench_uuv(algos, seeds, log=print):
             weak.append(w)
             cons.append(c_)
             sizes.append(len(front))
-        row["algos"][algo] = dict(
-            hv=hvs,
-            median=float(np.median(hvs)),
-            worst=float(np.min(hvs)),
-            wall_s=float(np.median(walls)),
-            compile_s=compile_s,
+        row["algos"][algo] = _algo_entry(
+            "uuv",
+            algo,
+            hvs,
+            walls,
+            compile_s,
+            log,
+            tail=f"  weakly dominates {weak}",
             front_size=sizes,
             weakly_dominates=weak,
             constraint_dominates=cons,
-        )
-        log(
-            f"uuv        {algo:8s} median HV {np.median(hvs):.5f} worst {np.min(hvs):.5f} "
-            f"wall {np.median(walls):7.2f} s"
-            + (f" (+compile {compile_s:.1f} s)" if compile_s else "")
-            + f"  weakly dominates {weak}"
         )
     return row
 

@@ -102,6 +102,13 @@ def weakly_dominated(front_F: np.ndarray, f: np.ndarray) -> bool:
     return bool(np.any(np.all(front_F <= f[None, :], axis=1)))
 
 
+def constraint_dominated(front_F: np.ndarray, f: np.ndarray, feasible: bool) -> bool:
+    """Deb's constraint domination (the rule the MODE archive uses) of a candidate by a front
+    of feasible designs: a feasible front member beats any infeasible candidate, whatever its
+    objectives, and a feasible candidate it weakly dominates."""
+    return bool(len(front_F) > 0 and (not feasible or weakly_dominated(front_F, f)))
+
+
 def _sim_batch(problem, K2, r, d=None, Bd=None, plants=None):
     """Simulate controllers ``K2`` (batched) on the nominal plant or on ``plants`` (batched)."""
     P = problem.data.plant
@@ -136,14 +143,8 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             {
                 **_candidate(evp, i, Kp[i], n),
                 "weakly_dominated_by_front": weakly_dominated(front.F, evp.F[i]),
-                # Deb's constraint domination (the rule the MODE archive uses): a feasible
-                # front member beats any infeasible candidate, whatever its objectives
-                "constraint_dominated_by_front": bool(
-                    len(front.F) > 0
-                    and (
-                        not bool(np.all(evp.G[i] <= 0) and evp.ok[i])
-                        or weakly_dominated(front.F, evp.F[i])
-                    )
+                "constraint_dominated_by_front": constraint_dominated(
+                    front.F, evp.F[i], bool(np.all(evp.G[i] <= 0) and evp.ok[i])
                 ),
                 "paper_table_iv": uuv.TABLE_IV[n],
             }
