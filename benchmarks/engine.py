@@ -5,8 +5,9 @@ DTLZ2 with 5 objectives and 12 variables (the UUV problem's size) at populations
 For each optimizer: the time per generation (jaxmode: one ``lax.scan`` run, compile time
 reported apart; evaluation of DTLZ2 is included for every optimizer and is negligible), and
 the exact hypervolume (moocore, reference 1.1, optimum 1.44602) of what each returns after
-the same number of evaluations: jaxmode's archive (capacity 200), pymoo's final non-dominated
-population. All baselines run in the same process. GDE3 needs ``pip install pymoode``
+the same number of evaluations: jaxmode's archive (the default engine's own, of one population
+since 2026-12-24, and a capacity of 200 as before), pymoo's final non-dominated population.
+All baselines run in the same process. GDE3 needs ``pip install pymoode``
 (optional extra ``bench``); without it that row is skipped.
 
 Usage::
@@ -36,10 +37,12 @@ def _hv(F):
     return jm.hypervolume(F, np.full(5, HV_REF))
 
 
-def bench_jaxmode(pop, n_gen, selection="spmode", CR=0.1):
+def bench_jaxmode(pop, n_gen, selection="spmode", CR=0.1, archive=200):
     p = jm.problems.dtlz2(5, 12)
-    if selection == "default":
-        cfg = jm.MODEConfig.default(12, 5, 0, pop_size=pop, archive_size=200, alpha=50)
+    if selection == "default" and archive is None:  # the default engine as it comes
+        cfg = jm.MODEConfig.default(12, 5, 0, pop_size=pop)
+    elif selection == "default":
+        cfg = jm.MODEConfig.default(12, 5, 0, pop_size=pop, archive_size=archive, alpha=50)
     else:
         cfg = jm.MODEConfig(
             n_var=12, n_obj=5, pop_size=pop, archive_size=200, alpha=50, CR=CR, selection=selection
@@ -95,7 +98,10 @@ def main(argv=None):
     rows = []
     for pop, n_gen in cases:
         runs = {
-            "jaxmode-default": (bench_jaxmode, (pop, n_gen, "default")),
+            # the default engine as MODEConfig.default gives it (an archive of one population
+            # since 2026-12-24), then with the archive of 200 the benchmark used before
+            "jaxmode-default": (bench_jaxmode, (pop, n_gen, "default", 0.1, None)),
+            "jaxmode-def-a200": (bench_jaxmode, (pop, n_gen, "default")),
             "jaxmode-spmode": (bench_jaxmode, (pop, n_gen)),
             "jaxmode-gde3": (bench_jaxmode, (pop, n_gen, "gde3", 0.2)),
             "pymoo-nsga2": (bench_pymoo, ("nsga2", pop, n_gen)),
@@ -114,6 +120,13 @@ def main(argv=None):
                 f"  front {r['n_front']}",
                 flush=True,
             )
+    for pop, _ in cases:
+        t = {r["optimizer"]: r["s_per_gen"] for r in rows if r["pop"] == pop}
+        if "pymoo-nsga2" in t:
+            ratios = ", ".join(
+                f"{k} {t['pymoo-nsga2'] / v:.2f}x" for k, v in t.items() if k.startswith("jaxmode")
+            )
+            print(f"pop {pop:5d}  faster than pymoo NSGA-II: {ratios}")
     out = dict(
         benchmark="engine",
         problem="dtlz2 5 obj 12 var",

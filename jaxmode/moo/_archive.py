@@ -80,6 +80,57 @@ def dominates(fa: Array, fb: Array) -> Array:
     return jnp.all(fa <= fb, axis=-1) & jnp.any(fa < fb, axis=-1)
 
 
+def dominance_matrix(F: Array) -> Array:
+    """``dom[j, i]``: point ``j`` Pareto-dominates point ``i`` (``[n, n]`` bool).
+
+    Equal to ``dominates(F[:, None], F[None, :])``, built one objective at a time as
+    :func:`pairwise_sum` is: the ``[n, n, m]`` form reduces over a short minor axis, which
+    XLA's CPU backend vectorizes badly (160 points in 5 objectives: the engine's rank took
+    0.18 ms with it).
+    """
+    le = lt = None
+    for k in range(F.shape[1]):
+        c = F[:, k]
+        a, b = c[:, None], c[None, :]
+        le = (a <= b) if le is None else le & (a <= b)
+        lt = (a < b) if lt is None else lt | (a < b)
+    return le & lt
+
+
+def stable_partition(keep: Array, size: int) -> Array:
+    """The first ``size`` of the indices of ``keep``'s True entries, in order, followed by its
+    False entries, in order: ``jnp.argsort(~keep, stable=True)[:size]`` without a sort.
+
+    XLA's CPU sort of several operands (an argsort is one) calls a comparator per comparison:
+    for 280 points it took 44 µs, this prefix-sum and scatter 12 µs (one core, 2026-12-24).
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> stable_partition(jnp.array([False, True, False, True]), 3).tolist()
+    [1, 3, 0]
+    """
+    n = keep.shape[0]
+    kept = jnp.cumsum(keep, dtype=jnp.int32)
+    other = jnp.cumsum(~keep, dtype=jnp.int32)
+    pos = jnp.where(keep, kept - 1, kept[-1] + other - 1)  # a permutation of 0 … n − 1
+    order = jnp.zeros(n, jnp.int32).at[pos].set(jnp.arange(n, dtype=jnp.int32), unique_indices=True)
+    return order[:size]
+
+
+def stable_rank(key: Array) -> Array:
+    """Position of each entry of ``key`` in its stable ascending order (the inverse of
+    ``jnp.argsort(key, stable=True)``), by counting pairs: ``O(n²)`` comparisons, which for the
+    engine's pools of a few hundred points cost less than XLA's CPU argsort. ``key`` must not
+    hold NaN."""
+    n = key.shape[0]
+    idx = jnp.arange(n)
+    before = (key[:, None] < key[None, :]) | (
+        (key[:, None] == key[None, :]) & (idx[:, None] < idx[None, :])
+    )
+    return jnp.sum(before, axis=0, dtype=jnp.int32)
+
+
 def constraint_dominates(fa: Array, va: Array, fb: Array, vb: Array) -> Array:
     """Deb's constraint domination of ``a`` over ``b`` (violations ``va, vb``, 0 = feasible).
 
@@ -113,7 +164,7 @@ def nondominated_mask(F: Array, mask: Array, tradeoff: float = 0.0) -> Array:
     spherical pruning later keeps one of them.
     """
     if tradeoff == 0.0:
-        dom = dominates(F[:, None, :], F[None, :, :])  # dom[j, i]: j dominates i
+        dom = dominance_matrix(F)  # dom[j, i]: j dominates i
     else:
         Fn = normalize(F, mask)
         d = Fn[:, None, :] - Fn[None, :, :]  # d[j, i] = F_j - F_i
@@ -136,7 +187,7 @@ def nondominated_rank(F: Array, v: Array, mask: Array) -> Array:
     n = F.shape[0]
     feas = mask & (v == 0.0)
     Ff = jnp.where(feas[:, None], F, 0.0)
-    dom = dominates(Ff[:, None, :], Ff[None, :, :]) & feas[:, None] & feas[None, :]
+    dom = dominance_matrix(Ff) & feas[:, None] & feas[None, :]
 
     def cond(c):
         remaining, _, _ = c
@@ -150,9 +201,7 @@ def nondominated_rank(F: Array, v: Array, mask: Array) -> Array:
     _, rank, n_fronts = jax.lax.while_loop(cond, body, (feas, jnp.full(n, n, jnp.int32), 0))
     infeas = mask & ~feas
     # position of each infeasible point in the violation order (stable in the index)
-    key = jnp.where(infeas, v, jnp.inf)
-    order = jnp.argsort(key, stable=True)
-    pos = jnp.zeros(n, jnp.int32).at[order].set(jnp.arange(n, dtype=jnp.int32))
+    pos = stable_rank(jnp.where(infeas, v, jnp.inf))
     return jnp.where(infeas, n_fronts + pos, rank).astype(jnp.int32)
 
 
@@ -270,10 +319,18 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
     """
     n, m = Fn.shape
     if _int_keys_fit(alpha_max, m):
-        # one int64 key per sector, then a sort: O(n log n) instead of comparing all pairs
+        # one int64 key per sector, sorted: O(n log n) instead of comparing all pairs. A
+        # sector's id is the first sorted position of its key; its winner is the member of
+        # least r, then least index (segment minima). The same points as taking the first of
+        # each sector in (key, r, index) order, but XLA's CPU sort of one int64 array costs a
+        # tenth of a sort of several operands, which calls a comparator per comparison (280
+        # points: 35–42 µs against 73–127 µs, one core, 2026-12-24)
         key = _sector_key(Fn, mask, alpha, alpha_max)
-        order = jnp.lexsort((jnp.arange(n), r, key))  # by sector, then norm, then index
-        win = jnp.zeros(n, bool).at[order].set(_first_of_sector(key[order]))
+        g = jnp.searchsorted(jnp.sort(key), key, side="left")
+        idx = jnp.arange(n)
+        at_min = r == jax.ops.segment_min(r, g, num_segments=n)[g]
+        first = jax.ops.segment_min(jnp.where(at_min, idx, n), g, num_segments=n)[g]
+        win = (idx == first) & (key >= 0)
     else:  # too many sectors for an int64 key: compare all pairs
         sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
         idx = jnp.arange(n)
@@ -529,7 +586,7 @@ def archive_update(
     Fsafe = jnp.where(cand[:, None], pF, 0.0)
     keep = nondominated_mask(Fsafe, cand, tradeoff)
     keep = spherical_prune_capped(Fsafe, keep, alpha, cap, norm)
-    order = jnp.argsort(~keep, stable=True)[:cap]
+    order = stable_partition(keep, cap)
     valid = keep[order]
     new = Archive(
         x=jnp.where(valid[:, None], px[order], 0.0),
@@ -547,7 +604,7 @@ def _reduce_kernel(F: Array, valid: Array, k: int) -> tuple[Array, Array]:
     Fsafe = jnp.where(valid[:, None], F, 0.0)
     sel = greedy_maxmin(normalize(Fsafe, valid), valid, k, "compromise")
     # the chosen rows in index order (deterministic), padding rows after them
-    order = jnp.argsort(~sel, stable=True)[:k]
+    order = stable_partition(sel, k)
     return order, sel[order]
 
 

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._archive import nondominated_rank, pairwise_sum
+from ._archive import nondominated_rank, pairwise_sum, stable_partition
 
 Array = jax.Array
 
@@ -383,4 +383,4 @@ def survive(
         chosen = _niche_refdirs(F, feas, rank, sel, last, need, jnp.asarray(ref_dirs))
     chosen = jnp.where(jnp.any(last & feas), chosen, last)
     keep = sel | chosen
-    return jnp.argsort(~keep, stable=True)[:pop]
+    return stable_partition(keep, pop)

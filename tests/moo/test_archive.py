@@ -387,3 +387,74 @@ def test_sector_count_equals_the_number_of_sector_winners():
             for alpha in (1, 2, 3, 7, alpha_max):
                 want = int(np.sum(np.asarray(f_win(Fn, mask, r, alpha, alpha_max))))
                 assert int(f_count(Fn, mask, r, alpha, alpha_max)) == want, (m, t, alpha)
+
+
+def test_stable_partition_and_rank_equal_the_stable_argsort():
+    # the engine's compaction and rank helpers replace XLA argsorts; numpy's stable argsort is
+    # the reference, ties (every key equal, infinities, duplicates) included
+    from jaxmode.moo._archive import stable_partition, stable_rank
+
+    rng = np.random.default_rng(5)
+    part = jax.jit(stable_partition, static_argnums=1)
+    rank = jax.jit(stable_rank)
+    for n, p in ((1, 0.5), (7, 0.0), (7, 1.0), (160, 0.3), (280, 0.7)):
+        for _ in range(4):
+            keep = rng.random(n) < p
+            for size in {1, n // 2 or 1, n}:
+                want = np.argsort(~keep, kind="stable")[:size]
+                np.testing.assert_array_equal(np.asarray(part(jnp.asarray(keep), size)), want)
+            key = np.round(rng.random(n), 1)
+            key[rng.random(n) < 0.3] = np.inf
+            want = np.empty(n, int)
+            want[np.argsort(key, kind="stable")] = np.arange(n)
+            np.testing.assert_array_equal(np.asarray(rank(jnp.asarray(key))), want)
+
+
+def test_dominance_matrix_equals_the_broadcast_rule(rng):
+    from jaxmode.moo._archive import dominance_matrix, dominates
+
+    for m in (2, 3, 5):
+        F = np.round(rng.random((90, m)), 1)  # many ties and equal rows
+        F[:5] = F[5]
+        got = np.asarray(jax.jit(dominance_matrix)(jnp.asarray(F)))
+        np.testing.assert_array_equal(got, np.asarray(dominates(F[:, None], F[None, :])))
+        assert got.any() and not got.diagonal().any()
+
+
+def test_sector_winners_by_key_equal_the_all_pairs_rule(monkeypatch):
+    # _sector_winners numbers the sectors by one int64 key and takes segment minima; the
+    # all-pairs branch (for keys that do not fit) compares every pair by the definition: least
+    # r in the sector, ties to the lower index. Rounded objectives make ties in r and sectors
+    from jaxmode.moo import _archive
+
+    rng = np.random.default_rng(3)
+    by_key = jax.jit(_archive._sector_winners, static_argnums=4)
+    cases = []
+    for m, alpha_max, n in ((2, 50, 60), (3, 20, 90), (5, 50, 280)):
+        for t in range(6):
+            F = rng.random((n, m))
+            if t % 2 == 0:
+                F = np.round(F, 1)
+            mask = jnp.asarray(rng.random(n) < 0.8)
+            Fn = _archive.normalize(jnp.asarray(F), mask)
+            r = _archive._pnorm(Fn, 2.0)
+            for alpha in (1, 3, alpha_max):
+                cases.append(
+                    (
+                        Fn,
+                        mask,
+                        r,
+                        alpha,
+                        alpha_max,
+                        np.asarray(by_key(Fn, mask, r, alpha, alpha_max)),
+                    )
+                )
+    monkeypatch.setattr(_archive, "_int_keys_fit", lambda alpha_max, m: False)
+    # a new function object, so jit cannot reuse the int-key trace
+    all_pairs = jax.jit(lambda *a: _archive._sector_winners(*a), static_argnums=4)
+    ties = 0
+    for Fn, mask, r, alpha, alpha_max, got in cases:
+        np.testing.assert_array_equal(got, np.asarray(all_pairs(Fn, mask, r, alpha, alpha_max)))
+        rr = np.asarray(r)[np.asarray(mask)]
+        ties += len(rr) - len(np.unique(rr))
+    assert ties > 0  # ties in r were exercised
