@@ -21,6 +21,7 @@ import functools
 import json
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -268,8 +269,27 @@ def _batched_ask_tell(opts: tuple) -> tuple[Callable, Callable]:
 #: Tells compiled ahead of time in a first generation's thread (``_step_fn``), by compiler
 #: options and argument signature: the AOT-compiled program does not enter the jit's own
 #: cache, so it is kept here for the next design of the same sizes.
-_COMPILED_TELLS: dict[tuple, Any] = {}
+_COMPILED_TELLS: OrderedDict[tuple, Any] = OrderedDict()
 _COMPILED_TELLS_LOCK = threading.Lock()
+#: Programs kept in :data:`_COMPILED_TELLS` (the least recently used goes first: a sweep over
+#: many engine settings in one process would otherwise keep every one of them).
+_COMPILED_TELLS_MAX = 8
+
+
+def _keep_tell(key: tuple, program) -> None:
+    with _COMPILED_TELLS_LOCK:
+        _COMPILED_TELLS[key] = program
+        _COMPILED_TELLS.move_to_end(key)
+        while len(_COMPILED_TELLS) > _COMPILED_TELLS_MAX:
+            _COMPILED_TELLS.popitem(last=False)
+
+
+def _kept_tell(key: tuple):
+    with _COMPILED_TELLS_LOCK:
+        program = _COMPILED_TELLS.get(key)
+        if program is not None:
+            _COMPILED_TELLS.move_to_end(key)
+        return program
 
 
 def _signature(*trees) -> tuple:
@@ -306,8 +326,7 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
                 jax.ShapeDtypeStruct((runs, pop, problem.n_con), f64),
             )
             key = (opts, _signature(trials, shapes, states))
-            with _COMPILED_TELLS_LOCK:
-                done = _COMPILED_TELLS.get(key)
+            done = _kept_tell(key)
             if done is not None:  # an earlier design of these sizes compiled it
                 compiled["tell"] = done
             else:
@@ -320,8 +339,7 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
 
                 def compile_and_keep():
                     out = lowered.compile()
-                    with _COMPILED_TELLS_LOCK:
-                        _COMPILED_TELLS[key] = out
+                    _keep_tell(key, out)
                     return out
 
                 pool = ThreadPoolExecutor(1)

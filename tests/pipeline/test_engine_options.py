@@ -134,3 +134,21 @@ def test_reuse_chunk_of_a_design_serves_other_sizes():
         assert n == pop and len(chunks) == n_chunks
         assert {c.shape[0] for c in chunks} == {16}
     assert prob._compiled_sizes == {16}
+
+
+def test_the_kept_tells_are_bounded_least_recently_used_first(monkeypatch):
+    # a process that sweeps many engine settings must not keep every compiled tell
+    from collections import OrderedDict
+
+    from jaxmode.pipeline import _design
+
+    monkeypatch.setattr(_design, "_COMPILED_TELLS", OrderedDict())
+    cap = _design._COMPILED_TELLS_MAX
+    for i in range(cap):
+        _design._keep_tell(("k", i), f"program {i}")
+    assert _design._kept_tell(("k", 0)) == "program 0"  # used: now the most recent
+    _design._keep_tell(("k", cap), f"program {cap}")
+    assert len(_design._COMPILED_TELLS) == cap
+    assert _design._kept_tell(("k", 1)) is None  # the least recently used went
+    assert _design._kept_tell(("k", 0)) == "program 0"
+    assert _design._kept_tell(("k", cap)) == f"program {cap}"
