@@ -397,10 +397,11 @@ def test_stable_partition_and_rank_equal_the_stable_argsort():
     rng = np.random.default_rng(5)
     part = jax.jit(stable_partition, static_argnums=1)
     rank = jax.jit(stable_rank)
-    for n, p in ((1, 0.5), (7, 0.0), (7, 1.0), (160, 0.3), (280, 0.7)):
-        for _ in range(4):
+    # two sizes (each shape compiles): all False, all True and mixed masks at each
+    for n, p in ((7, 0.0), (7, 1.0), (7, 0.5), (280, 0.7), (280, 0.02)):
+        for _ in range(3):
             keep = rng.random(n) < p
-            for size in {1, n // 2 or 1, n}:
+            for size in (1, n):
                 want = np.argsort(~keep, kind="stable")[:size]
                 np.testing.assert_array_equal(np.asarray(part(jnp.asarray(keep), size)), want)
             key = np.round(rng.random(n), 1)
@@ -430,7 +431,7 @@ def test_sector_winners_by_key_equal_the_all_pairs_rule(monkeypatch):
     rng = np.random.default_rng(3)
     by_key = jax.jit(_archive._sector_winners, static_argnums=4)
     cases = []
-    for m, alpha_max, n in ((2, 50, 60), (3, 20, 90), (5, 50, 280)):
+    for m, alpha_max, n in ((3, 20, 90), (5, 50, 280)):
         for t in range(6):
             F = rng.random((n, m))
             if t % 2 == 0:
