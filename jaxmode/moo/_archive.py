@@ -111,6 +111,8 @@ def stable_partition(keep: Array, size: int) -> Array:
     [1, 3, 0]
     """
     n = keep.shape[0]
+    if n == 0:
+        return jnp.zeros(0, jnp.int32)
     kept = jnp.cumsum(keep, dtype=jnp.int32)
     other = jnp.cumsum(~keep, dtype=jnp.int32)
     pos = jnp.where(keep, kept - 1, kept[-1] + other - 1)  # a permutation of 0 … n − 1

@@ -397,6 +397,7 @@ def test_stable_partition_and_rank_equal_the_stable_argsort():
     rng = np.random.default_rng(5)
     part = jax.jit(stable_partition, static_argnums=1)
     rank = jax.jit(stable_rank)
+    assert part(jnp.zeros(0, bool), 0).shape == (0,)
     # two sizes (each shape compiles): all False, all True and mixed masks at each
     for n, p in ((7, 0.0), (7, 1.0), (7, 0.5), (280, 0.7), (280, 0.02)):
         for _ in range(3):
