@@ -7,7 +7,9 @@ reported apart; evaluation of DTLZ2 is included for every optimizer and is negli
 the exact hypervolume (moocore, reference 1.1, optimum 1.44602) of what each returns after
 the same number of evaluations: jaxmode's archive (the default engine's own, of one population
 since 2026-12-24, and a capacity of 200 as before), pymoo's final non-dominated population.
-All baselines run in the same process. GDE3 needs ``pip install pymoode``
+The row ``jaxmode-default`` is the default engine with its own archive since 2026-12-24; before,
+that name had an archive of 200, the row now called ``jaxmode-def-a200`` (compare old JSON
+results with that one). All baselines run in the same process. GDE3 needs ``pip install pymoode``
 (optional extra ``bench``); without it that row is skipped.
 
 Usage::

@@ -88,6 +88,8 @@ def dominance_matrix(F: Array) -> Array:
     XLA's CPU backend vectorizes badly (160 points in 5 objectives: the engine's rank took
     0.18 ms with it).
     """
+    if F.shape[1] == 0:  # no objective: nothing is better anywhere
+        return jnp.zeros((F.shape[0], F.shape[0]), bool)
     le = lt = None
     for k in range(F.shape[1]):
         c = F[:, k]
@@ -111,13 +113,13 @@ def stable_partition(keep: Array, size: int) -> Array:
     [1, 3, 0]
     """
     n = keep.shape[0]
+    idx = jnp.arange(n)  # the default integer type, as an argsort returns
     if n == 0:
-        return jnp.zeros(0, jnp.int32)
+        return idx
     kept = jnp.cumsum(keep, dtype=jnp.int32)
     other = jnp.cumsum(~keep, dtype=jnp.int32)
     pos = jnp.where(keep, kept - 1, kept[-1] + other - 1)  # a permutation of 0 … n − 1
-    order = jnp.zeros(n, jnp.int32).at[pos].set(jnp.arange(n, dtype=jnp.int32), unique_indices=True)
-    return order[:size]
+    return jnp.zeros_like(idx).at[pos].set(idx, unique_indices=True)[:size]
 
 
 def stable_rank(key: Array) -> Array:
@@ -330,9 +332,17 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
         key = _sector_key(Fn, mask, alpha, alpha_max)
         g = jnp.searchsorted(jnp.sort(key), key, side="left")
         idx = jnp.arange(n)
-        at_min = r == jax.ops.segment_min(r, g, num_segments=n)[g]
-        first = jax.ops.segment_min(jnp.where(at_min, idx, n), g, num_segments=n)[g]
-        win = (idx == first) & (key >= 0)
+
+        def seg_min(x):
+            return jax.ops.segment_min(x, g, num_segments=n)[g]
+
+        # NaN sorts last, as in the sort: a sector's NaN norms compete only when it has
+        # nothing else (a normalization that overflowed, inf/inf), and then tie
+        nan = jnp.isnan(r)
+        pool = ~nan | (seg_min(nan.astype(jnp.int32)) == 1)
+        rr = jnp.where(pool, jnp.where(nan, 0.0, r), jnp.inf)
+        at_min = pool & (rr == seg_min(rr))
+        win = idx == seg_min(jnp.where(at_min, idx, n))
     else:  # too many sectors for an int64 key: compare all pairs
         sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
         idx = jnp.arange(n)

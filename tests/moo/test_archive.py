@@ -460,3 +460,48 @@ def test_sector_winners_by_key_equal_the_all_pairs_rule(monkeypatch):
         rr = np.asarray(r)[np.asarray(mask)]
         ties += len(rr) - len(np.unique(rr))
     assert ties > 0  # ties in r were exercised
+
+
+def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort():
+    # a normalization that overflows (inf/inf) leaves NaN norms: as in the (key, r, index)
+    # sort the winners replaced, NaN counts as largest, and a sector of NaNs alone keeps its
+    # first member. Reference: the first member of each sector in lexsort order
+    from jaxmode.moo import _archive
+
+    def by_sort(Fn, mask, r, alpha, alpha_max):
+        n = Fn.shape[0]
+        key = _archive._sector_key(Fn, mask, alpha, alpha_max)
+        order = jnp.lexsort((jnp.arange(n), r, key))
+        win = jnp.zeros(n, bool).at[order].set(_archive._first_of_sector(key[order]))
+        return (win & mask) | _archive._extremes(Fn, mask)
+
+    got_fn = jax.jit(_archive._sector_winners, static_argnums=4)
+    ref_fn = jax.jit(by_sort, static_argnums=4)
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 40):
+        for t in range(8):
+            F = np.round(rng.random((n, 3)), 1)
+            mask = jnp.asarray(rng.random(n) < (0.0 if t == 0 else 0.8))
+            Fn = _archive.normalize(jnp.asarray(F), mask)
+            r = np.asarray(_archive._pnorm(Fn, 2.0)).copy()
+            r[rng.random(n) < 0.3] = np.nan
+            if t == 1:
+                r[:] = np.nan
+            r = jnp.asarray(r)
+            for alpha in (1, 3, 20):
+                np.testing.assert_array_equal(
+                    np.asarray(got_fn(Fn, mask, r, alpha, 20)),
+                    np.asarray(ref_fn(Fn, mask, r, alpha, 20)),
+                )
+    # the overflowing front of the review: finite objectives whose normalization is NaN
+    F = jnp.array([[-1e308, 1.0], [1e308, 0.0], [0.0, 0.5], [1.0, 0.4]])
+    want = np.asarray(
+        ref_fn(
+            _archive.normalize(F, jnp.ones(4, bool)),
+            jnp.ones(4, bool),
+            _archive._pnorm(_archive.normalize(F, jnp.ones(4, bool)), 2.0),
+            2,
+            2,
+        )
+    )
+    assert np.array_equal(np.asarray(spherical_prune(F, jnp.ones(4, bool), 2)), want)
