@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import partial
 
 import jax
 import numpy as np
@@ -102,7 +103,7 @@ def main(argv=None):
         runs = {
             # the default engine as MODEConfig.default gives it (an archive of one population
             # since 2026-12-24), then with the archive of 200 the benchmark used before
-            "jaxmode-default": (bench_jaxmode, (pop, n_gen, "default", 0.1, None)),
+            "jaxmode-default": (partial(bench_jaxmode, archive=None), (pop, n_gen, "default")),
             "jaxmode-def-a200": (bench_jaxmode, (pop, n_gen, "default")),
             "jaxmode-spmode": (bench_jaxmode, (pop, n_gen)),
             "jaxmode-gde3": (bench_jaxmode, (pop, n_gen, "gde3", 0.2)),

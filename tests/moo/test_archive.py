@@ -495,13 +495,8 @@ def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort():
                 )
     # the overflowing front of the review: finite objectives whose normalization is NaN
     F = jnp.array([[-1e308, 1.0], [1e308, 0.0], [0.0, 0.5], [1.0, 0.4]])
-    want = np.asarray(
-        ref_fn(
-            _archive.normalize(F, jnp.ones(4, bool)),
-            jnp.ones(4, bool),
-            _archive._pnorm(_archive.normalize(F, jnp.ones(4, bool)), 2.0),
-            2,
-            2,
-        )
-    )
-    assert np.array_equal(np.asarray(spherical_prune(F, jnp.ones(4, bool), 2)), want)
+    every = jnp.ones(4, bool)
+    Fn = _archive.normalize(F, every)
+    want = np.asarray(ref_fn(Fn, every, _archive._pnorm(Fn, 2.0), 2, 2))
+    assert np.isnan(np.asarray(Fn)).any()  # the case is the one it is meant to be
+    assert np.array_equal(np.asarray(spherical_prune(F, every, 2)), want)
