@@ -49,6 +49,25 @@ if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
     os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(_MAX_BYTES))
 
+#: LLVM's optimization level for every program of the suite (XLA's default is 2). The suite is
+#: mostly compiling, and level 1 compiles faster; the pipeline already compiles its synthesis,
+#: margin, e_ss and the design's ask and tell at level 1 (jaxmode/pipeline/_xlaflags.py), and
+#: the other programs differ from level 2 at rounding level only (the simulation runs 22 %
+#: slower there, which the suite does not notice). Fresh clone, 2 workers, cold cache, one
+#: run after the other (2026-12-24): 503 s (971 s of test time) at XLA's levels, 459 s (889 s)
+#: with this; the engine, LTI and margin modules gain most (test_default_engine 73 → 55 s,
+#: test_margin 37 → 24 s). Every bit-for-bit check of the suite compares programs compiled
+#: alike, so it holds at either level; level 0 compiles faster still but breaks them (a scan
+#: and its host loop then differ at 2e-16). Set in XLA_FLAGS before anything is computed, so
+#: the subprocesses (CLI, notebooks, the two-device run) inherit it; ``JAXMODE_XLA_DEFAULTS=1``
+#: (XLA's settings throughout) or a level already in XLA_FLAGS leaves it out.
+SUITE_OPT_LEVEL = "--xla_backend_optimization_level=1"
+if not (
+    os.environ.get("JAXMODE_XLA_DEFAULTS", "").strip().lower() in {"1", "true", "yes", "on"}
+    or "--xla_backend_optimization_level" in os.environ.get("XLA_FLAGS", "")
+):
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SUITE_OPT_LEVEL}".strip()
+
 import jaxmode  # noqa: E402  (enables jax_enable_x64)
 
 # XLA's elemental IR emitters on the CPU, as the command line compiles (set in XLA_FLAGS

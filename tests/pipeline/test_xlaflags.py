@@ -89,6 +89,9 @@ def test_fusion_emitter_override_only_where_the_elemental_ones_are_on(monkeypatc
     the option to that stage alone; the zoomed ν-gap (the default grid) keeps the elemental
     ones, which compile and run it faster."""
     monkeypatch.setattr(_xlaflags, "fast_compile_reason", lambda: (True, "XLA_FLAGS selects them"))
+    # the suite's own XLA_FLAGS set LLVM's level (conftest.SUITE_OPT_LEVEL); a user's do not
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
+    monkeypatch.delenv(_xlaflags.ENV_OFF, raising=False)
     assert _xlaflags.fusion_emitter_options() == {"xla_cpu_use_fusion_emitters": True}
     from jaxmode.pipeline._problem import Problem
 
