@@ -407,25 +407,37 @@ def test_chunks_side_by_side_equal_one_after_the_other(problem, paper_eval, monk
     monkeypatch.setattr(_problem, "_usable_cpus", lambda: 1)
     serial = problem._evaluate_chunks(chunks)
     monkeypatch.setattr(_problem, "_usable_cpus", lambda: 2)
-    seen = []
-    real = _problem.evaluate_chunk
-
-    def spy(stages, data, theta, overlap):
-        seen.append(jax.config.jax_default_matmul_precision)
-        return real(stages, data, theta, overlap)
-
-    monkeypatch.setattr(_problem, "evaluate_chunk", spy)
-    with jax.default_matmul_precision("highest"):  # the float64 default: same programs
-        threaded = problem._evaluate_chunks(chunks)
-    assert seen == ["highest"] * 3
+    threaded = problem._evaluate_chunks(chunks)
     for a, b in zip(serial, threaded, strict=True):
         same = jax.tree.map(lambda x, y: bool(jnp.array_equal(x, y, equal_nan=True)), a, b)
         assert jax.tree_util.tree_all(same)
 
+    # the workers run under the caller's thread-local settings. Seen by a chunk function that
+    # computes nothing: the stages under another matmul precision are other programs (the
+    # UUV's, traced and compiled again, took 40 s of this module's time)
+    seen = []
+
+    def spy(stages, data, theta, overlap):
+        cfg = jax.config
+        seen.append((
+            cfg.jax_default_device, cfg.jax_default_matmul_precision, cfg.jax_numpy_dtype_promotion
+        ))  # fmt: skip
+        return int(theta.shape[0])
+
+    monkeypatch.setattr(_problem, "evaluate_chunk", spy)
+    dev = jax.devices()[-1]
+    with (
+        jax.default_device(dev),
+        jax.default_matmul_precision("highest"),
+        jax.numpy_dtype_promotion("strict"),
+    ):
+        assert problem._evaluate_chunks(chunks) == [ROWS] * 3
+    assert seen == [(dev, "highest", "strict")] * 3
+
     def fail(stages, data, theta, overlap):
         if float(theta[0, 0]) == float(chunks[2][0, 0]):
             raise RuntimeError("chunk 2 failed")
-        return real(stages, data, theta, overlap)
+        return int(theta.shape[0])
 
     monkeypatch.setattr(_problem, "evaluate_chunk", fail)
     with pytest.raises(RuntimeError, match="chunk 2 failed"):
