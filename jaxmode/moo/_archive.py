@@ -347,10 +347,21 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
         sec = spherical_sectors(Fn, mask, alpha)  # [n, m-1]
         idx = jnp.arange(n)
         same = jnp.all(sec[:, None, :] == sec[None, :, :], axis=-1)  # same[j, i]
-        better = (r[:, None] < r[None, :]) | ((r[:, None] == r[None, :]) & (idx[:, None] < idx))
+        better = _precedes(r[:, None], idx[:, None], r[None, :], idx[None, :])
         better = better & (idx[:, None] != idx)  # never beaten by itself (r may be recomputed)
         win = mask & ~jnp.any(same & better & mask[:, None], axis=0)
     return (win & mask) | _extremes(Fn, mask)
+
+
+def _precedes(r_j: Array, j: Array, r_i: Array, i: Array) -> Array:
+    """Whether member ``j`` comes before member ``i`` in a sector's (r, index) order, NaN
+    last: the order of the (key, r, index) sort the sector winners replaced, in which a NaN
+    norm (a normalization that overflowed, inf/inf) loses to every other member and NaNs tie.
+    Without it a NaN compared neither below nor equal, so it was never beaten (2026-12-24)."""
+    nan_j, nan_i = jnp.isnan(r_j), jnp.isnan(r_i)
+    a, b = jnp.where(nan_j, 0.0, r_j), jnp.where(nan_i, 0.0, r_i)
+    same_class = nan_j == nan_i
+    return (~nan_j & nan_i) | (same_class & ((a < b) | ((a == b) & (j < i))))
 
 
 def _int_keys_fit(alpha_max: int, m: int) -> bool:
@@ -382,8 +393,9 @@ def _sector_count(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> Ar
     extra = jnp.zeros((), jnp.int32)
     for j in range(m):  # m is static and small
         e = best[j]
-        # e wins its sector unless a member of the same sector precedes it in (r, index)
-        ahead = mask & (key == key[e]) & ((r < r[e]) | ((r == r[e]) & (idx < e)))
+        # e wins its sector unless a member of the same sector precedes it in (r, index),
+        # NaN last as in _sector_winners
+        ahead = mask & (key == key[e]) & _precedes(r, idx, r[e], e)
         new = mask[e] & jnp.all(best[:j] != e) & jnp.any(ahead)
         extra = extra + new.astype(jnp.int32)
     return occupied.astype(jnp.int32) + extra

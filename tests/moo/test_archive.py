@@ -462,10 +462,12 @@ def test_sector_winners_by_key_equal_the_all_pairs_rule(monkeypatch):
     assert ties > 0  # ties in r were exercised
 
 
-def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort():
+def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort(monkeypatch):
     # a normalization that overflows (inf/inf) leaves NaN norms: as in the (key, r, index)
     # sort the winners replaced, NaN counts as largest, and a sector of NaNs alone keeps its
-    # first member. Reference: the first member of each sector in lexsort order
+    # first member. Reference: the first member of each sector in lexsort order. The sector
+    # count and the all-pairs branch follow the same order (before 2026-12-24 both let a NaN
+    # go unbeaten: the all-pairs branch kept every NaN, the count an extreme of NaN norm)
     from jaxmode.moo import _archive
 
     def by_sort(Fn, mask, r, alpha, alpha_max):
@@ -477,6 +479,14 @@ def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort():
 
     got_fn = jax.jit(_archive._sector_winners, static_argnums=4)
     ref_fn = jax.jit(by_sort, static_argnums=4)
+    count_fn = jax.jit(_archive._sector_count, static_argnums=4)
+    pairs_jit = jax.jit(lambda *a: _archive._sector_winners(*a), static_argnums=4)
+
+    def pairs_fn(*a):  # traced with the int64 keys switched off: the all-pairs branch
+        with monkeypatch.context() as mp:
+            mp.setattr(_archive, "_int_keys_fit", lambda alpha_max, m: False)
+            return pairs_jit(*a)
+
     rng = np.random.default_rng(8)
     for n in (1, 2, 40):
         for t in range(8):
@@ -489,10 +499,12 @@ def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort():
                 r[:] = np.nan
             r = jnp.asarray(r)
             for alpha in (1, 3, 20):
-                np.testing.assert_array_equal(
-                    np.asarray(got_fn(Fn, mask, r, alpha, 20)),
-                    np.asarray(ref_fn(Fn, mask, r, alpha, 20)),
-                )
+                want = np.asarray(ref_fn(Fn, mask, r, alpha, 20))
+                np.testing.assert_array_equal(np.asarray(got_fn(Fn, mask, r, alpha, 20)), want)
+                # the count that picks the capped prune's sector number agrees, NaNs included
+                assert int(count_fn(Fn, mask, r, alpha, 20)) == int(want.sum()), (n, t, alpha)
+                # and so does the all-pairs branch (sector counts beyond an int64 key)
+                np.testing.assert_array_equal(np.asarray(pairs_fn(Fn, mask, r, alpha, 20)), want)
     # the overflowing front of the review: finite objectives whose normalization is NaN
     F = jnp.array([[-1e308, 1.0], [1e308, 0.0], [0.0, 0.5], [1.0, 0.4]])
     every = jnp.ones(4, bool)
