@@ -450,7 +450,10 @@ class Problem:
         # from the stored program where there is one: tracing the synthesis for its output
         # shapes took 2–4 s of a second process's first generation
         shapes = syn.eval_shape(theta, data.plant)
-        zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
+        # host zeros: ``jnp.zeros`` compiled a small program for each of the synthesis's
+        # output shapes, 16 of them, on this thread, on the first generation's critical path
+        # (and again in every process: each compiles below the persistent cache's threshold)
+        zeros = jax.tree.map(lambda a: np.zeros(a.shape, a.dtype), shapes)
         jobs = (
             (syn, (theta, data.plant)),
             (nug, (theta, data)),
