@@ -59,8 +59,12 @@ if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "
 #: test_margin 37 → 24 s). Every bit-for-bit check of the suite compares programs compiled
 #: alike, so it holds at either level; level 0 compiles faster still but breaks them (a scan
 #: and its host loop then differ at 2e-16). Set in XLA_FLAGS before anything is computed, so
-#: the subprocesses (CLI, notebooks, the two-device run) inherit it; ``JAXMODE_XLA_DEFAULTS=1``
-#: (XLA's settings throughout) or a level already in XLA_FLAGS leaves it out.
+#: the subprocesses (CLI, notebooks) inherit it; ``JAXMODE_XLA_DEFAULTS=1`` (XLA's settings
+#: throughout) or a level already in XLA_FLAGS leaves it out. With it, ``low_opt_options()``
+#: yields to the flag and no program gets per-program options, so the two-device run of
+#: tests/pipeline/test_sharding.py leaves it out of its XLA_FLAGS: there the stages compile
+#: as the command line compiles them (synthesis, margin, e_ss, ask and tell at level 1, the
+#: rest at XLA's), plain and inside shard_map's outer jit, and the test checks the options.
 SUITE_OPT_LEVEL = "--xla_backend_optimization_level=1"
 if not (
     os.environ.get("JAXMODE_XLA_DEFAULTS", "").strip().lower() in {"1", "true", "yes", "on"}

@@ -3,6 +3,7 @@ results schema, kill-and-resume, and the CLI's handling of bad input."""
 
 import json
 import re
+import threading
 from dataclasses import replace
 
 import jax
@@ -420,7 +421,8 @@ def test_chunks_side_by_side_equal_one_after_the_other(problem, paper_eval, monk
     def spy(stages, data, theta, overlap):
         cfg = jax.config
         seen.append((
-            cfg.jax_default_device, cfg.jax_default_matmul_precision, cfg.jax_numpy_dtype_promotion
+            threading.current_thread() is not threading.main_thread(),  # in a worker
+            cfg.jax_default_device, cfg.jax_default_matmul_precision, cfg.jax_numpy_dtype_promotion,
         ))  # fmt: skip
         return int(theta.shape[0])
 
@@ -432,7 +434,7 @@ def test_chunks_side_by_side_equal_one_after_the_other(problem, paper_eval, monk
         jax.numpy_dtype_promotion("strict"),
     ):
         assert problem._evaluate_chunks(chunks) == [ROWS] * 3
-    assert seen == [(dev, "highest", "strict")] * 3
+    assert seen == [(True, dev, "highest", "strict")] * 3
 
     def fail(stages, data, theta, overlap):
         if float(theta[0, 0]) == float(chunks[2][0, 0]):

@@ -18,6 +18,9 @@ import pytest
 
 from jaxmode.pipeline._sharding import padded_size, population_mesh, shard_population
 
+#: The suite's LLVM level in XLA_FLAGS (tests/conftest.py), left out of the two-device run's.
+SUITE_OPT_LEVEL = "--xla_backend_optimization_level=1"
+
 SCRIPT = textwrap.dedent(
     """
     import json, sys
@@ -68,6 +71,12 @@ SCRIPT = textwrap.dedent(
         and np.array_equal(ev1.nugap_index, ev2.nugap_index)
     )
     out["n_ok"] = int(ev1.ok.sum())
+    # this process compiles with the command line's per-program options (the suite's own
+    # LLVM level is left out of its XLA_FLAGS, see two_device_run): the stages and the
+    # shard_map's outer jit below carry them
+    from jaxmode.pipeline import _xlaflags
+    out["low_opt"] = _xlaflags.low_opt_options()
+    out["stage_options"] = {s.name: s.compiler_options for s in prob._stored_stages}
     # a one-device mesh takes the shard_map path (the GPU/TPU one), whose outer jit carries
     # the ν-gap stage's compiler options (jax.jit refuses them on an inner jit)
     ev3 = jax.tree_util.tree_map(np.asarray, evaluate_sharded(prob, th, devices=1))
@@ -112,9 +121,11 @@ SCRIPT = textwrap.dedent(
 @pytest.fixture(scope="module")
 def two_device_run():
     env = dict(os.environ)
-    env["XLA_FLAGS"] = (
-        env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
-    ).strip()
+    # without the suite's LLVM level (conftest.SUITE_OPT_LEVEL): the suite's one run of the
+    # per-program compiler options the command line compiles with (synthesis, margin, e_ss,
+    # ask and tell at level 1, the rest at XLA's), plain and inside shard_map's outer jit
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if f != SUITE_OPT_LEVEL]
+    env["XLA_FLAGS"] = " ".join([*flags, "--xla_force_host_platform_device_count=2"])
     env["JAX_PLATFORMS"] = "cpu"
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600
@@ -144,6 +155,13 @@ def test_sharded_evaluation_equals_unsharded(two_device_run):
     # same kernels on the same rows; SPMD partitioning may only reorder nothing per row, so
     # agreement is to rounding (absolute, objectives are O(1e-3..1e4))
     assert r["eval_max_abs"] <= 1e-9
+    # at the command line's settings: LLVM level 1 for the synthesis, margin and e_ss only
+    low = {"xla_backend_optimization_level": 1}
+    assert r["low_opt"] == low
+    assert r["stage_options"] == {
+        "synthesis": low, "margin": low, "nugap": None, "simulation": None, "ess": low,
+        "merge": None,
+    }  # fmt: skip
     assert r["mesh1_same_pattern"] and r["mesh1_max_abs"] <= 1e-9
 
 
