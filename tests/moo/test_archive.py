@@ -494,6 +494,7 @@ def test_sector_winners_with_nan_norms_and_small_pools_equal_the_sort(monkeypatc
             mask = jnp.asarray(rng.random(n) < (0.0 if t == 0 else 0.8))
             Fn = _archive.normalize(jnp.asarray(F), mask)
             r = np.asarray(_archive._pnorm(Fn, 2.0)).copy()
+            r[rng.random(n) < 0.15] = np.inf  # inf before NaN, as in the sort
             r[rng.random(n) < 0.3] = np.nan
             if t == 1:
                 r[:] = np.nan
