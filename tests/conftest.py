@@ -66,10 +66,11 @@ if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "
 #: as the command line compiles them (synthesis, margin, e_ss, ask and tell at level 1, the
 #: rest at XLA's), plain and inside shard_map's outer jit, and the test checks the options.
 SUITE_OPT_LEVEL = "--xla_backend_optimization_level=1"
-if not (
-    os.environ.get("JAXMODE_XLA_DEFAULTS", "").strip().lower() in {"1", "true", "yes", "on"}
-    or "--xla_backend_optimization_level" in os.environ.get("XLA_FLAGS", "")
-):
+# (importing jaxmode's modules starts no JAX backend: the flag still takes effect)
+from jaxmode.pipeline._cache import env_flag  # noqa: E402
+from jaxmode.pipeline._xlaflags import ENV_OFF, _user_flags  # noqa: E402
+
+if not (env_flag(ENV_OFF) or _user_flags(SUITE_OPT_LEVEL.split("=")[0])):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SUITE_OPT_LEVEL}".strip()
 
 import jaxmode  # noqa: E402  (enables jax_enable_x64)

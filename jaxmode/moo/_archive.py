@@ -124,14 +124,10 @@ def stable_partition(keep: Array, size: int) -> Array:
 
 def stable_rank(key: Array) -> Array:
     """Position of each entry of ``key`` in its stable ascending order (the inverse of
-    ``jnp.argsort(key, stable=True)``), by counting pairs: ``O(n²)`` comparisons, which for the
-    engine's pools of a few hundred points cost less than XLA's CPU argsort. ``key`` must not
-    hold NaN."""
-    n = key.shape[0]
-    idx = jnp.arange(n)
-    before = (key[:, None] < key[None, :]) | (
-        (key[:, None] == key[None, :]) & (idx[:, None] < idx[None, :])
-    )
+    ``jnp.argsort(key, stable=True)``, NaN last), by counting pairs: ``O(n²)`` comparisons,
+    which for the engine's pools of a few hundred points cost less than XLA's CPU argsort."""
+    idx = jnp.arange(key.shape[0])
+    before = _precedes(key[:, None], idx[:, None], key[None, :], idx[None, :])
     return jnp.sum(before, axis=0, dtype=jnp.int32)
 
 
@@ -354,10 +350,11 @@ def _sector_winners(Fn: Array, mask: Array, r: Array, alpha, alpha_max: int) -> 
 
 
 def _precedes(r_j: Array, j: Array, r_i: Array, i: Array) -> Array:
-    """Whether member ``j`` comes before member ``i`` in a sector's (r, index) order, NaN
-    last: the order of the (key, r, index) sort the sector winners replaced, in which a NaN
-    norm (a normalization that overflowed, inf/inf) loses to every other member and NaNs tie.
-    Without it a NaN compared neither below nor equal, so it was never beaten (2026-12-24)."""
+    """Whether ``j`` comes before ``i`` in the stable ascending order of ``r`` (by value, then
+    index), NaN last and NaNs tied: the order of a stable sort, which :func:`stable_rank` and
+    the sector winners and count replace. In a sector a NaN norm (a normalization that
+    overflowed, inf/inf) then loses to every other member; compared by ``<`` and ``==`` alone
+    it was never beaten (2026-12-24)."""
     nan_j, nan_i = jnp.isnan(r_j), jnp.isnan(r_i)
     a, b = jnp.where(nan_j, 0.0, r_j), jnp.where(nan_i, 0.0, r_i)
     same_class = nan_j == nan_i

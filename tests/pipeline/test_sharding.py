@@ -17,9 +17,7 @@ import numpy as np
 import pytest
 
 from jaxmode.pipeline._sharding import padded_size, population_mesh, shard_population
-
-#: The suite's LLVM level in XLA_FLAGS (tests/conftest.py), left out of the two-device run's.
-SUITE_OPT_LEVEL = "--xla_backend_optimization_level=1"
+from tests.conftest import SUITE_OPT_LEVEL
 
 SCRIPT = textwrap.dedent(
     """
