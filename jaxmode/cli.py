@@ -95,6 +95,17 @@ def design(
         help="Split the population over this many devices (0: all, also across hosts "
         "under jax.distributed). Default: one device.",
     ),
+    target: list[str] | None = typer.Option(
+        None,
+        "--target",
+        help="A design to beat, searched inside the budget (repeatable): a paper candidate "
+        "K1..K5 (UUV) or 5 comma-separated objective values. Each generation gives "
+        "--target-trials of its trials to an evolution strategy toward each target not yet "
+        "reached.",
+    ),
+    target_trials: int | None = typer.Option(
+        None, help="With --target: trials of each generation given to the targets (default 8)."
+    ),
     cache: bool = typer.Option(True, "--cache/--no-cache", help=_CACHE_HELP),
 ) -> None:
     """Run the MODE-based H∞ loop-shaping design and write its report.
@@ -130,6 +141,10 @@ def design(
                 sel_over["priorities"] = [float(v) for v in priorities.split(",")]
             except ValueError:
                 _fail(f"--priorities: expected comma-separated numbers, got {priorities!r}")
+        if target:
+            mode_over["targets"] = [_target_entry(t) for t in target]
+        if target_trials is not None:
+            mode_over["target_trials"] = target_trials
         if mode_over or sel_over:
             cfg = with_overrides(cfg, mode=mode_over, selection=sel_over)
     except (ConfigError, FileNotFoundError) as exc:
@@ -189,7 +204,26 @@ def design(
     if res.get("paper_candidates"):
         n = sum(c["weakly_dominated_by_front"] for c in res["paper_candidates"])
         typer.echo(f"the merged front weakly dominates {n} of the paper's 5 candidates")
+    for t in res.get("targets") or []:
+        got = "weakly dominated by the front" if t["weakly_dominated_by_front"] else "not reached"
+        when = (
+            f" (generation {t['reached_generation']}, {t['reached_seconds']:.1f} s)"
+            if t["reached_generation"] is not None
+            else ""
+        )
+        typer.echo(f"target {t['target']}: {got}{when}")
     typer.echo(f"report: {out_dir / 'report.md'}")
+
+
+def _target_entry(text: str):
+    """One ``design --target``: a candidate name as given, or a list of numbers."""
+    text = text.strip()
+    if "," not in text:
+        return text
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        _fail(f"--target: expected K1..K5 or comma-separated numbers, got {text!r}")
 
 
 def _parse_target(text: str, cfg, problem) -> tuple[np.ndarray, str]:

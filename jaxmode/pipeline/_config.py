@@ -160,6 +160,11 @@ class ModeConfig:
     archive_size: int = ENGINE_DEFAULTS["default"]["archive_size"]
     reduce_to: int = 5
     seed: int = 0
+    # aspiration points searched inside the budget (_targets.py): paper candidate names
+    # ("K1".."K5", UUV only) or tuples of objective values; none by default
+    targets: tuple[str | tuple[float, ...], ...] = ()
+    target_trials: int = 8
+    target_sigma: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -226,6 +231,9 @@ _SCHEMA: dict[str, set[str]] = {
         "archive_size",
         "reduce_to",
         "seed",
+        "targets",
+        "target_trials",
+        "target_sigma",
     },
     "selection": {"rule", "priorities", "limits"},
     "name": set(),
@@ -345,6 +353,36 @@ def with_overrides(
         }
     )
     return replace(cfg, mode=merged.mode, selection=merged.selection)
+
+
+def _targets(value: Any, name: str) -> tuple:
+    """``mode.targets``: a list of paper candidate names (UUV) or of objective vectors."""
+    if isinstance(value, str | int | float):
+        value = [value]
+    if not isinstance(value, list | tuple):
+        raise ConfigError(
+            "mode.targets: expected a list of names (K1..K5) or of objective vectors, e.g. "
+            '["K2"] or [[2.5, 0.0, 3e-4, 10.3, 3460.0]]'
+        )
+    out: list = []
+    for i, t in enumerate(value):
+        if isinstance(t, str):
+            key = t.strip().upper()
+            if key not in uuv.CANDIDATE_NAMES:
+                raise ConfigError(
+                    f"mode.targets[{i}]: unknown name {t!r} (the paper's candidates are "
+                    f"{list(uuv.CANDIDATE_NAMES)}; otherwise give {len(OBJECTIVE_NAMES)} "
+                    "objective values)"
+                )
+            if name != "uuv":
+                raise ConfigError(
+                    f"mode.targets[{i}]: {key} is a paper candidate of the UUV design only; "
+                    f"give {len(OBJECTIVE_NAMES)} objective values for {name!r}"
+                )
+            out.append(key)
+        else:
+            out.append(_vector(f"mode.targets[{i}]", t, len(OBJECTIVE_NAMES)))
+    return tuple(out)
 
 
 def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
@@ -497,6 +535,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         "archive_size": 1,
         "reduce_to": 1,
         "seed": 0,
+        "target_trials": 1,
     }
     kw: dict[str, Any] = {}
     from_engine: set[str] = set()
@@ -524,7 +563,17 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         if mo["search"] not in SEARCH_SCALES:
             raise ConfigError(f"mode.search: expected one of {SEARCH_SCALES}, got {mo['search']!r}")
         kw["search"] = mo["search"]
+    if "target_sigma" in mo:
+        kw["target_sigma"] = _number("mode.target_sigma", mo["target_sigma"], lo=0.0)
+        if kw["target_sigma"] <= 0:
+            raise ConfigError("mode.target_sigma: must be > 0")
+    if "targets" in mo:
+        kw["targets"] = _targets(mo["targets"], name)
     md = replace(md, **kw)
+    if md.targets and md.target_trials > md.pop_size:
+        raise ConfigError(
+            f"mode.target_trials ({md.target_trials}) cannot exceed mode.pop_size ({md.pop_size})"
+        )
     if md.reduce_to > md.archive_size:
         why = (
             f", the {md.engine!r} engine's default: set mode.archive_size"

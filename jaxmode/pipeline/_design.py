@@ -37,6 +37,7 @@ from ..moo._archive import nondominated_mask, reduce_front
 from ..moo._hypervolume import hypervolume
 from ..moo._mode import MODEConfig, MODEState
 from ..moo._select import select
+from . import _targets
 from ._checkpoint import (
     fingerprint,
     load_checkpoint,
@@ -228,6 +229,9 @@ class DesignResult:
     # rows of the front removed by [selection] limits before the reduction (with the name of
     # the first limit each one exceeds)
     limited: tuple[tuple[int, str], ...] = ()
+    # [mode] targets: per target its label, values, best achievement value, the generation
+    # and wall time at which a run first reached it (None: not reached) and the trials spent
+    targets: tuple[dict[str, Any], ...] = ()
 
     @property
     def reduced_x(self) -> np.ndarray:
@@ -317,8 +321,10 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
     ask, tell = _batched_ask_tell(opts)
     compiled: dict = {}
 
-    def step(states, k_loop, g):
+    def step(states, k_loop, g, redirect=None):
         trials, states = ask(states, k_loop, g)
+        if redirect is not None:  # some rows given to the targets' searches (_targets.py)
+            trials = jnp.asarray(redirect(np.asarray(trials)))
         if mesh is None and "tell" not in compiled:
             f64 = jnp.result_type(float)
             shapes = (
@@ -503,6 +509,85 @@ def _changed_settings(path, saved: dict, settings: dict) -> str:
     )
 
 
+class _Aim:
+    """The design loop's side of ``[mode] targets`` (:mod:`._targets`): gives rows of each
+    generation to the targets' searches and updates their champions from the told batch."""
+
+    def __init__(self, cfg, problem, space, T, labels, search, times):
+        self.cfg, self.T, self.labels = cfg, T, labels
+        self.lo, self.hi = (np.asarray(b, float) for b in space.bounds())
+        self.delta = _targets.target_delta(problem)
+        self.search, self.times = search, times
+        self.z_g = self.owner = None
+
+    @classmethod
+    def start(cls, cfg, problem, space, checkpoint) -> _Aim | None:
+        if not cfg.mode.targets:
+            return None
+        T, labels = _targets.resolve_targets(cfg, problem)
+        runs, n = cfg.mode.runs, len(space.lower)
+        search = _targets.init_search(runs, T, n, cfg.mode.target_sigma)
+        times = np.full((runs, len(T)), np.nan)
+        if checkpoint is not None:  # resumed: the champions as they were saved
+            saved = read_arrays(checkpoint, "targets_")
+            if saved:
+                search = _targets.TargetSearch(*(saved[f] for f in _targets.TargetSearch._fields))
+                times = saved.get("seconds", times)
+        return cls(cfg, problem, space, T, labels, search, times)
+
+    def redirect(self, g: int):
+        md = self.cfg.mode
+
+        def apply(trials):
+            self.z_g, self.owner = _targets.propose(
+                self.search, trials, self.lo, self.hi, md.target_trials, md.seed, g
+            )
+            return self.z_g
+
+        return apply
+
+    def told(self, ev, g: int, seconds: float) -> None:
+        runs, pop = self.owner.shape
+        F = np.asarray(ev.F).reshape(runs, pop, -1)
+        G = np.asarray(ev.G).reshape(runs, pop, -1)
+        before = self.search.reached < 0
+        self.search = _targets.update(
+            self.search,
+            self.z_g,
+            self.owner,
+            F,
+            G,
+            self.T,
+            self.delta,
+            self.cfg.mode.target_sigma,
+            g,
+        )
+        self.times = np.where(before & (self.search.reached >= 0), seconds, self.times)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        fields = zip(self.search._fields, self.search, strict=True)
+        out = {f"targets_{f}": np.asarray(v) for f, v in fields}
+        out["targets_seconds"] = self.times
+        return out
+
+    def summary(self) -> tuple[dict[str, Any], ...]:
+        out = []
+        for t, label in enumerate(self.labels):
+            reached = self.search.reached[:, t]
+            hit = reached >= 0
+            out.append(
+                {
+                    "target": label,
+                    "values": self.T[t].tolist(),
+                    "achievement": float(np.min(self.search.a[:, t])),
+                    "reached_generation": int(reached[hit].min()) if hit.any() else None,
+                    "reached_seconds": float(np.nanmin(self.times[:, t])) if hit.any() else None,
+                    "trials": int(self.search.spent[:, t].sum()),
+                }
+            )
+        return tuple(out)
+
+
 def design(
     cfg: DesignConfig | None = None,
     checkpoint: str | Path | None = None,
@@ -598,10 +683,14 @@ def design(
     seen = None
     if keep_seen and start > 0:
         seen = _resumed_seen(checkpoint, state, space, problem)
+    aim = _Aim.start(cfg, problem, space, checkpoint if start > 0 else None)
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()
-        mode_states, ev_g, x_g = step(state.mode, k_loop, g)
+        redirect = aim.redirect(g) if aim is not None else None
+        mode_states, ev_g, x_g = step(state.mode, k_loop, g, redirect)
         jax.block_until_ready(mode_states)
+        if aim is not None:
+            aim.told(ev_g, g, time.perf_counter() - t0)
         if keep_seen:
             seen = _merge_front(seen, _feasible_rows(np.asarray(x_g), ev_g))
         if g == start:
@@ -617,6 +706,8 @@ def design(
         )
         if checkpoint is not None:
             extra = _seen_arrays(seen) if keep_seen and seen is not None else None
+            if aim is not None:
+                extra = {**(extra or {}), **aim.arrays()}
             save_checkpoint(checkpoint, state, {**meta, "generation": g + 1}, extra)
         if progress is not None:
             progress(
@@ -684,4 +775,5 @@ def design(
         timings=timings,
         hv_ref=hv_ref,
         limited=limited,
+        targets=aim.summary() if aim is not None else (),
     )

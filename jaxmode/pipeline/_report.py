@@ -331,6 +331,12 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             ],
             "all_removed": len(result.limited) == len(front.F) and len(front.F) > 0,
         },
+        # [mode] targets: searched inside the budget (pipeline/_targets.py); whether the front
+        # weakly dominates each is judged on the front itself
+        "targets": [
+            {**t, "weakly_dominated_by_front": bool(np.any(np.all(front.F <= t["values"], axis=1)))}
+            for t in result.targets
+        ],
         "reduced": [
             _candidate(front, int(i), result.front_x[i], n) for n, i in zip(names, red, strict=True)
         ],
@@ -570,6 +576,20 @@ def _markdown(res: dict, name: str) -> str:
         f"hypervolume {res['front']['hv']:.4f} (reference point {res['hv_reference']}).",
         "",
     ]
+    for t in res.get("targets") or []:
+        when = (
+            f"first reached in generation {t['reached_generation']}, "
+            f"{t['reached_seconds']:.1f} s after the design started"
+            if t["reached_generation"] is not None
+            else "not reached"
+        )
+        L += [
+            f"Target {t['target']} (searched inside the budget with {t['trials']} of its "
+            f"trials): {when}; best achievement value {t['achievement']:+.4f} (≤ 0: at least "
+            "as good in every objective); the front "
+            + ("weakly dominates it." if t["weakly_dominated_by_front"] else "does not."),
+            "",
+        ]
     lim = res.get("limits") or {}
     if lim.get("limits"):
         spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim["limits"].items())

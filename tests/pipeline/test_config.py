@@ -80,6 +80,19 @@ def test_toml_file(tmp_path):
         ({"plant": {"A": [[-1.0]], "B": [[float("inf")]], "C": [[1.0]]}}, "plant.B: contains non"),
         ({"simulation": {"track": 3}}, "simulation.track: output index 3"),
         ({"uncertainty": {"percent": 120}}, "uncertainty.percent: must be below 100"),
+        ({"mode": {"targets": ["K7"]}}, r"mode.targets\[0\]: unknown name 'K7'"),
+        ({"mode": {"targets": [[1.0, 2.0]]}}, r"mode.targets\[0\]: expected 5 entries"),
+        ({"mode": {"targets": ["K2", [1, 2, 3, 4, float("nan")]]}}, r"targets\[1\]: contains non"),
+        ({"mode": {"targets": {"K2": 1}}}, "mode.targets: expected a list of names"),
+        ({"mode": {"targets": ["K2"], "target_trials": 81}}, r"target_trials \(81\) cannot"),
+        ({"mode": {"target_sigma": 0.0}}, "mode.target_sigma: must be > 0"),
+        (
+            {
+                "plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]},
+                "mode": {"targets": ["K2"]},
+            },
+            "K2 is a paper candidate of the UUV design only",
+        ),
     ],
 )
 def test_bad_config_names_the_key(raw, message):
@@ -182,6 +195,10 @@ def test_cli_overrides_keep_the_rest_and_are_validated():
         with_overrides(base, mode={"generations": 0})
     with pytest.raises(ConfigError, match="selection.priorities"):
         with_overrides(base, selection={"priorities": [1, 2]})
+    # targets: names and vectors, through to_dict and back (what a checkpoint compares)
+    cfg = with_overrides(base, mode={"targets": ["k2", [2.5, 0, 3e-4, 10.3, 3460]]})
+    assert cfg.mode.targets == ("K2", (2.5, 0.0, 3e-4, 10.3, 3460.0))
+    assert with_overrides(cfg, mode={}).mode == cfg.mode
 
 
 def test_public_api_names_resolve():

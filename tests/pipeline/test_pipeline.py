@@ -151,7 +151,12 @@ def _tiny(seed=0, generations=2):
 
 
 def test_design_end_to_end_and_schema(problem, tmp_path):
-    res = design(_tiny(), checkpoint=tmp_path / "ck.npz", problem=problem)
+    cfg = _tiny()
+    # a paper candidate and a target no design can reach (1 % of K5 in every objective):
+    # the report and results.json say how each went
+    unreachable = tuple(0.01 * np.asarray(problem.evaluate(uuv.paper_candidates()[4:5]).F[0]))
+    cfg = replace(cfg, mode=replace(cfg.mode, targets=("K4", unreachable), target_trials=2))
+    res = design(cfg, checkpoint=tmp_path / "ck.npz", problem=problem)
     assert res.front_x.shape[1] == 12 and len(res.reduced_index) <= 5
     assert np.all(res.front.G <= 0) and np.all(np.isfinite(res.front.F))
     # the merged front is non-dominated
@@ -176,8 +181,17 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
         "compilation_cache",
         "xla_fast_compile",
         "nugap_grid",
+        "targets",
     ):
         assert key in saved
+    t4, tu = saved["targets"]
+    k4 = saved["paper_candidates"][3]["objectives"]
+    assert t4["target"] == "K4"
+    np.testing.assert_allclose(t4["values"], [k4[n] for n in saved["objective_names"]], rtol=1e-9)
+    assert tu["reached_generation"] is None and tu["achievement"] > 0
+    assert not tu["weakly_dominated_by_front"] and tu["trials"] > 0
+    for t in (t4, tu):
+        assert (t["reached_generation"] is not None) == t["weakly_dominated_by_front"]
     g = saved["nugap_grid"]  # the default problem's ν-gap is on the zoom grid
     assert (g["kind"], g["points"], g["coarse_points"], g["stride"]) == ("zoom", 4097, 65, 64)
     # this suite compiles with the elemental emitters (conftest), and the report says so
@@ -193,6 +207,8 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     assert "## Verdict" in report and "K5" in report
     assert "Compilation cache:" in report and "XLA CPU emitters:" in report
     assert "ν-gap: 64 perturbed plants on 4097 frequencies" in report
+    assert "Target K4 (searched inside the budget with" in report
+    assert re.search(r"Target \(0\.0\d+, .*: not reached; .* the front does not\.", report)
     assert out["validation"]["monte_carlo"]["stable"] == 64
     # the verdict proved with no grid (robust._nugapproof): the brackets hold the stages' values
     pr = saved["validation"]["proof"]
@@ -240,6 +256,83 @@ def test_resume_gives_the_same_archive(problem, tmp_path):
     cfg = replace(cfg, mode=replace(cfg.mode, pop_size=6))
     with pytest.raises(ValueError, match=msg):
         design(cfg, checkpoint=ck, resume=True)
+
+
+def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypatch):
+    """[mode] targets (pipeline/_targets.py): from generation 1 the last target_trials rows
+    of each run are the ES's draws around its champion, the best feasible design so far; the
+    other rows are the engine's own. A target reached by the initial population takes no row
+    (the design is then the one without it), and a resumed design draws what an
+    uninterrupted one draws."""
+    from jaxmode.pipeline import _design, _targets
+
+    seen = []
+    real = Problem.evaluate_traced
+
+    def record(self, theta):
+        ev = real(self, theta)
+        seen.append((np.asarray(theta), jax.tree.map(np.asarray, ev)))
+        return ev
+
+    monkeypatch.setattr(Problem, "evaluate_traced", record)
+    base = design(_tiny(seed=4, generations=2), problem=problem)
+    plain = seen[:3]
+    seen.clear()
+    F0 = plain[0][1].F[np.all(plain[0][1].G <= 0, axis=1)]
+    far = tuple(0.01 * F0.min(axis=0))  # 1 % of the best of every objective: out of reach
+
+    def with_targets(targets, target_trials=3):
+        cfg = _tiny(seed=4, generations=2)
+        return replace(cfg, mode=replace(cfg.mode, targets=targets, target_trials=target_trials))
+
+    res = design(with_targets((far,)), problem=problem)
+    aimed = seen[:3]
+    seen.clear()
+    np.testing.assert_array_equal(aimed[0][0], plain[0][0])  # the initial populations
+    x1, x1_plain = aimed[1][0].reshape(2, 8, -1), plain[1][0].reshape(2, 8, -1)
+    np.testing.assert_array_equal(x1[:, :5], x1_plain[:, :5])  # the engine's rows
+    assert not np.any(np.all(x1[:, 5:] == x1_plain[:, 5:], axis=-1))  # the ES's rows
+    # drawn around each run's champion of generation 0, in log θ (σ = target_sigma = 0.2)
+    space = _design.search_space(_tiny(), problem)
+    lo, hi = space.bounds()
+    ev0 = aimed[0][1]
+    feas = (np.all(ev0.G <= 0, axis=1) & np.all(np.isfinite(ev0.F), axis=1)).reshape(2, 8)
+    delta = _targets.target_delta(problem)
+    A = _targets.achievement(ev0.F, np.asarray([far]), delta)[:, 0].reshape(2, 8)
+    champ = np.argmin(np.where(feas, A, np.inf), axis=1)
+    for r in range(2):
+        zc = np.log(aimed[0][0].reshape(2, 8, -1)[r, champ[r]] + space.shift)
+        z1 = np.log(x1[r, 5:] + space.shift)
+        inside = (z1 > lo + 1e-9) & (z1 < hi - 1e-9)  # the clipped components aside
+        assert np.all(np.abs(z1 - zc)[inside] < 6 * 0.2)
+    (t,) = res.targets
+    assert t["reached_generation"] is None and t["trials"] == 3 * 2 * 2  # generations 1, 2
+    told = np.concatenate([e.F[np.all(e.G <= 0, axis=1)] for _, e in aimed])
+    best = np.min(_targets.achievement(told, np.asarray([far]), delta))
+    assert t["achievement"] == pytest.approx(best, rel=1e-12)
+
+    # reached by the initial population (the worst feasible point of every objective): no row
+    easy = tuple(F0.max(axis=0))
+    met = design(with_targets((easy,)), problem=problem)
+    seen.clear()
+    assert met.targets[0]["reached_generation"] == 0 and met.targets[0]["trials"] == 0
+    np.testing.assert_array_equal(met.front_x, base.front_x)
+
+    # kill after generation 1 and resume: the same draws, front and champions
+    ck = tmp_path / "ck.npz"
+
+    def kill(info):
+        if info["generation"] == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        design(with_targets((far,)), checkpoint=ck, progress=kill, problem=problem)
+    again = design(with_targets((far,)), checkpoint=ck, resume=True, problem=problem)
+    np.testing.assert_array_equal(again.front_x, res.front_x)
+    assert again.targets == res.targets  # not reached: no wall time in either
+    # other target settings are other settings, named
+    with pytest.raises(ValueError, match=r"mode.target_trials \(checkpoint 3, now 4\)"):
+        design(with_targets((far,), target_trials=4), checkpoint=ck, resume=True, problem=problem)
 
 
 def test_the_front_is_every_non_dominated_feasible_design_evaluated(problem, tmp_path, monkeypatch):
@@ -365,6 +458,15 @@ def test_cli_help_and_bad_config(tmp_path):
     assert r.exit_code == 2 and "config file not found" in r.output
     r = runner.invoke(app, ["design", "--rule", "best"])
     assert r.exit_code == 2 and "selection.rule" in r.output
+    assert "--target" in runner.invoke(app, ["design", "--help"]).output
+    r = runner.invoke(app, ["design", "--target", "K9"])
+    assert r.exit_code == 2 and "mode.targets[0]: unknown name 'K9'" in r.output
+    r = runner.invoke(app, ["design", "--target", "1,2,x"])
+    assert r.exit_code == 2 and "--target: expected K1..K5 or comma-separated numbers" in r.output
+    r = runner.invoke(app, ["design", "--target", "1,2,3", "--target", "K2"])
+    assert r.exit_code == 2 and "mode.targets[0]: expected 5 entries" in r.output
+    r = runner.invoke(app, ["design", "--target", "K2", "--target-trials", "0"])
+    assert r.exit_code == 2 and "mode.target_trials" in r.output
 
 
 def test_chunk_sizes_reuse_compiled_shapes(problem):
