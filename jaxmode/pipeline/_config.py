@@ -55,6 +55,12 @@ The file format (every table and key optional; omitted ones take the UUV default
     archive_size = 80       # the default engine's elite archive; spmode: the paper's 50 kept
     reduce_to = 5
     seed = 0
+    targets = ["K2"]        # designs to beat, searched inside the budget (default none): paper
+                            # candidates K1..K5 (UUV) or lists of the objective values; each
+                            # generation gives target_trials of its trials to a (1 + λ) ES
+                            # toward each target not yet reached (pipeline/_targets.py)
+    target_trials = 8
+    target_sigma = 0.2      # the ES's first step, in the engine's coordinates (log θ)
 
     [selection]
     rule = "knee"           # or "priorities"
