@@ -205,13 +205,16 @@ def design(
         n = sum(c["weakly_dominated_by_front"] for c in res["paper_candidates"])
         typer.echo(f"the merged front weakly dominates {n} of the paper's 5 candidates")
     for t in res.get("targets") or []:
-        got = "weakly dominated by the front" if t["weakly_dominated_by_front"] else "not reached"
-        when = (
-            f" (generation {t['reached_generation']}, {t['reached_seconds']:.1f} s)"
-            if t["reached_generation"] is not None
-            else ""
-        )
-        typer.echo(f"target {t['target']}: {got}{when}")
+        if t["reached_generation"] is None:
+            got = "not reached"
+        else:
+            when = f"generation {t['reached_generation']}, {t['reached_seconds']:.1f} s"
+            got = (
+                f"weakly dominated by the front (reached in {when})"
+                if t["weakly_dominated_by_front"]
+                else f"reached in {when}, but not kept in the front (spMODE's archive)"
+            )
+        typer.echo(f"target {t['target']}: {got}")
     typer.echo(f"report: {out_dir / 'report.md'}")
 
 

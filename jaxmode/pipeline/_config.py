@@ -57,10 +57,12 @@ The file format (every table and key optional; omitted ones take the UUV default
     seed = 0
     targets = ["K2"]        # designs to beat, searched inside the budget (default none): paper
                             # candidates K1..K5 (UUV) or lists of the objective values; each
-                            # generation gives target_trials of its trials to a (1 + λ) ES
-                            # toward each target not yet reached (pipeline/_targets.py)
+                            # generation gives target_trials of its trials, shared in turn,
+                            # to a (1 + λ) ES toward each target not yet reached
+                            # (pipeline/_targets.py)
     target_trials = 8
-    target_sigma = 0.2      # the ES's first step, in the engine's coordinates (log θ)
+    target_sigma = 0.2      # the ES's first step in the engine's coordinates: log θ where
+                            # the search is log (the UUV's weights), user units where linear
 
     [selection]
     rule = "knee"           # or "priorities"
@@ -170,7 +172,7 @@ class ModeConfig:
     # ("K1".."K5", UUV only) or tuples of objective values; none by default
     targets: tuple[str | tuple[float, ...], ...] = ()
     target_trials: int = 8
-    target_sigma: float = 0.2
+    target_sigma: float = 0.2  # in the engine's coordinates (log θ for the UUV)
 
 
 @dataclass(frozen=True)
@@ -198,6 +200,11 @@ class DesignConfig:
         d = asdict(self)
         for k in ("A", "B", "C", "D"):
             d["plant"][k] = np.asarray(d["plant"][k]).tolist()
+        # a target set through dataclasses.replace may be a numpy array
+        d["mode"]["targets"] = [
+            t if isinstance(t, str) else [float(v) for v in np.asarray(t).reshape(-1)]
+            for t in d["mode"]["targets"]
+        ]
         return d
 
 
@@ -271,7 +278,7 @@ def _number(key: str, value: Any, *, lo: float | None = None, integer: bool = Fa
 
 
 def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
-    v = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    v = np.asarray(value, dtype=float) if isinstance(value, list | tuple | np.ndarray) else None
     if v is None or v.ndim != 1:
         raise ConfigError(f"{key}: expected a list of {n} numbers")
     if v.shape[0] != n:
@@ -354,6 +361,7 @@ def with_overrides(
                 del raw["mode"][k]
     merged = config_from_dict(
         {
+            "name": cfg.name,  # the paper's candidates are targets of the UUV design only
             "mode": {**raw["mode"], **mode},
             "selection": {**raw["selection"], **(selection or {})},
         }
@@ -363,8 +371,18 @@ def with_overrides(
 
 def _targets(value: Any, name: str) -> tuple:
     """``mode.targets``: a list of paper candidate names (UUV) or of objective vectors."""
-    if isinstance(value, str | int | float):
+    if isinstance(value, str):
         value = [value]
+    if isinstance(value, np.ndarray):
+        value = list(value) if value.ndim == 2 else [value]
+    if (
+        isinstance(value, list | tuple)
+        and value
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+    ):
+        raise ConfigError(
+            f"mode.targets: a list of numbers is one target: wrap it, targets = [{list(value)}]"
+        )
     if not isinstance(value, list | tuple):
         raise ConfigError(
             "mode.targets: expected a list of names (K1..K5) or of objective vectors, e.g. "
@@ -387,7 +405,10 @@ def _targets(value: Any, name: str) -> tuple:
                 )
             out.append(key)
         else:
-            out.append(_vector(f"mode.targets[{i}]", t, len(OBJECTIVE_NAMES)))
+            v = _vector(f"mode.targets[{i}]", t, len(OBJECTIVE_NAMES))
+            if min(v) < 0:  # settling times, overshoot, error and effort are never negative
+                raise ConfigError(f"mode.targets[{i}]: objective values must be ≥ 0, got {v}")
+            out.append(v)
     return tuple(out)
 
 
@@ -571,14 +592,18 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         kw["search"] = mo["search"]
     if "target_sigma" in mo:
         kw["target_sigma"] = _number("mode.target_sigma", mo["target_sigma"], lo=0.0)
-        if kw["target_sigma"] <= 0:
-            raise ConfigError("mode.target_sigma: must be > 0")
+        if not 0.01 <= kw["target_sigma"] <= 10.0:  # above the ES's restart step (_targets.py)
+            raise ConfigError(
+                "mode.target_sigma: must lie in [0.01, 10] (the ES's first step in the engine's "
+                f"coordinates, log θ for a log search), got {kw['target_sigma']}"
+            )
     if "targets" in mo:
         kw["targets"] = _targets(mo["targets"], name)
     md = replace(md, **kw)
-    if md.targets and md.target_trials > md.pop_size:
+    if md.targets and md.target_trials >= md.pop_size:
         raise ConfigError(
-            f"mode.target_trials ({md.target_trials}) cannot exceed mode.pop_size ({md.pop_size})"
+            f"mode.target_trials ({md.target_trials}) must be below mode.pop_size "
+            f"({md.pop_size}): the engine keeps trials of its own"
         )
     if md.reduce_to > md.archive_size:
         why = (

@@ -313,8 +313,11 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
     trials as one population of ``runs · pop`` (split over ``mesh``'s devices when given,
     :mod:`jaxmode.pipeline._sharding`), tell (jitted, vmapped over runs).
 
-    ``step(states, k_loop, g)`` returns the told states, the trials' :class:`Evaluation` and
-    the trials in the user's units (``[runs · pop, n_params]``)."""
+    ``step(states, k_loop, g, redirect=None)`` returns the told states, the trials'
+    :class:`Evaluation` and the trials in the user's units (``[runs · pop, n_params]``).
+    ``redirect(trials)`` (``[runs, pop, n_var]`` engine coordinates, numpy) returns the trials
+    to evaluate and tell instead and a ``[runs, pop]`` mask of the rows it replaced: the
+    targets' searches (:class:`_Aim`)."""
     # at LLVM level 1 both compile sooner and run as fast (_xlaflags.low_opt_options): a
     # first generation compiles them one before and one after the evaluation
     opts = tuple(sorted(low_opt_options().items()))
@@ -324,7 +327,18 @@ def _step_fn(problem: Problem, runs: int, pop: int, mesh=None, space: SearchSpac
     def step(states, k_loop, g, redirect=None):
         trials, states = ask(states, k_loop, g)
         if redirect is not None:  # some rows given to the targets' searches (_targets.py)
-            trials = jnp.asarray(redirect(np.asarray(trials)))
+            new, taken = redirect(np.asarray(trials))
+            if taken.any():
+                # a taken row carries its member's own F, CR and strategy (jDE's "kept"
+                # case): the ask drew them for a DE trial that is not evaluated
+                keep = jnp.asarray(taken)
+                states = dataclasses.replace(
+                    states,
+                    tFi=jnp.where(keep, states.Fi, states.tFi),
+                    tCRi=jnp.where(keep, states.CRi, states.tCRi),
+                    tSi=jnp.where(keep, states.Si, states.tSi),
+                )
+                trials = jnp.asarray(new)
         if mesh is None and "tell" not in compiled:
             f64 = jnp.result_type(float)
             shapes = (
@@ -482,6 +496,20 @@ def _resumed_seen(checkpoint, state: DesignState, space: SearchSpace, problem: P
     return None if rows is None else _merge_front(None, _feasible_rows(*rows))
 
 
+#: Settings of ``[mode] targets`` that matter only with a target: without one they are left
+#: out of a checkpoint's settings, so checkpoints written before targets existed still resume.
+_TARGET_KEYS = ("targets", "target_trials", "target_sigma")
+
+
+def _fingerprinted(settings: dict) -> dict:
+    """The settings a checkpoint records and compares (``cfg.to_dict()`` less the unused
+    target settings)."""
+    if settings["mode"].get("targets"):
+        return settings
+    mode = {k: v for k, v in settings["mode"].items() if k not in _TARGET_KEYS}
+    return {**settings, "mode": mode}
+
+
 def _changed_settings(path, saved: dict, settings: dict) -> str:
     """The message for a resume with other settings, naming the keys that differ."""
     old = saved.get("settings")
@@ -513,27 +541,34 @@ class _Aim:
     """The design loop's side of ``[mode] targets`` (:mod:`._targets`): gives rows of each
     generation to the targets' searches and updates their champions from the told batch."""
 
-    def __init__(self, cfg, problem, space, T, labels, search, times):
+    def __init__(self, cfg, problem, T, labels):
         self.cfg, self.T, self.labels = cfg, T, labels
-        self.lo, self.hi = (np.asarray(b, float) for b in space.bounds())
         self.delta = _targets.target_delta(problem)
-        self.search, self.times = search, times
+        self.search = self.times = self.lo = self.hi = None
+        self.elapsed0 = 0.0  # wall time of the design before this process (a resume)
         self.z_g = self.owner = None
 
     @classmethod
-    def start(cls, cfg, problem, space, checkpoint) -> _Aim | None:
+    def resolve(cls, cfg, problem) -> _Aim | None:
+        """The targets' values (a paper candidate is evaluated here); None without targets."""
         if not cfg.mode.targets:
             return None
         T, labels = _targets.resolve_targets(cfg, problem)
-        runs, n = cfg.mode.runs, len(space.lower)
-        search = _targets.init_search(runs, T, n, cfg.mode.target_sigma)
-        times = np.full((runs, len(T)), np.nan)
-        if checkpoint is not None:  # resumed: the champions as they were saved
+        return cls(cfg, problem, T, labels)
+
+    def start(self, space, checkpoint) -> None:
+        """Fresh champions, or (``checkpoint`` given: a resume) those it saved."""
+        runs, n = self.cfg.mode.runs, len(space.lower)
+        self.lo, self.hi = (np.asarray(b, float) for b in space.bounds())
+        self.search = _targets.init_search(runs, self.T, n, self.cfg.mode.target_sigma)
+        self.times = np.full((runs, len(self.T)), np.nan)
+        if checkpoint is not None:
             saved = read_arrays(checkpoint, "targets_")
             if saved:
-                search = _targets.TargetSearch(*(saved[f] for f in _targets.TargetSearch._fields))
-                times = saved.get("seconds", times)
-        return cls(cfg, problem, space, T, labels, search, times)
+                fields = _targets.TargetSearch._fields
+                self.search = _targets.TargetSearch(*(saved[f] for f in fields))
+                self.times = saved["seconds"]
+                self.elapsed0 = float(saved["elapsed"])
 
     def redirect(self, g: int):
         md = self.cfg.mode
@@ -542,11 +577,15 @@ class _Aim:
             self.z_g, self.owner = _targets.propose(
                 self.search, trials, self.lo, self.hi, md.target_trials, md.seed, g
             )
-            return self.z_g
+            return self.z_g, self.owner >= 0
 
         return apply
 
     def told(self, ev, g: int, seconds: float) -> None:
+        """Update the champions from generation ``g``'s evaluation; ``seconds`` since this
+        process's design started (a resumed design adds the time before)."""
+        seconds = self.elapsed0 + seconds
+        self.elapsed = seconds
         runs, pop = self.owner.shape
         F = np.asarray(ev.F).reshape(runs, pop, -1)
         G = np.asarray(ev.G).reshape(runs, pop, -1)
@@ -568,6 +607,7 @@ class _Aim:
         fields = zip(self.search._fields, self.search, strict=True)
         out = {f"targets_{f}": np.asarray(v) for f, v in fields}
         out["targets_seconds"] = self.times
+        out["targets_elapsed"] = np.asarray(getattr(self, "elapsed", self.elapsed0))
         return out
 
     def summary(self) -> tuple[dict[str, Any], ...]:
@@ -575,13 +615,19 @@ class _Aim:
         for t, label in enumerate(self.labels):
             reached = self.search.reached[:, t]
             hit = reached >= 0
+            # the run that reached it first (earliest generation, then earliest time)
+            first = (
+                min(np.flatnonzero(hit), key=lambda r: (reached[r], self.times[r, t]))
+                if hit.any()
+                else None
+            )
             out.append(
                 {
                     "target": label,
                     "values": self.T[t].tolist(),
                     "achievement": float(np.min(self.search.a[:, t])),
-                    "reached_generation": int(reached[hit].min()) if hit.any() else None,
-                    "reached_seconds": float(np.nanmin(self.times[:, t])) if hit.any() else None,
+                    "reached_generation": None if first is None else int(reached[first]),
+                    "reached_seconds": None if first is None else float(self.times[first, t]),
                     "trials": int(self.search.spent[:, t].sum()),
                 }
             )
@@ -640,6 +686,7 @@ def design(
     k_init, k_loop = _keys(cfg.mode.seed, runs)
     space = search_space(cfg, problem)
     bounds = tuple(jnp.asarray(b) for b in space.bounds())
+    aim = _Aim.resolve(cfg, problem)  # [mode] targets: checked and evaluated before any run
 
     def init_one(k):
         st = _mode.init(k, mcfg, bounds)
@@ -651,7 +698,7 @@ def design(
         hv=jnp.full((runs, n_gen + 1), jnp.nan),
         feasible=jnp.full((runs, n_gen + 1), jnp.nan),
     )
-    settings = cfg.to_dict()
+    settings = _fingerprinted(cfg.to_dict())
     meta = {"fingerprint": fingerprint(settings), "generation": 0, "settings": settings}
     start = 0
     if resume and checkpoint is not None and Path(checkpoint).exists():
@@ -683,7 +730,8 @@ def design(
     seen = None
     if keep_seen and start > 0:
         seen = _resumed_seen(checkpoint, state, space, problem)
-    aim = _Aim.start(cfg, problem, space, checkpoint if start > 0 else None)
+    if aim is not None:
+        aim.start(space, checkpoint if start > 0 else None)
     for g in range(start, n_gen + 1):
         tg = time.perf_counter()
         redirect = aim.redirect(g) if aim is not None else None

@@ -2,25 +2,28 @@
 
 A designer often has a design to beat (the paper's K2, a controller in service) or a
 specification. With targets, each generation of every run gives ``target_trials`` of its
-``pop_size`` trials to a (1 + λ) evolution strategy per target that is not yet reached: its
-parent, the *champion*, is the feasible design evaluated so far with the least achievement
-value (Wierzbicki's achievement function, on a log scale)
+``pop_size`` trials, shared in turn, to a (1 + λ) evolution strategy per target that is not
+yet reached: its parent, the *champion*, is the feasible design evaluated so far with the
+least achievement value (Wierzbicki's achievement function, on a log scale)
 
     a(F) = max_k log((F_k + δ_k) / (t_k + δ_k)),   δ = 1e-4 · the HV reference point,
 
-which is ≤ 0 exactly where ``F`` is at least as good as the target ``t`` in every objective.
+which is ≤ 0 where ``F`` is at least as good as the target ``t`` in every objective (it
+ranks the rows; *reached* is decided by ``F ≤ t`` itself, which rounding cannot blur).
 Every trial of the generation, the engine's own included, can become the champion; the ES
-draws ``z + σ N(0, I)`` in the engine's coordinates (log θ for the UUV's weights), σ grows
-by 1.5 when the generation's new champion is one of its draws and shrinks by 0.8 otherwise,
-and starts again from ``target_sigma`` when it falls below ``SIGMA_MIN`` (a stalled step).
-A target no longer draws trials once reached, so its rows go back to the engine. The ES's
-trials are told to the engine like its own: survival decides whether they stay in the
-population.
+draws ``z + σ N(0, I)`` in the engine's coordinates (``log(θ + s)`` where the search is in
+log scale, as for the UUV's weights; the user's units where it is linear), σ grows by 1.5 when
+the generation's new
+champion is one of its draws and shrinks by 0.8 otherwise, and starts again from
+``target_sigma`` when it falls below ``SIGMA_MIN`` (a stalled step). A target no longer draws
+trials once reached, so its rows go back to the engine. The ES's trials are told to the
+engine like its own (with the F, CR and strategy of the member whose row they took, so jDE's
+self-adaptation is not credited with them): survival decides whether they stay.
 
 Measured on the default UUV design at the paper's budget (one run of 80 × 65 generations;
-README "Aiming at a design inside the budget"): with ``targets = ["K2"]`` and 8 trials a
-generation the front weakly dominates K2 in 8 of seeds 0–9 (none without), at a mean HV cost
-of about 0.0006.
+README "Beating K2 inside the budget"): with ``targets = ["K2"]`` and 8 trials a generation
+the front weakly dominates K2 in 6 of seeds 0–9 (none without; 3 to 8 of 10 in versions that
+differed in small ways), at a mean HV cost of 0.0015.
 
 The draws use ``numpy.random.default_rng((seed, run, generation, 0x7A26))``: a resumed design
 draws what an uninterrupted one draws, and the state below is saved in the checkpoint.
@@ -80,8 +83,8 @@ def init_search(runs: int, targets: np.ndarray, n_var: int, sigma0: float) -> Ta
 
 
 def _active(ts: TargetSearch, r: int) -> np.ndarray:
-    """Targets of run ``r`` that draw trials: a champion exists and it does not reach them."""
-    return np.flatnonzero(np.isfinite(ts.a[r]) & (ts.a[r] > 0.0))
+    """Targets of run ``r`` that draw trials: a champion exists and none has reached them."""
+    return np.flatnonzero(np.isfinite(ts.a[r]) & (ts.reached[r] < 0))
 
 
 def propose(
@@ -107,9 +110,12 @@ def propose(
             continue
         rng = np.random.default_rng((int(seed), r, int(generation), 0x7A26))
         for j in range(min(n_trials, pop)):
-            t = act[j % act.size]
+            # in turn, from a start that moves with the generation: with more targets than
+            # rows, each still gets rows (a fixed start would starve the last ones)
+            t = act[(j + int(generation)) % act.size]
             row = pop - 1 - j
-            trials[r, row] = np.clip(ts.z[r, t] + ts.sigma[r, t] * rng.standard_normal(n), lo, hi)
+            step = ts.sigma[r, t] * rng.standard_normal(n)
+            trials[r, row] = np.clip(ts.z[r, t] + step, lo, hi)
             owner[r, row] = t
     return trials, owner
 
@@ -133,8 +139,11 @@ def update(
     for r in range(trials.shape[0]):
         feas = np.all(G[r] <= 0.0, axis=1) & np.all(np.isfinite(F[r]), axis=1)
         A = np.full((len(feas), len(targets)), np.inf)
+        meets = np.zeros((len(feas), len(targets)), bool)
         if feas.any():
-            A[feas] = achievement(F[r][feas], targets, delta)
+            with np.errstate(invalid="ignore"):  # a NaN never ranks first
+                A[feas] = np.nan_to_num(achievement(F[r][feas], targets, delta), nan=np.inf)
+            meets[feas] = np.all(F[r][feas][:, None, :] <= targets[None], axis=-1)
         for t in range(len(targets)):
             drew = owner[r] == t
             spent[r, t] += int(drew.sum())
@@ -147,7 +156,7 @@ def update(
                     sigma[r, t] = sigma0
             if improved:
                 a[r, t], z[r, t] = A[k, t], trials[r, k]
-            if reached[r, t] < 0 and a[r, t] <= 0.0:
+            if reached[r, t] < 0 and meets[:, t].any():
                 reached[r, t] = generation
     return TargetSearch(z, a, sigma, reached, spent)
 
@@ -178,7 +187,13 @@ def resolve_targets(cfg, problem) -> tuple[np.ndarray, tuple[str, ...]]:
         )
     cand_F = None
     if names:
-        cand_F = np.asarray(problem.evaluate(uuv.paper_candidates()).F)
+        K = uuv.paper_candidates()
+        if K.shape[1] != np.shape(problem.bounds[0])[0]:
+            raise ValueError(
+                f"mode.targets: {names[0]} has {K.shape[1]} parameters (Table III), this "
+                f"design {np.shape(problem.bounds[0])[0]}: give {n_obj} objective values"
+            )
+        cand_F = np.asarray(problem.evaluate(K).F)
     for t in entries:
         if isinstance(t, str):
             key = t.strip().upper()

@@ -1,5 +1,8 @@
 """TOML design configuration: defaults, round trip and every kind of bad input named clearly."""
 
+import json
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -84,8 +87,10 @@ def test_toml_file(tmp_path):
         ({"mode": {"targets": [[1.0, 2.0]]}}, r"mode.targets\[0\]: expected 5 entries"),
         ({"mode": {"targets": ["K2", [1, 2, 3, 4, float("nan")]]}}, r"targets\[1\]: contains non"),
         ({"mode": {"targets": {"K2": 1}}}, "mode.targets: expected a list of names"),
-        ({"mode": {"targets": ["K2"], "target_trials": 81}}, r"target_trials \(81\) cannot"),
-        ({"mode": {"target_sigma": 0.0}}, "mode.target_sigma: must be > 0"),
+        ({"mode": {"targets": ["K2"], "target_trials": 80}}, r"target_trials \(80\) must be"),
+        ({"mode": {"target_sigma": 0.0}}, r"mode.target_sigma: must lie in \[0.01, 10\]"),
+        ({"mode": {"targets": [1, 2, 3, 4, 5]}}, r"one target: wrap it, targets = \[\[1, 2"),
+        ({"mode": {"targets": [[1, 2, 3, 4, -5]]}}, r"targets\[0\]: objective values must be ≥ 0"),
         (
             {
                 "plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]},
@@ -199,6 +204,14 @@ def test_cli_overrides_keep_the_rest_and_are_validated():
     cfg = with_overrides(base, mode={"targets": ["k2", [2.5, 0, 3e-4, 10.3, 3460]]})
     assert cfg.mode.targets == ("K2", (2.5, 0.0, 3e-4, 10.3, 3460.0))
     assert with_overrides(cfg, mode={}).mode == cfg.mode
+    arr = with_overrides(base, mode={"targets": [np.array([2.5, 0, 3e-4, 10.3, 3460])]})
+    assert arr.mode.targets == ((2.5, 0.0, 3e-4, 10.3, 3460.0),)
+    json.dumps(replace(base, mode=replace(base.mode, targets=(np.ones(5),))).to_dict())
+    # the paper's candidates are targets of the UUV design only, also through the overrides
+    plant = {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]}
+    custom = config_from_dict({"name": "mine", "plant": plant})
+    with pytest.raises(ConfigError, match="K2 is a paper candidate of the UUV design only"):
+        with_overrides(custom, mode={"targets": ["K2"]})
 
 
 def test_public_api_names_resolve():

@@ -304,7 +304,7 @@ def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypat
         zc = np.log(aimed[0][0].reshape(2, 8, -1)[r, champ[r]] + space.shift)
         z1 = np.log(x1[r, 5:] + space.shift)
         inside = (z1 > lo + 1e-9) & (z1 < hi - 1e-9)  # the clipped components aside
-        assert np.all(np.abs(z1 - zc)[inside] < 6 * 0.2)
+        assert np.all((np.abs(z1 - zc) < 6 * 0.2)[inside])
     (t,) = res.targets
     assert t["reached_generation"] is None and t["trials"] == 3 * 2 * 2  # generations 1, 2
     told = np.concatenate([e.F[np.all(e.G <= 0, axis=1)] for _, e in aimed])
@@ -318,7 +318,12 @@ def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypat
     assert met.targets[0]["reached_generation"] == 0 and met.targets[0]["trials"] == 0
     np.testing.assert_array_equal(met.front_x, base.front_x)
 
-    # kill after generation 1 and resume: the same draws, front and champions
+    # kill after generation 1 and resume: the same draws, front and champions, and the
+    # wall time of a target reached before the kill is the one the checkpoint saved
+    from jaxmode.pipeline._checkpoint import read_arrays
+
+    both = (far, easy)
+    full = design(with_targets(both), checkpoint=tmp_path / "full.npz", problem=problem)
     ck = tmp_path / "ck.npz"
 
     def kill(info):
@@ -326,13 +331,22 @@ def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypat
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        design(with_targets((far,)), checkpoint=ck, progress=kill, problem=problem)
-    again = design(with_targets((far,)), checkpoint=ck, resume=True, problem=problem)
-    np.testing.assert_array_equal(again.front_x, res.front_x)
-    assert again.targets == res.targets  # not reached: no wall time in either
+        design(with_targets(both), checkpoint=ck, progress=kill, problem=problem)
+    saved_s = float(read_arrays(ck, "targets_")["seconds"][0, 1])
+    again = design(with_targets(both), checkpoint=ck, resume=True, problem=problem)
+    np.testing.assert_array_equal(again.front_x, full.front_x)
+    a_full, a_again = read_arrays(tmp_path / "full.npz", "targets_"), read_arrays(ck, "targets_")
+    for f in _targets.TargetSearch._fields:
+        np.testing.assert_array_equal(a_again[f], a_full[f])
+    assert [{**t, "reached_seconds": None} for t in again.targets] == [
+        {**t, "reached_seconds": None} for t in full.targets
+    ]
+    assert again.targets[0]["reached_seconds"] is None  # far: never reached
+    assert again.targets[1]["reached_generation"] == 0
+    assert again.targets[1]["reached_seconds"] == saved_s > 0
     # other target settings are other settings, named
     with pytest.raises(ValueError, match=r"mode.target_trials \(checkpoint 3, now 4\)"):
-        design(with_targets((far,), target_trials=4), checkpoint=ck, resume=True, problem=problem)
+        design(with_targets(both, target_trials=4), checkpoint=ck, resume=True, problem=problem)
 
 
 def test_the_front_is_every_non_dominated_feasible_design_evaluated(problem, tmp_path, monkeypatch):

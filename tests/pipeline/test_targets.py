@@ -23,29 +23,32 @@ def test_achievement_is_nonpositive_exactly_where_the_row_weakly_dominates():
     np.testing.assert_array_equal(T.achievement(targets, targets, delta).diagonal(), 0.0)
 
 
-def _search(a, z=None, sigma=0.2, runs=1, n=3):
+def _search(a, z=None, sigma=0.2, runs=1, n=3, reached=None):
     a = np.asarray(a, float).reshape(runs, -1)
     n_t = a.shape[1]
     ts = T.init_search(runs, np.zeros((n_t, 2)), n, sigma)
     z = np.zeros((runs, n_t, n)) if z is None else np.asarray(z, float)
+    if reached is not None:
+        ts = ts._replace(reached=np.asarray(reached, np.int64).reshape(runs, -1))
     return ts._replace(a=a, z=z)
 
 
 def test_propose_takes_the_last_rows_for_the_active_targets_in_turn():
-    lo, hi = np.full(3, -1.0), np.full(3, 1.0)
+    lo, hi = np.full(3, -10.0), np.full(3, 10.0)
     trials = np.arange(8 * 3, dtype=float).reshape(1, 8, 3) / 100
-    # target 0 active, target 1 reached (a ≤ 0), target 2 without a champion, target 3 active
+    # target 0 active, target 1 reached, target 2 without a champion, target 3 active
     z = np.zeros((1, 4, 3))
-    z[0, 3] = 0.5
-    ts = _search([0.3, -0.1, np.inf, 0.2], z=z)
+    z[0, 0], z[0, 3] = -5.0, 5.0
+    ts = _search([0.3, -0.1, np.inf, 0.2], z=z, reached=[-1, 2, -1, -1])
     out, owner = T.propose(ts, trials, lo, hi, 5, seed=1, generation=4)
     assert owner[0, :3].tolist() == [-1, -1, -1]
-    # rows 7, 6, 5, 4, 3 go to targets 0, 3, 0, 3, 0
+    # rows 7, 6, 5, 4, 3 go to the active targets 0 and 3 in turn (generation 4: from 0)
     assert owner[0, 3:].tolist() == [0, 3, 0, 3, 0]
     np.testing.assert_array_equal(out[0, :3], trials[0, :3])  # the engine's rows stay
     assert np.all(out >= lo) and np.all(out <= hi)
-    # draws around each target's champion (σ 0.2: within 1 of it, clipped to the box)
-    assert np.all(np.abs(out[0, owner[0] == 3] - 0.5) <= 1.0)
+    # each draw lies around its own target's champion (σ 0.2; champions 10 apart)
+    for t in (0, 3):
+        assert np.all(np.abs(out[0, owner[0] == t] - z[0, t]) < 5 * 0.2)
     assert not np.shares_memory(out, trials)
     # the same seed and generation draw the same; another generation draws others
     again, _ = T.propose(ts, trials, lo, hi, 5, seed=1, generation=4)
@@ -54,10 +57,20 @@ def test_propose_takes_the_last_rows_for_the_active_targets_in_turn():
     assert not np.array_equal(other[0, 3:], out[0, 3:])
 
 
+def test_more_targets_than_rows_each_get_rows():
+    ts = _search([0.3, 0.2, 0.1])
+    got = set()
+    for g in range(3):
+        _, owner = T.propose(ts, np.zeros((1, 6, 3)), np.zeros(3), np.ones(3), 2, 0, g)
+        got |= set(owner[owner >= 0].tolist())
+    assert got == {0, 1, 2}
+
+
 def test_propose_leaves_the_trials_alone_without_an_active_target():
     trials = np.ones((2, 6, 3))
-    for a in ([np.inf, np.inf], [-0.5, 0.0]):  # no champion yet; every target reached
-        ts = _search(np.tile(a, 2), runs=2)
+    # no champion yet; every target reached
+    for a, reached in (([np.inf, np.inf], None), ([-0.5, 0.0], [3, 0])):
+        ts = _search(np.tile(a, 2), runs=2, reached=None if reached is None else reached * 2)
         out, owner = T.propose(ts, trials, np.zeros(3), np.full(3, 2.0), 4, seed=0, generation=1)
         np.testing.assert_array_equal(out, trials)
         assert np.all(owner == -1)
@@ -96,6 +109,19 @@ def test_update_keeps_the_best_feasible_row_and_adapts_the_step():
     # once reached, the generation is kept
     new3 = T.update(new2, trials, owner, F2 * 0.5, G2, targets, delta, sigma0=0.1, generation=9)
     assert new3.reached[0, 0] == 4
+
+
+def test_a_nan_achievement_never_wins():
+    # an objective below -δ makes the log NaN (not for the built-in objectives, ≥ 0)
+    targets = np.array([[1.0, 1.0]])
+    ts = _search([0.5])
+    F = np.array([[[-1.0, 0.5], [0.9, 1.2]]])
+    new = T.update(
+        ts, np.arange(6.0).reshape(1, 2, 3), np.array([[-1, -1]]), F, np.zeros((1, 2, 1)),
+        targets, np.full(2, 1e-3), sigma0=0.2, generation=1,
+    )  # fmt: skip
+    assert np.isfinite(new.a[0, 0]) and new.a[0, 0] < 0.5
+    np.testing.assert_array_equal(new.z[0, 0], [3.0, 4.0, 5.0])
 
 
 def test_a_stalled_step_starts_again():
