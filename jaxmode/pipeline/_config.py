@@ -361,7 +361,9 @@ def with_overrides(
                 del raw["mode"][k]
     merged = config_from_dict(
         {
-            "name": cfg.name,  # the paper's candidates are targets of the UUV design only
+            # the paper's candidates are targets of the UUV design only (a name set through
+            # dataclasses.replace need not pass the file's identifier check)
+            "name": cfg.name if cfg.name.isidentifier() else "custom",
             "mode": {**raw["mode"], **mode},
             "selection": {**raw["selection"], **(selection or {})},
         }

@@ -567,8 +567,8 @@ class _Aim:
             if saved:
                 fields = _targets.TargetSearch._fields
                 self.search = _targets.TargetSearch(*(saved[f] for f in fields))
-                self.times = saved["seconds"]
-                self.elapsed0 = float(saved["elapsed"])
+                self.times = saved.get("seconds", self.times)
+                self.elapsed0 = float(saved.get("elapsed", 0.0))
 
     def redirect(self, g: int):
         md = self.cfg.mode

@@ -212,6 +212,8 @@ def test_cli_overrides_keep_the_rest_and_are_validated():
     custom = config_from_dict({"name": "mine", "plant": plant})
     with pytest.raises(ConfigError, match="K2 is a paper candidate of the UUV design only"):
         with_overrides(custom, mode={"targets": ["K2"]})
+    # a name set in code need not be an identifier
+    assert with_overrides(replace(base, name="uuv-2"), mode={"seed": 1}).name == "uuv-2"
 
 
 def test_public_api_names_resolve():

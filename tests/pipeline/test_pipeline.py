@@ -333,6 +333,12 @@ def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypat
     with pytest.raises(KeyboardInterrupt):
         design(with_targets(both), checkpoint=ck, progress=kill, problem=problem)
     saved_s = float(read_arrays(ck, "targets_")["seconds"][0, 1])
+    # a checkpoint without the elapsed time (this feature's first version) resumes too
+    old = tmp_path / "old.npz"
+    with np.load(ck) as data:
+        np.savez(old, **{k: data[k] for k in data.files if k != "targets_elapsed"})
+    first = design(with_targets(both), checkpoint=old, resume=True, problem=problem)
+    np.testing.assert_array_equal(first.front_x, full.front_x)
     again = design(with_targets(both), checkpoint=ck, resume=True, problem=problem)
     np.testing.assert_array_equal(again.front_x, full.front_x)
     a_full, a_again = read_arrays(tmp_path / "full.npz", "targets_"), read_arrays(ck, "targets_")
