@@ -10,20 +10,20 @@ least achievement value (Wierzbicki's achievement function, on a log scale)
 
 which is ≤ 0 where ``F`` is at least as good as the target ``t`` in every objective (it
 ranks the rows; *reached* is decided by ``F ≤ t`` itself, which rounding cannot blur).
-Every trial of the generation, the engine's own included, can become the champion; the ES
-draws ``z + σ N(0, I)`` in the engine's coordinates (``log(θ + s)`` where the search is in
-log scale, as for the UUV's weights; the user's units where it is linear), σ grows by 1.5 when
-the generation's new
-champion is one of its draws and shrinks by 0.8 otherwise, and starts again from
-``target_sigma`` when it falls below ``SIGMA_MIN`` (a stalled step). A target no longer draws
-trials once reached, so its rows go back to the engine. The ES's trials are told to the
-engine like its own (with the F, CR and strategy of the member whose row they took, so jDE's
-self-adaptation is not credited with them): survival decides whether they stay.
+Every trial of the generation, the engine's own included, can become the champion. The ES
+draws mirrored pairs ``z ± σ N(0, I)`` in the engine's coordinates (``log(θ + s)`` where the
+search is in log scale, as for the UUV's weights; the user's units where it is linear). σ
+grows by 1.5 when the generation's new champion is one of its draws and shrinks by 0.8
+otherwise, and starts again from ``target_sigma`` when it falls below ``SIGMA_MIN`` (a stalled
+step). A target no longer draws trials once reached, so its rows go back to the engine. The
+ES's trials are told to the engine like its own (with the F, CR and strategy of the member
+whose row they took, so jDE's self-adaptation is not credited with them): survival decides
+whether they stay.
 
 Measured on the default UUV design at the paper's budget (one run of 80 × 65 generations;
 README "Beating K2 inside the budget"): with ``targets = ["K2"]`` and 8 trials a generation
-the front weakly dominates K2 in 6 of seeds 0–9 (none without; 3 to 8 of 10 in versions that
-differed in small ways), at a mean HV cost of 0.0015.
+the front weakly dominates K2 in 8 of seeds 0–9 (none without; 3 to 8 of 10 in versions that
+differed in small ways), at a mean HV cost of 0.0010.
 
 The draws use ``numpy.random.default_rng((seed, run, generation, 0x7A26))``: a resumed design
 draws what an uninterrupted one draws, and the state below is saved in the checkpoint.
@@ -109,12 +109,21 @@ def propose(
         if act.size == 0:
             continue
         rng = np.random.default_rng((int(seed), r, int(generation), 0x7A26))
+        prev = {}
         for j in range(min(n_trials, pop)):
             # in turn, from a start that moves with the generation: with more targets than
             # rows, each still gets rows (a fixed start would starve the last ones)
             t = act[(j + int(generation)) % act.size]
             row = pop - 1 - j
-            step = ts.sigma[r, t] * rng.standard_normal(n)
+            # mirrored sampling: a target's draws come in pairs d, −d (Brockhoff, Auger,
+            # Hansen, Arnold & Hohm, PPSN 2010: a (1 + λ)-ES needs fewer evaluations so). UUV
+            # seeds 0–9 with K2: 8 of 10 reached, mean HV 0.7005, against 6 of 10 and 0.6999
+            # with independent draws (2026-12-24)
+            if (j // act.size) % 2 == 1:
+                step = -prev[t]
+            else:
+                step = ts.sigma[r, t] * rng.standard_normal(n)
+            prev[t] = step
             trials[r, row] = np.clip(ts.z[r, t] + step, lo, hi)
             owner[r, row] = t
     return trials, owner

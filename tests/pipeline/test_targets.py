@@ -50,6 +50,10 @@ def test_propose_takes_the_last_rows_for_the_active_targets_in_turn():
     for t in (0, 3):
         assert np.all(np.abs(out[0, owner[0] == t] - z[0, t]) < 5 * 0.2)
     assert not np.shares_memory(out, trials)
+    # mirrored pairs: each target's second draw is its first reflected through the champion
+    np.testing.assert_allclose(out[0, 5] - z[0, 0], -(out[0, 7] - z[0, 0]), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out[0, 4] - z[0, 3], -(out[0, 6] - z[0, 3]), rtol=0, atol=1e-15)
+    assert not np.allclose(out[0, 3] - z[0, 0], out[0, 7] - z[0, 0])  # a fresh third draw
     # the same seed and generation draw the same; another generation draws others
     again, _ = T.propose(ts, trials, lo, hi, 5, seed=1, generation=4)
     np.testing.assert_array_equal(again, out)
