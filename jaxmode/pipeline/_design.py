@@ -546,6 +546,7 @@ class _Aim:
         self.delta = _targets.target_delta(problem)
         self.search = self.times = self.lo = self.hi = None
         self.elapsed0 = 0.0  # wall time of the design before this process (a resume)
+        self.elapsed = 0.0  # wall time of the design at the last told generation
         self.z_g = self.owner = None
 
     @classmethod
@@ -569,6 +570,7 @@ class _Aim:
                 self.search = _targets.TargetSearch(*(saved[f] for f in fields))
                 self.times = saved.get("seconds", self.times)
                 self.elapsed0 = float(saved.get("elapsed", 0.0))
+        self.elapsed = self.elapsed0
 
     def redirect(self, g: int):
         md = self.cfg.mode
@@ -607,7 +609,7 @@ class _Aim:
         fields = zip(self.search._fields, self.search, strict=True)
         out = {f"targets_{f}": np.asarray(v) for f, v in fields}
         out["targets_seconds"] = self.times
-        out["targets_elapsed"] = np.asarray(getattr(self, "elapsed", self.elapsed0))
+        out["targets_elapsed"] = np.asarray(self.elapsed)
         return out
 
     def summary(self) -> tuple[dict[str, Any], ...]:

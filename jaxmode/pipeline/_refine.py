@@ -51,6 +51,7 @@ from ..moo._archive import nondominated_mask, reduce_front
 from ._design import hv_reference, normalized_hv
 from ._problem import Problem
 from ._surrogates import SurrogateSettings, barrier, chunked, make_value_and_jacobian
+from ._targets import achievement
 
 #: Largest batch of one jitted surrogate-Jacobian call (see make_value_and_jacobian).
 JAC_CHUNK = 8
@@ -204,10 +205,9 @@ def _scalarize(
 
 
 def _achievement(F: np.ndarray, target: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """``max_k log((F_k + δ_k) / (target_k + δ_k))`` per row: ≤ 0 exactly where the row is at
-    least as good as the target in every objective (Wierzbicki's achievement function, on
-    the log scale of the scalarizations)."""
-    return np.max(np.log((F + delta) / (target + delta)), axis=-1)
+    """:func:`._targets.achievement` of the rows for one target (``[N]``): ≤ 0 where the row is
+    at least as good as the target in every objective."""
+    return achievement(F, np.asarray(target)[None], delta)[:, 0]
 
 
 def _search_toward(

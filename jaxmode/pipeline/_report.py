@@ -334,7 +334,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         # [mode] targets: searched inside the budget (pipeline/_targets.py); whether the front
         # weakly dominates each is judged on the front itself
         "targets": [
-            {**t, "weakly_dominated_by_front": bool(np.any(np.all(front.F <= t["values"], axis=1)))}
+            {**t, "weakly_dominated_by_front": weakly_dominated(front.F, np.asarray(t["values"]))}
             for t in result.targets
         ],
         "reduced": [

@@ -53,7 +53,7 @@ class TargetSearch(NamedTuple):
     z: np.ndarray  # [runs, T, n_var] champion in engine coordinates (NaN: none yet)
     a: np.ndarray  # [runs, T] its achievement value (+inf: none yet)
     sigma: np.ndarray  # [runs, T] step of its ES
-    reached: np.ndarray  # [runs, T] generation at which a ≤ 0 first held (-1: not yet)
+    reached: np.ndarray  # [runs, T] generation at which a design first had F ≤ t (-1: not yet)
     spent: np.ndarray  # [runs, T] trials drawn for it so far
 
 
@@ -182,7 +182,6 @@ def resolve_targets(cfg, problem) -> tuple[np.ndarray, tuple[str, ...]]:
         these settings, a vector of the wrong length or non-finite, or a value ≤ −δ.
     """
     from ..plants import uuv
-    from ._design import hv_reference
 
     entries = tuple(cfg.mode.targets)
     n_obj = problem.n_obj
@@ -222,7 +221,7 @@ def resolve_targets(cfg, problem) -> tuple[np.ndarray, tuple[str, ...]]:
             rows.append(F)
             labels.append("(" + ", ".join(f"{v:.4g}" for v in F) + ")")
     T = np.asarray(rows, float).reshape(len(rows), n_obj)
-    delta = DELTA_FRACTION * np.asarray(hv_reference(problem), float)
+    delta = target_delta(problem)
     if np.any(T + delta <= 0):
         raise ValueError(f"mode.targets: every value must be > -δ = {(-delta).tolist()}")
     return T, tuple(labels)

@@ -258,14 +258,9 @@ def test_resume_gives_the_same_archive(problem, tmp_path):
         design(cfg, checkpoint=ck, resume=True)
 
 
-def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypatch):
-    """[mode] targets (pipeline/_targets.py): from generation 1 the last target_trials rows
-    of each run are the ES's draws around its champion, the best feasible design so far; the
-    other rows are the engine's own. A target reached by the initial population takes no row
-    (the design is then the one without it), and a resumed design draws what an
-    uninterrupted one draws."""
-    from jaxmode.pipeline import _design, _targets
-
+def _record_evaluations(monkeypatch):
+    """Record every ``Problem.evaluate_traced`` call's (θ, evaluation) as host arrays; returns
+    the list and the real method (to put back)."""
     seen = []
     real = Problem.evaluate_traced
 
@@ -275,6 +270,18 @@ def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypat
         return ev
 
     monkeypatch.setattr(Problem, "evaluate_traced", record)
+    return seen, real
+
+
+def test_targets_take_rows_of_the_budget_and_resume(problem, tmp_path, monkeypatch):
+    """[mode] targets (pipeline/_targets.py): from generation 1 the last target_trials rows
+    of each run are the ES's draws around its champion, the best feasible design so far; the
+    other rows are the engine's own. A target reached by the initial population takes no row
+    (the design is then the one without it), and a resumed design draws what an
+    uninterrupted one draws."""
+    from jaxmode.pipeline import _design, _targets
+
+    seen, real = _record_evaluations(monkeypatch)
     base = design(_tiny(seed=4, generations=2), problem=problem)
     plain = seen[:3]
     seen.clear()
@@ -363,15 +370,7 @@ def test_the_front_is_every_non_dominated_feasible_design_evaluated(problem, tmp
     from jaxmode.moo._archive import nondominated_mask
     from jaxmode.pipeline import _checkpoint, _design
 
-    seen = []
-    real = Problem.evaluate_traced
-
-    def record(self, theta):
-        ev = real(self, theta)
-        seen.append((np.asarray(theta), jax.tree.map(np.asarray, ev)))
-        return ev
-
-    monkeypatch.setattr(Problem, "evaluate_traced", record)
+    seen, real = _record_evaluations(monkeypatch)
     res = design(_tiny(seed=3, generations=3), checkpoint=tmp_path / "ck.npz", problem=problem)
     monkeypatch.setattr(Problem, "evaluate_traced", real)
     X = np.concatenate([x for x, _ in seen[:4]])  # the 4 generations' trials (then the front)
