@@ -43,7 +43,11 @@ _MAX_BYTES = 4 * 1024**3
 _CACHE = os.environ.setdefault(
     "JAXMODE_CACHE_DIR", str(Path(__file__).resolve().parents[1] / ".jax_cache" / "tests")
 )
-if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "yes", "on"}:
+# (importing jaxmode's modules starts no JAX backend: the flags below still take effect)
+from jaxmode.pipeline._cache import disabled_by_env, env_flag  # noqa: E402
+from jaxmode.pipeline._xlaflags import ENV_OFF, _user_flags  # noqa: E402
+
+if not disabled_by_env():  # JAXMODE_NO_CACHE, read as the library reads it
     # JAX reads these when a subprocess imports it; the values match jaxmode.enable_cache
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE)
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
@@ -66,10 +70,6 @@ if os.environ.get("JAXMODE_NO_CACHE", "").strip().lower() not in {"1", "true", "
 #: as the command line compiles them (synthesis, margin, e_ss, ask and tell at level 1, the
 #: rest at XLA's), plain and inside shard_map's outer jit, and the test checks the options.
 SUITE_OPT_LEVEL = "--xla_backend_optimization_level=1"
-# (importing jaxmode's modules starts no JAX backend: the flag still takes effect)
-from jaxmode.pipeline._cache import env_flag  # noqa: E402
-from jaxmode.pipeline._xlaflags import ENV_OFF, _user_flags  # noqa: E402
-
 if not (env_flag(ENV_OFF) or _user_flags(SUITE_OPT_LEVEL.split("=")[0])):
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {SUITE_OPT_LEVEL}".strip()
 
