@@ -104,6 +104,18 @@ SCRIPT = textwrap.dedent(
     out["archive_F_inf_same"] = bool(np.array_equal(np.isfinite(f1), np.isfinite(f2)))
     out["front_equal"] = bool(np.array_equal(r1.front_x, r2.front_x))
     out["selected_equal"] = r1.selected == r2.selected
+    # targets (the ES's rows are drawn on the host, before the mesh's evaluation): the same
+    # draws, front and champions on two devices as on one; a target out of reach draws in
+    # every generation
+    from dataclasses import replace
+    far = tuple(float(v) for v in 0.01 * np.min(r1.front.F, axis=0))
+    aimed = replace(cfg, mode=replace(cfg.mode, targets=(far,), target_trials=2))
+    t1, t2 = design(aimed, problem=prob), design(aimed, problem=prob, devices=2)
+    keys = ("reached_generation", "trials", "achievement")
+    out["targets_one"] = [[t[k] for k in keys] for t in t1.targets]
+    out["targets_two"] = [[t[k] for k in keys] for t in t2.targets]
+    out["targets_front_equal"] = bool(np.array_equal(t1.front_x, t2.front_x))
+    out["targets_moved_front"] = not np.array_equal(t1.front_x, r1.front_x)
     # a design under another default device does not take the tell compiled for the first
     # (kept by argument signature, placements included): its state stays on that device
     with jax.default_device(jax.devices()[1]):
@@ -177,6 +189,12 @@ def test_sharded_design_same_archive(two_device_run):
     # design traced its own, and the sharded one's first generation once more than that)
     assert r["tell_traces"] == 1
     assert r["other_device"] == [r["second_device"]] and r["other_device_same_front"]
+    # [mode] targets under devices=: the ES's trials (2 of 8 rows in each of the 2
+    # generations) and its champion are the same sharded or not, and they change the design
+    assert r["targets_one"] == r["targets_two"]
+    (reached, trials, achievement), = r["targets_one"]
+    assert reached is None and trials == 2 * 2 and achievement > 0
+    assert r["targets_front_equal"] and r["targets_moved_front"]
 
 
 def test_mesh_arguments_validated():
