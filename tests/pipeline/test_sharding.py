@@ -192,7 +192,7 @@ def test_sharded_design_same_archive(two_device_run):
     # [mode] targets under devices=: the ES's trials (2 of 8 rows in each of the 2
     # generations) and its champion are the same sharded or not, and they change the design
     assert r["targets_one"] == r["targets_two"]
-    (reached, trials, achievement), = r["targets_one"]
+    ((reached, trials, achievement),) = r["targets_one"]
     assert reached is None and trials == 2 * 2 and achievement > 0
     assert r["targets_front_equal"] and r["targets_moved_front"]
 
