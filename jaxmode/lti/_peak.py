@@ -20,6 +20,11 @@ from ._ss import SS, evalfr
 Array = jax.Array
 
 
+def _unbounded_as_inf(v: Array) -> Array:
+    """NaN and +inf as +inf; −inf (no value) and finite values unchanged."""
+    return jnp.where(jnp.isnan(v), jnp.inf, v)
+
+
 def sup_over_frequency(
     f: Callable[[Array], Array],
     omega: Array,
@@ -44,8 +49,10 @@ def sup_over_frequency(
     Parameters
     ----------
     f : callable
-        Jittable, ``f(omega_scalar) -> real scalar``. Non-finite values count as ``+inf``
-        (a pole on the axis means an unbounded peak).
+        Jittable, ``f(omega_scalar) -> real scalar``. NaN and ``+inf`` count as ``+inf`` (a
+        pole on the axis means an unbounded peak); ``−inf`` means "no value at this
+        frequency" and never wins (:func:`jaxmode.margin_b` marks so the isolated frequencies
+        where it cannot evaluate a bounded function).
     omega : Array  # [n_grid], positive and increasing (e.g. ``jnp.logspace``)
         The coarse grid. ω = 0 may be the first point; refinement then works in linear ω on
         the first interval.
@@ -81,8 +88,7 @@ def sup_over_frequency(
     fv = f if vectorized else jax.vmap(f)
     n = omega.shape[0]
     if n_refine == 0 or rounds == 0:
-        vals = fv(omega)
-        vals = jnp.where(jnp.isfinite(vals), vals, jnp.inf)
+        vals = _unbounded_as_inf(fv(omega))
         k = jnp.argmax(vals)
         return vals[k], omega[k]
     if points < 2:
@@ -120,7 +126,7 @@ def sup_over_frequency(
         u_par = pad.at[0].set(u_best - h_par).at[1].set(u_best + h_par).at[2:].set(u_best)
         u = jnp.where(r == last, u_par, a + (b - a) * t)
         v = fv(jnp.where(in_grid, omega[idx], from_u(u, use_log)))
-        v = jnp.where(jnp.isfinite(v), v, jnp.inf)
+        v = _unbounded_as_inf(v)
         j = jnp.argmax(v)
         # strictly better only: the first of equal maxima wins, as an argmax over the grid
         better = (v[j] > best_v) & (r != last)

@@ -27,6 +27,7 @@ Everything here is written for ONE plant / ONE θ and is jittable; the MODE loop
 
 from __future__ import annotations
 
+import functools
 from enum import IntEnum
 from typing import Any, NamedTuple
 
@@ -226,7 +227,9 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     itself (never ``G(j0)``, ``K(j0)`` apart, which an integrator makes infinite) and
     ``ω = ∞`` as its feedthrough. A resonance narrower than the grid's spacing can be missed
     (a peak of damping ζ needs about ``1/ζ`` points a decade): :func:`jaxmode.ncfmargin` is
-    exact.
+    exact. So is it beside an undamped mode of ``G`` or ``K``: evaluated apart, they are
+    infinite at a pole on the axis (such a grid point is skipped, :func:`_skip_open_loop_poles`)
+    and lose digits next to it (5e-4 relative for a 2 × 2 plant with a mode at 10 rad/s).
 
     Differentiable (forward and reverse mode) by the envelope theorem: ``b = 1 / max_ω f(ω)``,
     so ``ḃ = −b² ∂f/∂(G, K)`` at the peak frequency, with ``∂σ̄ = Re(u* Ṫ v)`` for the top
@@ -252,6 +255,20 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
     return _margin_b(G, K, omega)
 
 
+def _skip_open_loop_poles(v: Array, open_finite: Array) -> Array:
+    """The four-block's σ̄ where ``G(jω)`` and ``K(jω)`` are finite, else ``−inf`` (no value).
+
+    ``G`` and ``K`` are evaluated apart, so a pole of either ON the axis at a grid frequency
+    makes them infinite there (1/(s² + 1) at ω = 1, a point of :data:`DEFAULT_OMEGA`) while
+    the closed four-block, bounded and continuous on the axis when the loop is stable, is not:
+    counted as an unbounded peak, that one point made every such loop "unstable" (b = 0).
+    Skipped, the supremum comes from the other points and the zoom beside them; an unstable
+    loop still gets b = 0 from the closed loop's own test. A non-finite value from finite
+    ``G``, ``K`` (``I − G K`` singular: a closed-loop pole on the axis) still counts as +inf.
+    """
+    return jnp.where(open_finite, v, -jnp.inf)
+
+
 @jax.custom_jvp
 def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
     p, m = G.noutputs, G.ninputs
@@ -270,7 +287,8 @@ def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
         Gc, Kc = _pairs.join(evalfr_jw(Gh, w)), _pairs.join(evalfr_jw(Kh, w))
         eye_p = jnp.eye(p, dtype=jnp.complex128)
         T = _smallla.solve(eye_p - Gc @ Kc, jnp.concatenate([eye_p, Gc], axis=1))
-        return sigma_max(jnp.concatenate([T, Kc @ T], axis=0))
+        v = sigma_max(jnp.concatenate([T, Kc @ T], axis=0))
+        return _skip_open_loop_poles(v, jnp.all(jnp.isfinite(Gc)) & jnp.all(jnp.isfinite(Kc)))
 
     def f(w):
         # a vector of frequencies: every entry below is a [k] array, the frequencies last
@@ -295,7 +313,9 @@ def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
             [sum((L[k][i].conj() * T[k][j] for k in range(i, p)), zero) for j in range(p + m)]
             for i in range(p)
         ]
-        return jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
+        v = jnp.sqrt(jnp.maximum(_pairs.lam_max_herm(_pairs.matmul_h(Y)), 0.0))
+        finite = [jnp.isfinite(z.re) & jnp.isfinite(z.im) for row in (*Gj, *Kj) for z in row]
+        return _skip_open_loop_poles(v, functools.reduce(jnp.logical_and, finite))
 
     peak, w_peak = sup_over_frequency(
         f,
@@ -733,7 +753,7 @@ class NcfsynInfo(NamedTuple):
     converged: bool
 
 
-_lsdp_jit = jax.jit(lsdp, static_argnames=("factor", "care_tol"))
+_lsdp_jit = jax.jit(lsdp, static_argnames=("factor", "care_tol", "margin"))
 #: Riccati residual :func:`ncfsyn` accepts. The batched default 1e-9 is below the rounding
 #: floor of some legitimate plants (a double integrator with γ_min = 67: residual ~2e-9 after
 #: Newton refinement, γ_min within 2.2e-9 of a 50-digit solution, where scipy's CAREs are off
@@ -781,7 +801,12 @@ def ncfsyn(
     factor : float
         ``γ/γ_min ≥ 1``; 1 gives the optimal (reduced-order) controller.
     omega : array, optional
-        Frequency grid for the margin, default :data:`DEFAULT_OMEGA`.
+        A frequency grid for the margin ``b(Gs, K∞)`` (:func:`margin_b`: the grid, a zoom
+        around its peak and the two ends of the axis). By default the margin is exact:
+        :func:`jaxmode.ncfmargin` of the closed loop (slycot's AB13DD), which also decides
+        its stability. The grid evaluates ``Gs(jω)`` and ``K∞(jω)`` apart and loses digits
+        beside an undamped open-loop mode (1/(s² + 1) at ω ≈ 1: 5e-4 relative off for a
+        2 × 2 plant with a mode at 10 rad/s).
 
     Returns
     -------
@@ -825,18 +850,28 @@ def ncfsyn(
         if omega.ndim != 1 or omega.size < 3 or np.any(omega < 0) or np.any(np.diff(omega) <= 0):
             raise ValueError("omega must be a 1-D increasing grid of >= 3 non-negative values")
     Gs = series(series(W1s, Gss), W2s)
-    res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL))
+    exact = omega is None
+    res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=not exact))
     reason = Reason(int(res.reason))
+    Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
+    b, w_peak = float(res.margin), float(res.omega_peak)
+    if exact and reason == Reason.OK:
+        # one system: the margin and the loop's stability from the closed four-block itself
+        # (a grid point on an undamped mode of Gs made the loop of 1/(s² + 1) "unstable")
+        from ._margin import ncfmargin
+
+        b, w_peak = ncfmargin(Gs, Kinf, sign=+1)
+        if not b > 0:
+            reason = Reason.CLOSED_LOOP_UNSTABLE
     if reason != Reason.OK:
         exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError
         raise exc(f"ncfsyn failed ({reason.name}): {_REASON_TEXT[reason]}")
-    Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
     Kp = series(series(W2s, Kinf), W1s)
     K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
     info = NcfsynInfo(
         gamma_min=float(res.gamma_min),
-        margin=float(res.margin),
-        omega_peak=float(res.omega_peak),
+        margin=b,
+        omega_peak=w_peak,
         Gs=Gs.to_control(),
         Ks=K,
         Kinf=Kinf.to_control(),

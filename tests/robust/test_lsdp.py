@@ -325,3 +325,42 @@ def test_ncfsyn_double_integrator_at_the_riccati_rounding_floor():
     _, _, info = jm.ncfsyn(P)
     assert info.gamma_min == pytest.approx(exact, rel=2e-8)
     assert verify.gamma_reference(P) == pytest.approx(exact, rel=1e-6)
+
+
+@pytest.mark.parametrize(
+    "G",
+    [
+        control.tf([1.0], [1.0, 0.0, 1.0]),  # 1/(s² + 1): poles ±j, and ω = 1 is on the grid
+        # a 2 × 2 plant with an undamped mode at ±10j (exactly: the rotation block) beside a
+        # stable one
+        control.ss(
+            [[0.0, 10.0, 0.0], [-10.0, 0.0, 0.0], [0.0, 0.0, -1.0]],
+            [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+            [[1.0, 0.0, 1.0], [0.0, 2.0, -1.0]],
+            np.zeros((2, 2)),
+        ),
+    ],
+    ids=["siso_1_rad_s", "mimo_10_rad_s"],
+)
+def test_ncfsyn_with_an_undamped_mode_at_a_grid_frequency(G):
+    # margin_b evaluates G(jω) and K(jω) apart; at a grid frequency on an open-loop pole
+    # (DEFAULT_OMEGA holds 1, 10, 100, ...) they were infinite, the point counted as an
+    # unbounded peak, and ncfsyn raised CLOSED_LOOP_UNSTABLE for a stable loop (found by a
+    # review, 2026-12-24). ncfsyn's margin is now ncfmargin's (exact). The references: γ_min
+    # from the 50-digit Riccati solutions, b from slycot's AB13DD of the closed four-block
+    # (which has no pole on the axis)
+    from jaxmode.robust._lsdp import DEFAULT_OMEGA
+
+    w_axis = np.abs(control.poles(G).imag).max()
+    assert np.min(np.abs(DEFAULT_OMEGA / w_axis - 1.0)) < 1e-12
+    K, _, info = jm.ncfsyn(G)
+    assert info.gamma_min == pytest.approx(_gamma_min_mp(control.ss(G)), rel=1e-9)
+    assert np.max(control.poles(control.feedback(G, K)).real) < 0
+    assert info.margin == pytest.approx(_b_slycot(info.Gs, info.Kinf), rel=1e-9)
+    # the batched kernel's grid margin: no longer 0 ("unstable"). Beside the undamped mode it
+    # evaluates Gs(jω) ≈ R/(ω − ω0) and K∞(jω) apart and loses digits: 5e-4 relative off at
+    # 10 rad/s, where the 2 × 2 four-block peaks within 0.7 % of the mode (ncfsyn's margin is
+    # the exact one); at 1 rad/s the peak lies elsewhere and the grid is exact to 1e-13
+    b, _ = jm.margin_b(jm.as_ss(info.Gs), jm.as_ss(info.Kinf))
+    rel = 1e-9 if G.ninputs == 1 else 1e-3
+    assert float(b) == pytest.approx(info.margin, rel=rel)
