@@ -141,9 +141,13 @@ def design(
                 sel_over["priorities"] = [float(v) for v in priorities.split(",")]
             except ValueError:
                 _fail(f"--priorities: expected comma-separated numbers, got {priorities!r}")
+            if sel_over.get("rule", cfg.selection.rule) != "priorities":
+                _fail("--priorities needs --rule priorities (the knee rule takes no weights)")
         if target:
             mode_over["targets"] = [_target_entry(t) for t in target]
         if target_trials is not None:
+            if not (target or cfg.mode.targets):
+                _fail("--target-trials needs --target (or [mode] targets in the config)")
             mode_over["target_trials"] = target_trials
         if mode_over or sel_over:
             cfg = with_overrides(cfg, mode=mode_over, selection=sel_over)
@@ -162,9 +166,21 @@ def design(
         _fail(f"--out {out_dir}: cannot create the results folder ({exc.strerror or exc})")
     if not os.access(out_dir, os.W_OK | os.X_OK):
         _fail(f"--out {out_dir}: the results folder is not writable")
+    # what the run writes there, checked before it runs rather than after
+    for name, want_dir in (("checkpoint.npz", False), ("results.json", False),
+                           ("report.md", False), ("figures", True)):  # fmt: skip
+        entry = out_dir / name
+        if entry.exists() and entry.is_dir() != want_dir:
+            kind, need = ("a folder", "a file") if entry.is_dir() else ("a file", "a folder")
+            _fail(
+                f"--out {out_dir}: {name} is {kind}, the results need {need} there (remove "
+                "it or pass another --out)"
+            )
     ckpt = out_dir / "checkpoint.npz"
     if ckpt.exists() and not resume:
         ckpt.unlink()
+    elif resume and not ckpt.exists():
+        typer.echo(f"--resume: no checkpoint in {out_dir}, starting afresh", err=True)
     typer.echo(
         f"jaxmode design '{cfg.name}': {cfg.mode.runs} run{'' if cfg.mode.runs == 1 else 's'}"
         f" × {cfg.mode.generations} generations × {cfg.mode.pop_size} → {out_dir}/"
@@ -317,22 +333,31 @@ def refine(
         _fail(f"{results_dir} is not a folder (pass a design's results folder)")
     if not path.is_file():
         _fail(f"{path} does not exist (run `jaxmode design --out {results_dir}` first)")
+    for name in ("refine.json", "refine.md", "refine.png"):  # written at the end
+        if (results_dir / name).is_dir():
+            _fail(f"{results_dir / name} is a folder, refine writes a file there (remove it)")
     try:
         raw = json.loads(path.read_text())
+        if isinstance(raw, dict) and not isinstance(raw.get("settings", {}), dict):
+            _fail(f"{path}: 'settings' must be the design's settings table")
         cfg = config_from_dict(raw["settings"])
         theta = np.asarray(raw["front"]["theta"], dtype=float)
     except json.JSONDecodeError as exc:
         _fail(f"{path} is not valid JSON ({exc.msg}, line {exc.lineno})")
-    except (KeyError, TypeError) as exc:
-        _fail(f"{path} lacks the design keys settings / front.theta ({exc})")
     except (ConfigError, ValueError) as exc:
         _fail(f"{path}: {exc}")
+    except (KeyError, TypeError, AttributeError) as exc:
+        _fail(f"{path} lacks the design keys settings / front.theta ({exc})")
     W = None
     if weightings is not None:
         try:
             W = np.array([[float(v) for v in row.split(",")] for row in weightings.split(";")])
         except ValueError:
             _fail(f"--weightings: expected rows of comma-separated numbers, got {weightings!r}")
+        if not np.all(np.isfinite(W)):
+            _fail(f"--weightings: every weight must be a finite number, got {weightings!r}")
+    if not (np.isfinite(lr) and lr > 0):
+        _fail(f"--lr: the step size must be a finite number > 0, got {lr}")
     if scalarization not in ("chebyshev", "sum"):
         _fail(f"--scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
 
@@ -343,6 +368,13 @@ def refine(
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
         _fail(f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape {theta.shape}")
+    lo, hi = (np.asarray(b, float) for b in problem.bounds)
+    outside = np.flatnonzero(np.any((theta < lo) | (theta > hi), axis=1))
+    if outside.size:
+        _fail(
+            f"{path}: front.theta row {outside[0]} lies outside the design's weights.lower / "
+            f"upper ({outside.size} of {len(theta)} rows)"
+        )
     # the design's evaluation program (in the compilation cache) serves every evaluation here
     problem.reuse_chunk_of(cfg.mode.runs * cfg.mode.pop_size)
     target_F, target_name = None, None

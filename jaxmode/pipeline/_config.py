@@ -253,10 +253,29 @@ _SCHEMA: dict[str, set[str]] = {
 }
 
 
+def _non_number(value: Any) -> Any:
+    """The first entry of a nested list that is not a number (a string, a boolean, a table),
+    or ``None``. ``numpy.asarray(…, dtype=float)`` would take ``"1"`` and ``true`` silently."""
+    if isinstance(value, list | tuple):
+        for v in value:
+            bad = _non_number(v)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(value, np.ndarray):
+        return None if np.issubdtype(value.dtype, np.number) else value
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        return value
+    return None
+
+
 def _matrix(key: str, value: Any) -> np.ndarray:
+    bad = _non_number(value)
+    if bad is not None:
+        raise ConfigError(f"{key}: expected a matrix of numbers, found {bad!r}")
     try:
         M = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise ConfigError(f"{key}: expected a matrix of numbers ({exc})") from None
     if M.ndim != 2 or M.size == 0:
         raise ConfigError(f"{key}: expected a non-empty 2-D matrix, got shape {M.shape}")
@@ -265,7 +284,19 @@ def _matrix(key: str, value: Any) -> np.ndarray:
     return M
 
 
-def _number(key: str, value: Any, *, lo: float | None = None, integer: bool = False) -> float:
+#: The largest count or seed a configuration takes: sizes index int32 arrays in the engine,
+#: and seeds become int64 keys.
+MAX_SIZE, MAX_SEED = 2**31 - 1, 2**63 - 1
+
+
+def _number(
+    key: str,
+    value: Any,
+    *,
+    lo: float | None = None,
+    integer: bool = False,
+    hi: float | None = None,
+) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{key}: expected a number, got {value!r}")
     if not math.isfinite(value):
@@ -274,11 +305,23 @@ def _number(key: str, value: Any, *, lo: float | None = None, integer: bool = Fa
         raise ConfigError(f"{key}: expected an integer, got {value!r}")
     if lo is not None and value < lo:
         raise ConfigError(f"{key}: must be ≥ {lo}, got {value!r}")
+    if hi is None and integer:
+        hi = MAX_SIZE
+    if hi is not None and value > hi:
+        raise ConfigError(f"{key}: must be ≤ {hi}, got {value!r}")
     return int(value) if integer else float(value)
 
 
 def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
-    v = np.asarray(value, dtype=float) if isinstance(value, list | tuple | np.ndarray) else None
+    if not isinstance(value, list | tuple | np.ndarray):
+        raise ConfigError(f"{key}: expected a list of {n} numbers")
+    bad = _non_number(value)
+    if bad is not None:
+        raise ConfigError(f"{key}: expected a list of {n} numbers, found {bad!r}")
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        v = None  # ragged
     if v is None or v.ndim != 1:
         raise ConfigError(f"{key}: expected a list of {n} numbers")
     if v.shape[0] != n:
@@ -286,6 +329,15 @@ def _vector(key: str, value: Any, n: int) -> tuple[float, ...]:
     if not np.all(np.isfinite(v)):
         raise ConfigError(f"{key}: contains non-finite numbers")
     return tuple(float(x) for x in v)
+
+
+def _is_embedded_uuv(plant: PlantConfig) -> bool:
+    """Whether ``plant`` holds the embedded UUV's matrices (a results.json round trip does)."""
+    P = uuv.nominal_plant()
+    return all(
+        np.shape(M) == np.shape(R) and np.allclose(M, R, rtol=1e-12, atol=0.0)
+        for M, R in zip((plant.A, plant.B, plant.C, plant.D), (P.A, P.B, P.C, P.D), strict=True)
+    )
 
 
 def check_plant(plant: PlantConfig) -> None:
@@ -351,6 +403,11 @@ def with_overrides(
     >>> cfg.mode.runs, cfg.mode.generations
     (6, 10)
     """
+    if not isinstance(cfg, DesignConfig):
+        raise TypeError(f"with_overrides: cfg must be a DesignConfig, got {type(cfg).__name__}")
+    for key, table in (("mode", mode), ("selection", selection)):
+        if table is not None and not isinstance(table, dict):
+            raise TypeError(f"with_overrides: {key} must be a dict, got {type(table).__name__}")
     raw = cfg.to_dict()
     mode = dict(mode or {})
     if mode.get("engine", cfg.mode.engine) != cfg.mode.engine:
@@ -416,6 +473,8 @@ def _targets(value: Any, name: str) -> tuple:
 
 def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     """Build and validate a :class:`DesignConfig` from a parsed TOML dictionary."""
+    if not isinstance(raw, dict):
+        raise TypeError(f"config_from_dict: expected a dict of tables, got {type(raw).__name__}")
     for key, value in raw.items():
         if key not in _SCHEMA:
             raise ConfigError(f"unknown table or key {key!r} (known: {sorted(_SCHEMA)})")
@@ -431,7 +490,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         raise ConfigError(f"name: expected an identifier-like string, got {name!r}")
 
     p = raw.get("plant", {})
-    if p:
+    if "plant" in raw:
         missing = {"A", "B", "C"} - set(p)
         if missing:
             raise ConfigError(f"plant: missing key(s) {sorted(missing)}")
@@ -455,6 +514,10 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
             else tuple(f"y{i + 1}" for i in range(C.shape[0])),
         )
         cfg = replace(cfg, plant=plant)
+        if name == "uuv" and not _is_embedded_uuv(plant):
+            # the paper's candidates, Table III's 12 parameters and the μ check's ureal model
+            # are the embedded UUV's: on another plant they fail or mislead
+            raise ConfigError('name: "uuv" is the embedded UUV case; give this plant another name')
     check_plant(cfg.plant)
     n, m = cfg.plant.B.shape
     p_out = cfg.plant.C.shape[0]
@@ -467,13 +530,22 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         unc = replace(unc, B_column_groups=tuple((j,) for j in range(m)))
     if "percent" in u:
         pct = _number("uncertainty.percent", u["percent"], lo=0.0)
+        if pct <= 0.0:
+            raise ConfigError(
+                "uncertainty.percent: must be > 0 (the perturbed plants and the μ check need "
+                "an uncertainty)"
+            )
         if pct >= 100.0:
             raise ConfigError("uncertainty.percent: must be below 100 (a coefficient would vanish)")
         unc = replace(unc, percent=pct)
     if "exact_A" in u:
         pairs = []
+        if not isinstance(u["exact_A"], list | tuple):
+            raise ConfigError(
+                f"uncertainty.exact_A: expected a list of [row, col] pairs, got {u['exact_A']!r}"
+            )
         for e in u["exact_A"]:
-            if not (isinstance(e, list) and len(e) == 2 and all(isinstance(i, int) for i in e)):
+            if not (isinstance(e, list) and len(e) == 2 and all(type(i) is int for i in e)):
                 raise ConfigError("uncertainty.exact_A: expected a list of [row, col] pairs")
             if not (0 <= e[0] < n and 0 <= e[1] < n):
                 raise ConfigError(f"uncertainty.exact_A: entry {e} is outside the {n}×{n} A")
@@ -482,8 +554,13 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     if "B_column_groups" in u:
         groups = []
         seen: set[int] = set()
+        if not isinstance(u["B_column_groups"], list | tuple):
+            raise ConfigError(
+                "uncertainty.B_column_groups: expected a list of lists of ints, got "
+                f"{u['B_column_groups']!r}"
+            )
         for g in u["B_column_groups"]:
-            if not (isinstance(g, list) and g and all(isinstance(i, int) for i in g)):
+            if not (isinstance(g, list) and g and all(type(i) is int for i in g)):
                 raise ConfigError("uncertainty.B_column_groups: expected a list of lists of ints")
             for j in g:
                 if not 0 <= j < m:
@@ -498,7 +575,9 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
             unc, n_plants=_number("uncertainty.n_plants", u["n_plants"], lo=1, integer=True)
         )
     if "seed" in u:
-        unc = replace(unc, seed=_number("uncertainty.seed", u["seed"], lo=0, integer=True))
+        unc = replace(
+            unc, seed=_number("uncertainty.seed", u["seed"], lo=0, integer=True, hi=MAX_SEED)
+        )
 
     w = raw.get("weights", {})
     integ = cfg.weights.integrators if not p else (False,) * m
@@ -547,7 +626,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         n_steps=_number(
             "simulation.n_steps",
             sim_raw.get("n_steps", cfg.simulation.n_steps),
-            lo=10,
+            lo=20,  # the graded time grid's 20 segments take one step each at least
             integer=True,
         ),
     )
@@ -561,7 +640,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         "generations": 1,
         "pop_size": 4,
         "alpha": 1,
-        "archive_size": 1,
+        "archive_size": len(OBJECTIVE_NAMES),  # the engine's spherical pruning needs n_obj
         "reduce_to": 1,
         "seed": 0,
         "target_trials": 1,
@@ -570,7 +649,8 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     from_engine: set[str] = set()
     for k, lo in ints.items():
         if k in mo:
-            kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True)
+            hi = MAX_SEED if k == "seed" else MAX_SIZE
+            kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True, hi=hi)
     for k in ("CR", "F"):
         if k in mo:
             v = _number(f"mode.{k}", mo[k], lo=0.0)
@@ -674,10 +754,18 @@ def load_config(path: str | Path) -> DesignConfig:
     if not isinstance(path, str | os.PathLike):
         raise TypeError(f"load_config: path must be a str or Path, got {type(path).__name__}")
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a folder, not a config file")
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
     try:
-        raw = tomllib.loads(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: cannot read the config file (not UTF-8 text)") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the config file ({exc.strerror or exc})") from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
     return config_from_dict(raw)

@@ -217,7 +217,12 @@ class Problem:
     @staticmethod
     def from_config(cfg: DesignConfig | None = None, omega=None) -> Problem:
         """Build the problem of a :class:`DesignConfig` (default: the paper's UUV case)."""
-        cfg = cfg or default_config()
+        cfg = default_config() if cfg is None else cfg
+        if not isinstance(cfg, DesignConfig):
+            hint = " (read a file with jaxmode.load_config)" if isinstance(cfg, str) else ""
+            raise TypeError(
+                f"Problem.from_config: expected a DesignConfig, got {type(cfg).__name__}{hint}"
+            )
         pc = cfg.plant
         P = ss(pc.A, pc.B, pc.C, pc.D)
         m, p = pc.B.shape[1], pc.C.shape[0]

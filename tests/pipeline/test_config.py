@@ -98,6 +98,29 @@ def test_toml_file(tmp_path):
             },
             "K2 is a paper candidate of the UUV design only",
         ),
+        # a review's bad inputs (2026-12-24): tracebacks, silent coercions and designs of the
+        # wrong plant before
+        ({"uncertainty": {"exact_A": 5}}, "uncertainty.exact_A: expected a list of .* got 5"),
+        ({"uncertainty": {"B_column_groups": 3}}, "B_column_groups: expected a list of lists"),
+        ({"uncertainty": {"exact_A": [[True, False]]}}, "exact_A: expected a list of"),
+        ({"uncertainty": {"percent": 0.0}}, r"uncertainty.percent: must be > 0"),
+        ({"weights": {"lower": ["a"] + [0.0] * 11}}, "weights.lower: .* found 'a'"),
+        ({"weights": {"lower": ["0"] * 12}}, "weights.lower: .* found '0'"),
+        ({"weights": {"lower": [[0.0], [1.0, 2.0]]}}, "weights.lower: expected a list of 12"),
+        ({"mode": {"targets": [["a", 1, 2, 3, 4]]}}, r"targets\[0\]: .* found 'a'"),
+        ({"selection": {"priorities": [True, 1, 1, 1, 1]}}, "priorities: .* found True"),
+        ({"plant": {"A": [["-1"]], "B": [[1.0]], "C": [[1.0]]}}, "plant.A: .* found '-1'"),
+        ({"plant": {"A": [[-1.0]], "B": [[True]], "C": [[1.0]]}}, "plant.B: .* found True"),
+        ({"plant": {}}, r"plant: missing key\(s\) \['A', 'B', 'C'\]"),
+        (
+            {"name": "uuv", "plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]}},
+            'name: "uuv" is the embedded UUV case',
+        ),
+        ({"simulation": {"n_steps": 10}}, "simulation.n_steps: must be ≥ 20"),
+        ({"mode": {"archive_size": 1, "reduce_to": 1}}, "mode.archive_size: must be ≥ 5"),
+        ({"mode": {"archive_size": 10**12}}, "mode.archive_size: must be ≤ 2147483647"),
+        ({"mode": {"seed": 2**64}}, "mode.seed: must be ≤ 9223372036854775807"),
+        ({"uncertainty": {"seed": 2**64}}, "uncertainty.seed: must be ≤ 9223372036854775807"),
     ],
 )
 def test_bad_config_names_the_key(raw, message):
@@ -112,6 +135,32 @@ def test_missing_and_malformed_file(tmp_path):
     bad.write_text("[plant\nA = 1")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(bad)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ConfigError, match="cannot read the config file \\(not UTF-8 text\\)"):
+        load_config(binary)
+    with pytest.raises(ConfigError, match="is a folder, not a config file"):
+        load_config(tmp_path)
+
+
+def test_the_embedded_uuv_keeps_its_name_through_a_round_trip():
+    # results.json's settings hold the UUV's matrices under the name "uuv": refine reads them
+    cfg = config_from_dict(json.loads(json.dumps(default_config().to_dict())))
+    assert cfg.name == "uuv" and np.array_equal(cfg.plant.A, default_config().plant.A)
+
+
+def test_library_entry_points_name_a_wrong_argument_type():
+    from jaxmode.pipeline._config import with_overrides
+    from jaxmode.pipeline._problem import Problem
+
+    with pytest.raises(TypeError, match="expected a dict of tables, got list"):
+        config_from_dict([])
+    with pytest.raises(TypeError, match="cfg must be a DesignConfig, got str"):
+        with_overrides("cfg")
+    with pytest.raises(TypeError, match="mode must be a dict, got int"):
+        with_overrides(default_config(), mode=5)
+    with pytest.raises(TypeError, match="expected a DesignConfig, got str .*load_config"):
+        Problem.from_config("x.toml")
 
 
 def test_checkpoint_roundtrip_and_mismatch(tmp_path):

@@ -486,6 +486,23 @@ def test_cli_help_and_bad_config(tmp_path):
     assert r.exit_code == 2 and "mode.targets[0]: expected 5 entries" in r.output
     r = runner.invoke(app, ["design", "--target", "K2", "--target-trials", "0"])
     assert r.exit_code == 2 and "mode.target_trials" in r.output
+    # options that would be ignored, and results-folder entries of the wrong kind, stop the
+    # command before the run (a review, 2026-12-24: exit 0, or a traceback after the design)
+    r = runner.invoke(app, ["design", "--target-trials", "4"])
+    assert r.exit_code == 2 and "--target-trials needs --target" in r.output
+    r = runner.invoke(app, ["design", "--priorities", "0,0,0,0,1"])
+    assert r.exit_code == 2 and "--priorities needs --rule priorities" in r.output
+    r = runner.invoke(app, ["design", "--seed", str(2**64)])
+    assert r.exit_code == 2 and "mode.seed: must be ≤" in r.output
+    for name, folder in (("checkpoint.npz", True), ("results.json", True), ("figures", False)):
+        out = tmp_path / f"out_{name}"
+        out.mkdir()
+        (out / name).mkdir() if folder else (out / name).write_text("x")
+        r = runner.invoke(app, ["design", "--out", str(out), "--generations", "1"])
+        kind = "a folder" if folder else "a file"
+        assert r.exit_code == 2 and f"{name} is {kind}" in r.output, r.output
+    r = runner.invoke(app, ["design", "--config", str(tmp_path)])
+    assert r.exit_code == 2 and "is a folder, not a config file" in r.output
 
 
 def test_chunk_sizes_reuse_compiled_shapes(problem):

@@ -268,6 +268,28 @@ def test_cli_refine_bad_input(tmp_path):
     out = runner.invoke(app, ["refine", str(tmp_path)])
     assert out.exit_code == 2 and "front.theta must be" in out.output
     assert "Traceback" not in out.output
+    # a review's bad inputs (2026-12-24): a traceback, or exit 0 on a bad value, before
+    ok_theta = [[1.0] * 12, [2.0] * 12]
+    for settings in ([], "x"):
+        (tmp_path / "results.json").write_text(
+            json.dumps({"settings": settings, "front": {"theta": ok_theta}})
+        )
+        out = runner.invoke(app, ["refine", str(tmp_path)])
+        assert out.exit_code == 2 and "'settings' must be the design's settings" in out.output
+    (tmp_path / "results.json").write_text(
+        json.dumps({"settings": cfg.to_dict(), "front": {"theta": [[1e6] * 12, [2.0] * 12]}})
+    )
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "front.theta row 0 lies outside" in out.output
+    for args, message in (
+        (["--weightings", "nan,1,1,1,1"], "--weightings: every weight must be a finite"),
+        (["--lr", "inf"], "--lr: the step size must be a finite number > 0"),
+    ):
+        out = runner.invoke(app, ["refine", str(tmp_path), *args])
+        assert out.exit_code == 2 and message in out.output, out.output
+    (tmp_path / "refine.json").mkdir()
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "refine.json is a folder" in out.output
 
 
 def test_nugap_surrogate_takes_the_limits_beyond_the_grid():
