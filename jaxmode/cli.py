@@ -356,6 +356,10 @@ def refine(
             _fail(f"--weightings: expected rows of comma-separated numbers, got {weightings!r}")
         if not np.all(np.isfinite(W)):
             _fail(f"--weightings: every weight must be a finite number, got {weightings!r}")
+        if W.ndim == 2 and np.any(W.sum(axis=1) <= 0):
+            _fail(f"--weightings: each row needs a positive sum, got {weightings!r}")
+    if starts < 0:
+        _fail(f"--starts: must be ≥ 0 (0 starts from every front member), got {starts}")
     if not (np.isfinite(lr) and lr > 0):
         _fail(f"--lr: the step size must be a finite number > 0, got {lr}")
     if scalarization not in ("chebyshev", "sum"):

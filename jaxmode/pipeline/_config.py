@@ -340,6 +340,24 @@ def _is_embedded_uuv(plant: PlantConfig) -> bool:
     )
 
 
+def _reaches(plant: PlantConfig, row: int) -> bool:
+    """Whether output ``row``'s transfer function from the inputs is nonzero: a nonzero
+    Markov parameter ``D`` or ``C A^k B``, ``k < n`` (Cayley–Hamilton: the later ones are
+    combinations of these). Scaled by the matrices' sizes, so a tiny but genuine gain (the
+    UUV's B is ~1e-6) counts."""
+    A, B, C, D = plant.A, plant.B, plant.C[row : row + 1], plant.D[row : row + 1]
+    if np.any(D != 0):
+        return True
+    scale = max(float(np.max(np.abs(A), initial=0.0)), 1.0)
+    X = B / max(float(np.max(np.abs(B), initial=0.0)), np.finfo(float).tiny)
+    c = C / max(float(np.max(np.abs(C), initial=0.0)), np.finfo(float).tiny)
+    for _ in range(A.shape[0]):
+        if np.max(np.abs(c @ X), initial=0.0) > 1e-12:
+            return True
+        X = (A @ X) / scale
+    return False
+
+
 def check_plant(plant: PlantConfig) -> None:
     """Shapes agree; A is Hurwitz or at least (A, B) stabilizable and (C, A) detectable."""
     A, B, C, D = plant.A, plant.B, plant.C, plant.D
@@ -617,6 +635,13 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     track = _number("simulation.track", sim_raw.get("track", track_default), lo=0, integer=True)
     if track >= p_out:
         raise ConfigError(f"simulation.track: output index {track} outside 0..{p_out - 1}")
+    if p and not _reaches(cfg.plant, track):
+        # no weight can make a zero transfer function track anything: every candidate would
+        # be infeasible, and the design would end advising wider bounds
+        raise ConfigError(
+            f"plant: no input reaches output {track} (simulation.track): its transfer "
+            "function from the inputs is zero (B, C or D)"
+        )
     sim = SimulationConfig(
         track=track,
         step=_number("simulation.step", sim_raw.get("step", cfg.simulation.step)),

@@ -117,6 +117,21 @@ def test_toml_file(tmp_path):
             'name: "uuv" is the embedded UUV case',
         ),
         ({"simulation": {"n_steps": 10}}, "simulation.n_steps: must be ≥ 20"),
+        (
+            {"plant": {"A": [[-1.0]], "B": [[0.0]], "C": [[1.0]]}},
+            r"plant: no input reaches output 0 \(simulation.track\)",
+        ),
+        (
+            {
+                "plant": {
+                    "A": [[-1.0, 0.0], [0.0, -2.0]],
+                    "B": [[1.0], [0.0]],
+                    "C": [[1.0, 0.0], [0.0, 1.0]],
+                },
+                "simulation": {"track": 1},
+            },
+            "plant: no input reaches output 1",
+        ),  # fmt: skip
         ({"mode": {"archive_size": 1, "reduce_to": 1}}, "mode.archive_size: must be ≥ 5"),
         ({"mode": {"archive_size": 10**12}}, "mode.archive_size: must be ≤ 2147483647"),
         ({"mode": {"seed": 2**64}}, "mode.seed: must be ≤ 9223372036854775807"),

@@ -284,6 +284,8 @@ def test_cli_refine_bad_input(tmp_path):
     for args, message in (
         (["--weightings", "nan,1,1,1,1"], "--weightings: every weight must be a finite"),
         (["--lr", "inf"], "--lr: the step size must be a finite number > 0"),
+        (["--weightings", "0,0,0,0,0"], "--weightings: each row needs a positive sum"),
+        (["--starts", "-1"], "--starts: must be ≥ 0"),
     ):
         out = runner.invoke(app, ["refine", str(tmp_path), *args])
         assert out.exit_code == 2 and message in out.output, out.output
