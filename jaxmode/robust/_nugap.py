@@ -686,12 +686,30 @@ def _default_grid(
         k = int(np.argmin(np.abs(logg - np.log(w0))))
         if 0 < k < grid.size - 1:
             grid[k] = w0
-    grid = np.sort(grid)
-    # never sample exactly at an imaginary-axis pole (G is infinite there)
+    grid = _off_axis_poles(np.sort(grid), lam)
+    return np.concatenate([[lo / 10.0 if at_origin else 0.0], grid])
+
+
+def _off_axis_poles(grid: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """``grid`` with no point exactly at an imaginary-axis pole (``G`` is infinite there: the
+    point would count as an unbounded peak, κ = 1): such a point moves by 1e-6 relative, and
+    ω = 0 with a pole at the origin moves to a tenth of the next point (the limit ω → 0⁺ is
+    then taken exactly, :func:`_kappa_at_zero`)."""
+    grid = np.array(grid, dtype=float)
+    mags = np.abs(lam)
+    on_axis = np.abs(lam.real) <= 1e-9 * (1.0 + mags)
     for w0 in np.abs(lam.imag[on_axis & (mags > 1e-9)]):
         hit = np.abs(grid - w0) <= 1e-9 * w0
         grid[hit] = w0 * (1.0 + 1e-6)
-    return np.concatenate([[lo / 10.0 if at_origin else 0.0], grid])
+    if grid.size > 1 and grid[0] == 0.0 and np.any(mags <= 1e-9):
+        grid[0] = grid[1] / 10.0
+    return grid
+
+
+def _poles(*systems: SS) -> np.ndarray:
+    return np.concatenate(
+        [np.linalg.eigvals(np.asarray(S.A)) for S in systems if S.nstates] + [np.zeros(0, complex)]
+    )
 
 
 def _graph_at_zero(S: SS) -> np.ndarray:
@@ -786,7 +804,8 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
     if omega is None:
         grid = _default_grid(S1, S2, zeros, n_extra=4 * n_pad)
     else:
-        grid = _check_omega(omega)
+        # the caller's grid, kept off the poles on the axis (ω = 0 of an integrator gave 1)
+        grid = _off_axis_poles(_check_omega(omega), _poles(S1, S2))
     v, w = _chordal_sup(
         schur_ss(_padded(S1, n_pad, k_pad)), schur_ss(_padded(S2, n_pad, k_pad)), jnp.asarray(grid)
     )

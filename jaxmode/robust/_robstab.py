@@ -327,10 +327,10 @@ def robstab(
     --------
     >>> import jaxmode as jm
     >>> a = jm.ureal("a", -1.0, percent=50)
-    >>> cl = jm.uss([[a]], [[1.0]], [[1.0]]).feedback(1.0)  # pole -2 ± 0.5·δ... stable to δ = 4
+    >>> cl = jm.uss([[a]], [[1.0]], [[1.0]]).feedback(1.0)  # pole −2 + 0.5·δ: stable to δ = 4
     >>> r = jm.robstab(cl)
-    >>> round(r.lower, 2), round(r.upper, 2)
-    (2.0, 2.0)
+    >>> round(r.lower, 2), round(r.upper, 2)  # the exact margin 4 lies between
+    (3.96, 4.0)
     """
     from ._uncertain import USS
 

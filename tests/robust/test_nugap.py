@@ -449,3 +449,23 @@ def test_winding_by_crossings_equals_the_arctan2_sum():
                     want = _winding_ok_by_arctan2(r, i, 0, 0, -rhp2)
                     got = bool(fn(jnp.asarray(r), jnp.asarray(i), c1, c2))
                     assert got == want, (sign, leave, flip, rhp2)
+
+
+def test_a_caller_grid_through_poles_on_the_axis():
+    # a review (2026-12-24): a grid the caller gives with ω = 0 for an integrator, or a point
+    # on an undamped mode, sampled G where it is infinite and returned 1. Closed form for
+    # 1/s against 1.1/s: κ(ω)² = 0.01 ω² / ((ω² + 1)(ω² + 1.21)), largest at ω² = 1.1, where
+    # κ = 1/21 (S&P's SISO chordal distance)
+    import control
+
+    from jaxmode import nugap
+
+    g1, g2 = control.tf([1.0], [1.0, 0.0]), control.tf([1.1], [1.0, 0.0])
+    v, w = nugap(g1, g2, omega=np.linspace(0.0, 10.0, 101))
+    assert v == pytest.approx(1.0 / 21.0, rel=1e-9) and w == pytest.approx(np.sqrt(1.1), rel=1e-6)
+    # an undamped mode at ω = 1, a point of the caller's grid: the same value as the default
+    # grid (which steps off the pole itself)
+    h1, h2 = control.tf([1.0], [1.0, 0.0, 1.0]), control.tf([1.0], [1.0, 0.1, 1.2])
+    v_user, _ = nugap(h1, h2, omega=np.linspace(0.0, 10.0, 1001))
+    v_default, _ = nugap(h1, h2)
+    assert 0.2 < v_user < 1.0 and v_user == pytest.approx(v_default, rel=1e-9)
