@@ -373,7 +373,9 @@ def refine(
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
         _fail(f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape {theta.shape}")
     lo, hi = (np.asarray(b, float) for b in problem.bounds)
-    outside = np.flatnonzero(np.any((theta < lo) | (theta > hi), axis=1))
+    # a log search's θ = exp(z) − s can sit a rounding step beyond its bound
+    tol = 1e-9 * (hi - lo)
+    outside = np.flatnonzero(np.any((theta < lo - tol) | (theta > hi + tol), axis=1))
     if outside.size:
         _fail(
             f"{path}: front.theta row {outside[0]} lies outside the design's weights.lower / "

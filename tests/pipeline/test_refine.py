@@ -200,7 +200,9 @@ def test_cli_refine(tmp_path, prob, monkeypatch):
     # stages would be exported and compiled again from their serialized form (about 25 s);
     # the CLI's cache switch is test_cache.py's
     monkeypatch.setenv("JAXMODE_NO_CACHE", "1")
-    d = _results_json(tmp_path, cfg.to_dict(), CANDIDATES)
+    # a design's front lies inside its bounds (the CLI refuses one that does not): the third
+    # row's 1.1 × K4 reaches 524 in one weight, above the upper bound 500
+    d = _results_json(tmp_path, cfg.to_dict(), np.minimum(CANDIDATES, 500.0))
     runner = CliRunner()
     out = runner.invoke(
         app,
