@@ -320,6 +320,10 @@ def care(
     B = jnp.asarray(B, jnp.float64)
     Q = jnp.asarray(Q, jnp.float64)
     R = jnp.asarray(R, jnp.float64)
+    if A.shape[-1] == 0:  # no states (a static gain): X is empty, and exact
+        zero = jnp.zeros((), jnp.float64)
+        ok = jnp.asarray(CareStatus.OK, jnp.int32)
+        return A, CareInfo(zero, jnp.asarray(True), jnp.asarray(0, jnp.int64), ok)
 
     # 1. eliminate the cross term (R is SPD: Cholesky solves)
     Rs = 0.5 * (R + R.T)

@@ -782,6 +782,33 @@ def _as_system(name: str, sys) -> SS:
         raise type(exc)(f"{name}: {exc}") from None
 
 
+def _ncfsyn_static(Gs: SS, W1s: SS, W2s: SS, factor: float):
+    """:func:`ncfsyn` of a static shaped plant ``Gs = D``: its normalized coprime factors are
+    static (``M = (I + DᵀD)^(-1/2)``, ``N = D M``), their Hankel norm is 0, so γ_min = 1, and
+    ``K∞ = −Dᵀ`` (positive feedback) reaches the largest margin, b = 1: the four-block
+    ``[I; −Dᵀ](I + D Dᵀ)⁻¹[I, D]`` is an orthogonal projection."""
+    from ._margin import ncfmargin
+
+    D = np.asarray(Gs.D, float)
+    p, m = D.shape
+    Kinf = static_gain(jnp.asarray(-D.T))
+    Kp = series(series(W2s, Kinf), W1s)
+    K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
+    b, w_peak = ncfmargin(Gs, Kinf, sign=+1)
+    info = NcfsynInfo(
+        gamma_min=1.0,
+        margin=float(b),
+        omega_peak=float(w_peak),
+        Gs=Gs.to_control(),
+        Ks=K,
+        Kinf=Kinf.to_control(),
+        X=np.zeros((0, 0)),
+        Z=np.zeros((0, 0)),
+        converged=True,
+    )
+    return K, float(factor), info
+
+
 def ncfsyn(
     G, W1=None, W2=None, factor: float = 1.1, *, omega: Array | None = None
 ) -> tuple[control.StateSpace, float, NcfsynInfo]:
@@ -850,6 +877,8 @@ def ncfsyn(
         if omega.ndim != 1 or omega.size < 3 or np.any(omega < 0) or np.any(np.diff(omega) <= 0):
             raise ValueError("omega must be a 1-D increasing grid of >= 3 non-negative values")
     Gs = series(series(W1s, Gss), W2s)
+    if Gs.nstates == 0:
+        return _ncfsyn_static(Gs, W1s, W2s, factor)
     exact = omega is None
     res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=not exact))
     reason = Reason(int(res.reason))

@@ -723,6 +723,8 @@ def _graph_at_zero(S: SS) -> np.ndarray:
     """
     A, B, C, D = _numpy_ss(S)
     m = B.shape[1]
+    if A.shape[0] == 0:  # a static gain: its graph is range [I; D] (no Riccati equation)
+        return np.linalg.qr(np.vstack([np.eye(m), D]))[0]
     R = np.eye(m) + D.T @ D
     X = scipy.linalg.solve_continuous_are(A, B, C.T @ C, R, s=C.T @ D)
     F = -np.linalg.solve(R, D.T @ C + B.T @ X)

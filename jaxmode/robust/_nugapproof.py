@@ -153,7 +153,8 @@ def _right_ncf(A, B, C, D):
     as ONE stable system with outputs ``[M; N]``."""
     m = B.shape[1]
     R = np.eye(m) + D.T @ D
-    X = sla.solve_continuous_are(A, B, C.T @ C, R, s=C.T @ D)
+    # a static gain has no Riccati equation (scipy's QZ refuses the empty pencil): F is empty
+    X = sla.solve_continuous_are(A, B, C.T @ C, R, s=C.T @ D) if A.shape[0] else A
     F = -np.linalg.solve(R, D.T @ C + B.T @ X)
     Rh = np.linalg.inv(np.real(sla.sqrtm(R)))  # R^(-1/2), symmetric
     return A + B @ F, B @ Rh, np.vstack([F, C + D @ F]), np.vstack([Rh, D @ Rh])

@@ -364,3 +364,26 @@ def test_ncfsyn_with_an_undamped_mode_at_a_grid_frequency(G):
     b, _ = jm.margin_b(jm.as_ss(info.Gs), jm.as_ss(info.Kinf))
     rel = 1e-9 if G.ninputs == 1 else 1e-3
     assert float(b) == pytest.approx(info.margin, rel=rel)
+
+
+def test_static_gains_have_closed_forms():
+    # a review (2026-12-24): static gains (arrays, documented inputs) crashed ncfsyn and care
+    # (IndexError), and nugap with a grid or nugap_certify (scipy's QZ on an empty pencil).
+    # Closed forms: a static D has normalized coprime factors of Hankel norm 0, so γ_min = 1,
+    # and K = Dᵀ (u = −K y) gives b = 1; κ(2, 3) = |3 − 2| / √((1 + 4)(1 + 9)) = 1/√50
+    for G in (2.0, np.array([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0]])):
+        K, gamma, info = jm.ncfsyn(G)
+        D = np.atleast_2d(G)
+        assert info.gamma_min == 1.0 and gamma == pytest.approx(1.1)
+        np.testing.assert_allclose(np.asarray(K.D), D.T, rtol=0, atol=1e-15)
+        assert info.margin == pytest.approx(1.0, rel=1e-12)
+        assert jm.ncfmargin(G, K)[0] == pytest.approx(1.0, rel=1e-12)
+    X, ci = jm.care(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((0, 0)), np.eye(1))
+    assert X.shape == (0, 0) and bool(ci.converged) and int(ci.status) == 0
+    w = np.logspace(-3.0, 3.0, 200)
+    assert jm.nugap(2.0, 3.0, omega=w)[0] == pytest.approx(1.0 / np.sqrt(50.0), rel=1e-12)
+    assert jm.nugap_certify(2.0, [3.0]).value == pytest.approx(1.0 / np.sqrt(50.0), rel=1e-9)
+    # a static gain against a lag with the same DC gain: the peak is κ(2, 0) = 2/√5 at
+    # ω → ∞ (G2(j∞) = 0)
+    lag = control.tf([2.0], [0.01, 1.0])
+    assert jm.nugap(2.0, lag, omega=w)[0] == pytest.approx(2.0 / np.sqrt(5.0), rel=1e-12)
