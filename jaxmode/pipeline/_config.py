@@ -343,18 +343,24 @@ def _is_embedded_uuv(plant: PlantConfig) -> bool:
 def _reaches(plant: PlantConfig, row: int) -> bool:
     """Whether output ``row``'s transfer function from the inputs is nonzero: a nonzero
     Markov parameter ``D`` or ``C A^k B``, ``k < n`` (Cayley–Hamilton: the later ones are
-    combinations of these). Scaled by the matrices' sizes, so a tiny but genuine gain (the
-    UUV's B is ~1e-6) counts."""
-    A, B, C, D = plant.A, plant.B, plant.C[row : row + 1], plant.D[row : row + 1]
+    combinations of these). Each column ``A^k b_j`` is rescaled to a largest entry of 1 at
+    every step (a path of small entries beside a large one, such as springs of 1e5 N/m and
+    a force on the far mass, must not fade below the test), and ``c · x`` counts as zero when
+    it is at rounding level of ``|c| · |x|`` (a realization whose transfer function cancels
+    exactly)."""
+
+    def unit(M: np.ndarray) -> np.ndarray:
+        top = np.max(np.abs(M), axis=0, keepdims=True)
+        return M / np.where(top > 0, top, 1.0)
+
+    A, C, D = plant.A, plant.C[row], plant.D[row]
     if np.any(D != 0):
         return True
-    scale = max(float(np.max(np.abs(A), initial=0.0)), 1.0)
-    X = B / max(float(np.max(np.abs(B), initial=0.0)), np.finfo(float).tiny)
-    c = C / max(float(np.max(np.abs(C), initial=0.0)), np.finfo(float).tiny)
+    c, X = unit(C[:, None])[:, 0], unit(np.asarray(plant.B, float))
     for _ in range(A.shape[0]):
-        if np.max(np.abs(c @ X), initial=0.0) > 1e-12:
+        if np.any(np.abs(c @ X) > 1e-12 * (np.abs(c) @ np.abs(X))):
             return True
-        X = (A @ X) / scale
+        X = unit(A @ X)
     return False
 
 

@@ -786,19 +786,18 @@ def _ncfsyn_static(Gs: SS, W1s: SS, W2s: SS, factor: float):
     """:func:`ncfsyn` of a static shaped plant ``Gs = D``: its normalized coprime factors are
     static (``M = (I + DᵀD)^(-1/2)``, ``N = D M``), their Hankel norm is 0, so γ_min = 1, and
     ``K∞ = −Dᵀ`` (positive feedback) reaches the largest margin, b = 1: the four-block
-    ``[I; −Dᵀ](I + D Dᵀ)⁻¹[I, D]`` is an orthogonal projection."""
-    from ._margin import ncfmargin
-
+    ``[I; −Dᵀ](I + D Dᵀ)⁻¹[I, D]`` is ``[I; −Dᵀ](I + D Dᵀ)^(-1/2)`` (orthonormal columns) times
+    ``(I + D Dᵀ)^(-1/2)[I, D]`` (orthonormal rows), so its norm is exactly 1 at every
+    frequency. (Taken from the closed form: ``ncfmargin`` declines a loop whose ``I − D K``
+    has a condition number above 1e12, which a gain spread like diag(1e7, 1) reaches.)"""
     D = np.asarray(Gs.D, float)
-    p, m = D.shape
     Kinf = static_gain(jnp.asarray(-D.T))
     Kp = series(series(W2s, Kinf), W1s)
     K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
-    b, w_peak = ncfmargin(Gs, Kinf, sign=+1)
     info = NcfsynInfo(
         gamma_min=1.0,
-        margin=float(b),
-        omega_peak=float(w_peak),
+        margin=1.0,
+        omega_peak=0.0,
         Gs=Gs.to_control(),
         Ks=K,
         Kinf=Kinf.to_control(),
@@ -831,7 +830,8 @@ def ncfsyn(
         A frequency grid for the margin ``b(Gs, K∞)`` (:func:`margin_b`: the grid, a zoom
         around its peak and the two ends of the axis). By default the margin is exact:
         :func:`jaxmode.ncfmargin` of the closed loop (slycot's AB13DD), which also decides
-        its stability. The grid evaluates ``Gs(jω)`` and ``K∞(jω)`` apart and loses digits
+        its stability (the grid's margin where ``ncfmargin`` declines as ill-posed a loop the
+        grid found stable). The grid evaluates ``Gs(jω)`` and ``K∞(jω)`` apart and loses digits
         beside an undamped open-loop mode (1/(s² + 1) at ω ≈ 1: 5e-4 relative off for a
         2 × 2 plant with a mode at 10 rad/s).
 
@@ -879,19 +879,21 @@ def ncfsyn(
     Gs = series(series(W1s, Gss), W2s)
     if Gs.nstates == 0:
         return _ncfsyn_static(Gs, W1s, W2s, factor)
-    exact = omega is None
-    res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=not exact))
+    res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL))
     reason = Reason(int(res.reason))
     Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
     b, w_peak = float(res.margin), float(res.omega_peak)
-    if exact and reason == Reason.OK:
-        # one system: the margin and the loop's stability from the closed four-block itself
-        # (a grid point on an undamped mode of Gs made the loop of 1/(s² + 1) "unstable")
+    if omega is None and reason in (Reason.OK, Reason.CLOSED_LOOP_UNSTABLE):
+        # one system: the margin from the closed four-block itself (AB13DD), which also
+        # decides its stability (a grid point on an undamped mode of Gs made the loop of
+        # 1/(s² + 1) "unstable"). Where ncfmargin declines a loop the grid found stable (it
+        # refuses I − D_G D_K with a condition number above 1e12, which a feedthrough spread
+        # like diag(1e7, 1) reaches in a well-posed loop), the grid's margin stands
         from ._margin import ncfmargin
 
-        b, w_peak = ncfmargin(Gs, Kinf, sign=+1)
-        if not b > 0:
-            reason = Reason.CLOSED_LOOP_UNSTABLE
+        b_exact, w_exact = ncfmargin(Gs, Kinf, sign=+1)
+        if b_exact > 0:
+            reason, b, w_peak = Reason.OK, b_exact, w_exact
     if reason != Reason.OK:
         exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError
         raise exc(f"ncfsyn failed ({reason.name}): {_REASON_TEXT[reason]}")

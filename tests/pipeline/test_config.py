@@ -289,3 +289,24 @@ def test_public_api_names_resolve():
     assert len(set(jm.__all__)) == len(jm.__all__)
     pipeline = {"Problem", "design", "select", "validate_and_report", "load_config"}
     assert pipeline <= set(jm.__all__)
+
+
+def test_a_small_but_real_path_to_the_tracked_output_is_accepted():
+    # a review (2026-12-24): the first version of the check scaled A^k B by max|A|^k, so a
+    # force on the first of three masses (springs 1e5 N/m) reaching the third faded below its
+    # threshold and a stable plant (DC gain 1e-5) was refused. A realization whose transfer
+    # function cancels exactly (two modes, equal and opposite residues) is still refused
+    k, c = 1e5, 10.0
+    Km = k * np.array([[2, -1, 0], [-1, 2, -1], [0, -1, 1.0]])
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Km, -Km * (c / k)]])
+    B = np.zeros((6, 1))
+    B[3, 0] = 1.0
+    C = np.zeros((1, 6))
+    C[0, 2] = 1.0
+    plant = {"A": A.tolist(), "B": B.tolist(), "C": C.tolist()}
+    assert config_from_dict({"name": "masses", "plant": plant}).name == "masses"
+    T = np.linalg.qr(np.random.default_rng(0).standard_normal((2, 2)))[0]  # a rotated basis
+    zero = {"A": (T @ np.diag([-1.0, -1.0]) @ T.T).tolist(), "B": (T @ [[1.0], [1.0]]).tolist(),
+            "C": ([[1.0, -1.0]] @ T.T).tolist()}  # fmt: skip
+    with pytest.raises(ConfigError, match="no input reaches output 0"):
+        config_from_dict({"name": "cancel", "plant": zero})

@@ -387,3 +387,17 @@ def test_static_gains_have_closed_forms():
     # ω → ∞ (G2(j∞) = 0)
     lag = control.tf([2.0], [0.01, 1.0])
     assert jm.nugap(2.0, lag, omega=w)[0] == pytest.approx(2.0 / np.sqrt(5.0), rel=1e-12)
+
+
+def test_ncfsyn_with_a_feedthrough_spread_over_seven_decades():
+    # a review (2026-12-24): ncfmargin declines a loop whose I − D_G D_K has a condition
+    # number above 1e12 (ill-posed), and ncfsyn's exact margin then raised
+    # CLOSED_LOOP_UNSTABLE for this stable, well-posed loop (σ_min(I − D_G D_K) = 2). The grid
+    # margin stands there; the reference is slycot's AB13DD of python-control's closed loop.
+    # A static gain with the same spread keeps its closed form b = 1
+    G = control.ss(-np.eye(2), np.eye(2), np.eye(2), np.diag([1e7, 1.0]))
+    K, _, info = jm.ncfsyn(G)
+    assert np.max(control.poles(control.feedback(G, K)).real) < 0
+    assert info.margin == pytest.approx(_b_slycot(info.Gs, info.Kinf), rel=1e-6)
+    _, _, static = jm.ncfsyn(np.diag([1e7, 1.0]))
+    assert static.gamma_min == 1.0 and static.margin == 1.0
