@@ -879,21 +879,25 @@ def ncfsyn(
     Gs = series(series(W1s, Gss), W2s)
     if Gs.nstates == 0:
         return _ncfsyn_static(Gs, W1s, W2s, factor)
-    res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL))
-    reason = Reason(int(res.reason))
-    Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
-    b, w_peak = float(res.margin), float(res.omega_peak)
-    if omega is None and reason in (Reason.OK, Reason.CLOSED_LOOP_UNSTABLE):
+    exact = omega is None
+
+    def synthesis(margin: bool):
+        res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=margin))
+        Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
+        return res, Reason(int(res.reason)), Kinf, float(res.margin), float(res.omega_peak)
+
+    res, reason, Kinf, b, w_peak = synthesis(margin=not exact)
+    if exact and reason == Reason.OK:
         # one system: the margin from the closed four-block itself (AB13DD), which also
         # decides its stability (a grid point on an undamped mode of Gs made the loop of
-        # 1/(s² + 1) "unstable"). Where ncfmargin declines a loop the grid found stable (it
-        # refuses I − D_G D_K with a condition number above 1e12, which a feedthrough spread
-        # like diag(1e7, 1) reaches in a well-posed loop), the grid's margin stands
+        # 1/(s² + 1) "unstable"). Where ncfmargin declines the loop (unstable, or I − D_G D_K
+        # with a condition number above 1e12, which a feedthrough spread like diag(1e7, 1)
+        # reaches in a well-posed loop), the grid's verdict and margin stand
         from ._margin import ncfmargin
 
-        b_exact, w_exact = ncfmargin(Gs, Kinf, sign=+1)
-        if b_exact > 0:
-            reason, b, w_peak = Reason.OK, b_exact, w_exact
+        b, w_peak = ncfmargin(Gs, Kinf, sign=+1)
+        if not b > 0:
+            res, reason, Kinf, b, w_peak = synthesis(margin=True)
     if reason != Reason.OK:
         exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError
         raise exc(f"ncfsyn failed ({reason.name}): {_REASON_TEXT[reason]}")
