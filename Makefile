@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: design test lint bench clean
+.PHONY: design test doctest lint bench clean
 
 # uv resolves and installs the same packages as pip in 16 s instead of 30 s (bytecode compiled
 # at install, as pip does, so that the first imports of every test process stay fast); where it
@@ -23,6 +23,11 @@ design: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder
+
+# the docstrings' examples (about 2 minutes on 2 cores; not part of `make test`, which has
+# a 10-minute budget): six had drifted from what the code prints until 2026-12-24
+doctest: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -p no:cacheprovider --doctest-modules jaxmode
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

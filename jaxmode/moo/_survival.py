@@ -363,8 +363,8 @@ def survive(
     --------
     >>> import jax.numpy as jnp
     >>> F = jnp.array([[0.0, 1.0], [0.5, 0.5], [0.51, 0.49], [1.0, 0.0], [2.0, 2.0]])
-    >>> survive(F, jnp.zeros(5), 3, None).tolist()
-    [0, 2, 3]
+    >>> survive(F, jnp.zeros(5), 3, None).tolist()  # (0.51, 0.49) adds the least HV: 0.0049
+    [0, 1, 3]
     """
     n, m = F.shape
     mask = jnp.ones(n, bool)

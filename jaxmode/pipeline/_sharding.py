@@ -79,8 +79,8 @@ def population_mesh(devices: int | Sequence[jax.Device] | None = None) -> Mesh:
 
     Examples
     --------
-    >>> population_mesh(1).shape
-    OrderedDict({'pop': 1})
+    >>> dict(population_mesh(1).shape)
+    {'pop': 1}
     """
     avail = jax.devices()
     if devices is None:

@@ -251,7 +251,7 @@ def parametric_set(percent: float = 30.0, b_model: str = "shared") -> Parametric
     --------
     >>> from jaxmode import uuv
     >>> uuv.parametric_set().names[-3:]
-    ('a_44', 'b_T1', 'b_T23')
+    ('a_34', 'b_T1', 'b_T23')
     """
     pct = float(percent)
     if not (np.isfinite(pct) and pct > 0):

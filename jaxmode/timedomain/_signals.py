@@ -53,8 +53,8 @@ def pitch_step(t: Array, amplitude: float = 0.2, t0: float = 0.0) -> Array:
 
     Examples
     --------
-    >>> pitch_step(jnp.array([0.0, 1.0]), 0.2)[:, 0]
-    Array([0.2, 0.2], dtype=float64)
+    >>> pitch_step(jnp.array([0.0, 1.0]), 0.2)[:, 0].tolist()
+    [0.2, 0.2]
     """
     t = jnp.asarray(t, dtype=jnp.float64)
     return jnp.where(t >= t0, amplitude, 0.0)[:, None]
