@@ -372,6 +372,9 @@ def refine(
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
         _fail(f"{path}: front.theta must be [n >= 1, {problem.n_params}], got shape {theta.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(theta), axis=1))
+    if bad.size:
+        _fail(f"{path}: front.theta row {bad[0]} holds non-finite values (null, NaN or inf)")
     lo, hi = (np.asarray(b, float) for b in problem.bounds)
     # a log search's θ = exp(z) − s can sit a rounding step beyond its bound
     tol = 1e-9 * (hi - lo)

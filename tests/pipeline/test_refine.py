@@ -283,6 +283,11 @@ def test_cli_refine_bad_input(tmp_path):
     )
     out = runner.invoke(app, ["refine", str(tmp_path)])
     assert out.exit_code == 2 and "front.theta row 0 lies outside" in out.output
+    (tmp_path / "results.json").write_text(
+        json.dumps({"settings": cfg.to_dict(), "front": {"theta": [[2.0] * 12, [None] * 12]}})
+    )
+    out = runner.invoke(app, ["refine", str(tmp_path)])
+    assert out.exit_code == 2 and "front.theta row 1 holds non-finite values" in out.output
     for args, message in (
         (["--weightings", "nan,1,1,1,1"], "--weightings: every weight must be a finite"),
         (["--lr", "inf"], "--lr: the step size must be a finite number > 0"),
