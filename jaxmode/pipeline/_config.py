@@ -680,7 +680,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     from_engine: set[str] = set()
     for k, lo in ints.items():
         if k in mo:
-            hi = MAX_SEED if k == "seed" else MAX_SIZE
+            hi = MAX_SEED if k == "seed" else None  # counts: MAX_SIZE, _number's default
             kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True, hi=hi)
     for k in ("CR", "F"):
         if k in mo:

@@ -666,9 +666,7 @@ def _default_grid(
     included when neither system has a pole there (else :func:`_kappa_at_zero` supplies the
     limit ``ω → 0⁺``).
     """
-    lam = np.concatenate(
-        [np.linalg.eigvals(np.asarray(S.A)) for S in (S1, S2) if S.nstates] + [np.zeros(0, complex)]
-    )
+    lam = _poles(S1, S2)
     mags = np.abs(lam)
     nz = np.concatenate([mags[mags > 1e-9], np.abs(zeros)[np.abs(zeros) > 1e-9]])
     at_origin = bool(np.any(mags <= 1e-9))
@@ -707,6 +705,7 @@ def _off_axis_poles(grid: np.ndarray, lam: np.ndarray) -> np.ndarray:
 
 
 def _poles(*systems: SS) -> np.ndarray:
+    """The eigenvalues of every system's ``A``, one array (empty for static gains)."""
     return np.concatenate(
         [np.linalg.eigvals(np.asarray(S.A)) for S in systems if S.nstates] + [np.zeros(0, complex)]
     )
