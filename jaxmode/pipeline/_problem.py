@@ -53,6 +53,7 @@ from ..robust._nugapzoom import (
     ZOOM_ENDS,
     ZOOM_OMEGA,
     ZoomGrid,
+    input_columns,
     shaped_nugap_max_zoom,
     zoom_stride,
 )
@@ -625,8 +626,14 @@ def make_data(
 
         pl, pe = planar_np(_freqresp_np(As, Bs, C, D, ZOOM_OMEGA)), planar_np(R_e)
         stride = zoom_stride(A, B, C, D)
+        # inputs with proportional columns in every plant (the UUV's thrusters 2 and 3) are
+        # one column of the responses: the same κ and windings from smaller matrices
+        T = input_columns(Bs, np.broadcast_to(D, (len(Bs), *D.shape)))
+        if T is not None:
+            keep = np.argmax(T != 0.0, axis=1)  # the first column of each group (c = 1)
+            pl, pe = pl[:, :, keep], pe[:, :, keep]
         ends = (ZOOM_ENDS, pe[:, :, :, 0], pe[:, :, :, 1:])
-        grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride, ends)
+        grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride, ends, T)
     counts_pert = pole_counts(
         SS(
             jnp.asarray(Ai),

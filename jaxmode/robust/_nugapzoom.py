@@ -78,6 +78,8 @@ class ZoomGrid(NamedTuple):
     Pi_f : Array  # [2, p, m, n_pert, n_f] perturbed responses, planar
     omega_c, P_c, Pi_c : Array  # the same on every stride-th point (n_c points)
     omega_e, P_e, Pi_e : Array or None  # the same at :data:`ZOOM_ENDS` (beyond the grid)
+    T : Array or None  # [r, m]: the responses hold r < m columns, ``P = P_r T`` for every
+        # plant (:func:`input_columns`); None: all m columns
     """
 
     omega_f: Array
@@ -89,16 +91,24 @@ class ZoomGrid(NamedTuple):
     omega_e: Array | None = None
     P_e: Array | None = None
     Pi_e: Array | None = None
+    T: Array | None = None
 
     @property
     def stride(self) -> int:
         return (self.omega_f.shape[0] - 1) // (self.omega_c.shape[0] - 1)
 
     @staticmethod
-    def from_fine(omega_f, P_f, Pi_f, stride: int = ZOOM_STRIDE, ends=None) -> ZoomGrid:
+    def from_fine(omega_f, P_f, Pi_f, stride: int = ZOOM_STRIDE, ends=None, T=None) -> ZoomGrid:
         """Host: the grid of fine responses (numpy or jax arrays) and their coarse copies;
-        ``ends = (omega_e, P_e, Pi_e)``: responses beyond the grid, evaluated for every plant."""
+        ``ends = (omega_e, P_e, Pi_e)``: responses beyond the grid, evaluated for every plant;
+        ``T [r, m]`` (:func:`input_columns`): the responses given are the r columns of
+        ``P = P_r T`` (all plants), not all m."""
         n_f = np.shape(omega_f)[0]
+        if T is not None and np.shape(T)[0] != np.shape(P_f)[2]:
+            raise ValueError(
+                f"zoom grid: T has {np.shape(T)[0]} rows for responses of {np.shape(P_f)[2]} "
+                "columns"
+            )
         if stride % ZOOM_SUB or not ZOOM_SUB <= stride <= ZOOM_SUB**2:
             # above ZOOM_SUB², the second zoom level (± ZOOM_SUB fine points) would no longer
             # reach the first level's neighbouring samples
@@ -117,7 +127,74 @@ class ZoomGrid(NamedTuple):
             *(jnp.asarray(x) for x in (om, Pf, Pif)),
             *(jnp.asarray(np.ascontiguousarray(x[..., c])) for x in (om, Pf, Pif)),
             *((None,) * 3 if ends is None else (jnp.asarray(np.asarray(x, float)) for x in ends)),
+            None if T is None else jnp.asarray(np.asarray(T, float)),
         )
+
+    def expanded(self) -> ZoomGrid:
+        """The same grid with all ``m`` input columns (``P = P_r T``; itself when ``T`` is
+        None): the dense reference kernels take it."""
+        if self.T is None:
+            return self
+
+        def full(X):
+            return None if X is None else _all_columns(X, self.T)
+
+        return self._replace(
+            P_f=full(self.P_f), Pi_f=full(self.Pi_f), P_c=full(self.P_c), Pi_c=full(self.Pi_c),
+            P_e=full(self.P_e), Pi_e=full(self.Pi_e), T=None,
+        )  # fmt: skip
+
+
+def input_columns(Bs, Ds, rtol: float = 4 * np.finfo(float).eps) -> np.ndarray | None:
+    """Host: ``T [r, m]`` with ``P_k = P_r,k T`` for every plant ``k``, or None (``r = m``).
+
+    Column ``j`` of ``[B_k; D_k]`` that is ``c_j`` times an earlier column ``i`` in every plant
+    (to ``rtol`` of its largest entry) is dropped from the responses, and ``T[g(i), j] = c_j``;
+    a column that is zero in every plant gets ``T[:, j] = 0``. The UUV's thrusters 2 and 3
+    have identical columns in all 65 plants (``uuv.parametric_set``: one factor for both), so
+    its responses have 2 columns, not 3.
+
+    Why it is exact: with diagonal weights ``W1 = diag(w1)``, ``R = T W1`` has rows of
+    disjoint supports, hence orthogonal, ``R = L U`` with ``L = diag(‖R_g‖)`` real and
+    ``U U* = I``; for ``G_k = W2 P_r,k L U`` the chordal distance is that of
+    ``H_k = W2 P_r,k L`` (``(I + U*MU)^(-1/2)`` acts as ``(I + M)^(-1/2)`` on ``U``'s row space
+    and as I beside it, and σ̄ ignores the orthonormal rows of U), and
+    ``det(I + G_2* G_1) = det(I + H_2* H_1)`` (Sylvester), so every κ and winding number is
+    that of the smaller plants. :func:`shaped_nugap_max_zoom` shapes the ``r`` columns with
+    ``‖R_g‖``; full weight matrices get the columns back (:meth:`ZoomGrid.expanded`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> B = np.array([[1.0, 2.0, 2.0], [0.0, 1.0, 1.0]])
+    >>> input_columns(B[None], np.zeros((1, 1, 3)))
+    array([[1., 0., 0.],
+           [0., 1., 1.]])
+    """
+    M = np.concatenate([np.asarray(Bs, float), np.asarray(Ds, float)], axis=1)  # [k, n+p, m]
+    m = M.shape[2]
+    if not np.all(np.isfinite(M)):
+        return None
+    reps: list[int] = []
+    T = np.zeros((m, m))
+    for j in range(m):
+        col = M[:, :, j]
+        top = np.max(np.abs(col))
+        if top == 0.0:
+            continue  # an input that reaches nothing in any plant: T[:, j] = 0
+        for g, i in enumerate(reps):
+            ref = M[:, :, i]
+            at = np.unravel_index(np.argmax(np.abs(ref)), ref.shape)
+            c = col[at] / ref[at]
+            if np.max(np.abs(col - c * ref)) <= rtol * top:
+                T[g, j] = c
+                break
+        else:
+            T[len(reps), j] = 1.0
+            reps.append(j)
+    if len(reps) in (0, m):
+        return None
+    return T[: len(reps)]
 
 
 def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -> int:
@@ -157,6 +234,50 @@ def zoom_stride(A, B, C, D, omega_f=ZOOM_OMEGA, max_stride: int = ZOOM_STRIDE) -
     while s > ZOOM_SUB and s * dln > 2.0 * zeta:
         s //= 2
     return s
+
+
+def _all_columns(X: Array, T: Array) -> Array:
+    """``[2, p, r, ...]`` responses of ``P_r`` → ``[2, p, m, ...]`` of ``P = P_r T``; each
+    column of ``T`` has at most one non-zero entry (:func:`input_columns`), so a column is a
+    copy times ``c_j`` (exact for ``c_j = 1``) and a zero column stays 0 beside a non-finite
+    response."""
+    g = jnp.argmax(jnp.abs(T), axis=0)
+    c = T[g, jnp.arange(T.shape[1])]
+    Y = jnp.moveaxis(jnp.take(X, g, axis=2), 2, -1)
+    return jnp.moveaxis(jnp.where(c == 0.0, 0.0, Y * c), -1, 2)
+
+
+def column_weights(w1: Array, T: Array) -> Array:
+    """``‖R_g‖`` for ``R = T diag(w1)`` (:func:`input_columns`): ``w1 [k, m]`` complex →
+    ``[k, r]`` real, the weights of the ``r`` kept columns (scaled: no overflow of ``|w1|²``).
+
+    Shaping the kept columns by these, ``(P_r ∘ l) ∘ w2``, is what the zoom kernel does, so
+    the dense kernel given ``(P_r, l)`` is its reference point by point.
+    """
+    a = jnp.abs(T)[None, :, :] * jnp.abs(w1)[:, None, :]  # [k, r, m]: |T_gj w1_j|
+    top = jnp.max(a, axis=-1)
+    return top * jnp.sqrt(jnp.sum((a / jnp.where(top > 0, top, 1.0)[..., None]) ** 2, axis=-1))
+
+
+def _shape_columns(X: Array, w1: Array, w2: Array, T: Array | None) -> _pairs.CxMat:
+    """:func:`jaxmode.robust._nugap._shape_planar` of a grid's responses.
+
+    With ``T`` (:func:`input_columns`) and diagonal weights, column ``g`` of the ``r`` kept is
+    scaled by the real :func:`column_weights`, which gives every κ and winding number of the
+    full shaped plant (the proof is in :func:`input_columns`); full weight matrices shape
+    all ``m`` columns again.
+    """
+    if T is None:
+        return _shape_planar(X, w1, w2)
+    if w1.ndim != 2 or w2.ndim > 2:
+        return _shape_planar(_all_columns(X, T), w1, w2)
+    l = column_weights(w1, T)
+    p, r = X.shape[1:3]
+    E = [[_pairs.Cx(X[0, i, g], X[1, i, g]) * l[:, g] for g in range(r)] for i in range(p)]
+    if w2.ndim == 1 and not jnp.iscomplexobj(w2):
+        return [[E[i][g] * w2[i] for g in range(r)] for i in range(p)]
+    v2 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(w2, -1, 0)]
+    return [[E[i][g] * v2[i] for g in range(r)] for i in range(p)]
 
 
 def _kappa(E1: _pairs.CxMat, E2: _pairs.CxMat, L1=None) -> Array:
@@ -285,7 +406,8 @@ def shaped_nugap_max_zoom(
 
     # --- coarse grid: every plant, every S-th point ---------------------------------------------
     w1, w2 = weights_at(grid.omega_c)
-    E1, E2 = _shape_planar(grid.P_c, w1, w2), _shape_planar(grid.Pi_c, w1, w2)
+    T = grid.T
+    E1, E2 = _shape_columns(grid.P_c, w1, w2, T), _shape_columns(grid.Pi_c, w1, w2, T)
     kap = _kappa(E1, E2, _pairs.graph_factor(E1))  # [n_pert, n_c]
     f = _det_f(E1, E2)
     dot, crs = _steps(f.re, f.im)  # [n_pert, n_c − 1]
@@ -302,8 +424,8 @@ def shaped_nugap_max_zoom(
         om = _window(omega_f, None, st, S + 1, sub)
         a, b = weights_at(om)
         g = _det_f(
-            _shape_planar(_window(P_f, None, st, S + 1, sub), a, b),
-            _shape_planar(_window(Pi_f, i, st, S + 1, sub), a, b),
+            _shape_columns(_window(P_f, None, st, S + 1, sub), a, b, T),
+            _shape_columns(_window(Pi_f, i, st, S + 1, sub), a, b, T),
         )
         d, c = _steps(g.re, g.im)
         fix = jnp.sum(jnp.arctan2(c, d)) - jnp.arctan2(crs[i, k], dot[i, k])
@@ -337,7 +459,9 @@ def shaped_nugap_max_zoom(
         idx = start + step * lanes
         om = omega_f[idx]
         a, b = weights_at(om)
-        k = _kappa(_shape_planar(P_f[..., idx], a, b), _shape_planar(Pi_f[:, :, :, i, idx], a, b))
+        k = _kappa(
+            _shape_columns(P_f[..., idx], a, b, T), _shape_columns(Pi_f[:, :, :, i, idx], a, b, T)
+        )
         best = idx[_first_max(k, jnp.max(k))]
         return best - ZOOM_SUB, jnp.ones_like(step), idx, k
 
@@ -360,10 +484,9 @@ def shaped_nugap_max_zoom(
     per = kmax.at[top].max(refined)  # each plant's best estimate of its own peak
     if grid.omega_e is not None:  # the limits beyond the grid's ends (ZOOM_ENDS)
         a, b = weights_at(grid.omega_e)
-        E1e = _shape_planar(grid.P_e, a, b)
-        per = jnp.maximum(
-            per, jnp.max(_kappa(E1e, _shape_planar(grid.Pi_e, a, b), _pairs.graph_factor(E1e)), 1)
-        )
+        E1e = _shape_columns(grid.P_e, a, b, T)
+        E2e = _shape_columns(grid.Pi_e, a, b, T)
+        per = jnp.maximum(per, jnp.max(_kappa(E1e, E2e, _pairs.graph_factor(E1e)), 1))
     per = jnp.where(ok, jnp.minimum(per, 1.0), 1.0)
     idx = jnp.argmax(per)
     return per[idx], idx

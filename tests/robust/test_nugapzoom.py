@@ -20,6 +20,8 @@ from jaxmode.robust._nugap import PoleCounts, planar, shaped_nugap_max_planar
 from jaxmode.robust._nugapzoom import (
     ZOOM_OMEGA,
     ZoomGrid,
+    column_weights,
+    input_columns,
     shaped_nugap_max_zoom,
     zoom_stride,
 )
@@ -45,6 +47,15 @@ THETA_TWO_PEAKS = [435.9637494300413, 388.0974212405438, 7.3650478386209635, 253
                    31.20142720293523, 279.8782102012829, 292.7634022350968, 183.74128193662216,
                    59.718972270269845, 41.25252127832319, 150.01256398116047,
                    461.4167089037715]  # fmt: skip
+# UUV candidate (2026-12-24, `benchmarks/nugap_zoom.py --seed 1`, row 1550) where the 3 × 3
+# determinant det(I + Ps_i* Ps) of the full shaped plants, which have rank 2, lost its digits
+# to cancellation below 0.05 rad/s (1.64e13 against the exact 5.26e12 at 1e-3 rad/s, 50-digit
+# mpmath): the phase walk failed the winding test (ν-gap 1). On the two kept columns the
+# determinant is exact to 1e-14 and the value 0.849360274, inside the grid-free bracket.
+THETA_RANK2 = [0.5197211100870941, 48.05989824752169, 0.04698974488355057, 14.769056468149506,
+               177.81938849118472, 0.003147315331067481, 34.58911298070917, 31.843189724118503,
+               0.32158404206755636, 205.38296113604068, 29.292700541872723,
+               0.05509439695516198]  # fmt: skip
 THETA_RANK13 = [334.0013715758982, 242.83112329783918, 26.4817159833417, 271.8223288819313,
                 495.21992697555186, 64.42860630806251, 254.77250524188304, 316.334687124246,
                 84.23330461479011, 10.06581302043108, 115.42348988272083,
@@ -74,8 +85,11 @@ def _thetas(rng, n):
 
 
 def _dense(grid: ZoomGrid, cn, cp, at):
-    """The dense kernel at every fine point (the reference)."""
+    """The dense kernel at every fine point (the reference), on the grid's columns: with
+    proportional inputs (``grid.T``) the kept ones, shaped as the zoom shapes them."""
     w1, w2 = at(grid.omega_f)
+    if grid.T is not None:
+        w1 = column_weights(w1, grid.T)
     return shaped_nugap_max_planar(grid.P_f, grid.Pi_f, grid.omega_f, cn, cp, w1, w2)
 
 
@@ -294,3 +308,79 @@ def test_a_dense_grid_also_gets_the_limits_beyond_its_ends():
         assert cert.value - 1e-9 <= float(v[k]) <= cert.bound + 1e-4
     assert float(v_grid[0]) < 0.2 < 0.28 < float(v[0])  # the ends decide the first two rows
     assert float(v_grid[1]) < 0.5 * float(v[1])
+
+
+def test_input_columns_finds_proportional_inputs():
+    """The UUV's thrusters 2 and 3 have identical columns in all 65 plants; a column that is
+    −2.5 times another in every plant joins it, a zero column joins none, and a column
+    proportional in one plant only does not join."""
+    d = _uuv().data
+    np.testing.assert_array_equal(np.asarray(d.zoom.T), [[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]])
+    assert d.zoom.P_f.shape[:3] == (2, 3, 2) and d.zoom.Pi_f.shape[:4] == (2, 3, 2, 64)
+    rng = np.random.default_rng(3)
+    b = rng.normal(size=(5, 4, 2))  # 5 plants, 4 states
+    Bs = np.stack([b[..., 0], b[..., 1], -2.5 * b[..., 0], 0.0 * b[..., 0]], axis=-1)
+    Ds = np.zeros((5, 2, 4))
+    np.testing.assert_allclose(
+        input_columns(Bs, Ds), [[1.0, 0.0, -2.5, 0.0], [0.0, 1.0, 0.0, 0.0]], rtol=1e-15
+    )
+    Bs2 = Bs.copy()
+    Bs2[3, 0, 2] += 1e-9  # not proportional in plant 3
+    np.testing.assert_array_equal(input_columns(Bs2, Ds)[:, 2], [0.0, 0.0, 1.0])
+    Ds2 = Ds.copy()
+    Ds2[:, 0, 1] = 1.0  # a feedthrough on input 1 only keeps it apart from nothing else
+    assert input_columns(Bs[..., :2], Ds2[..., :2]) is None  # distinct columns: no reduction
+
+
+def test_proportional_inputs_give_the_full_plants_values(rng):
+    """A 3 × 3 plant whose third input is −2.5 times its second in every plant (24 perturbed):
+    the zoom on the two kept columns against the zoom and the dense kernel on all three (the
+    full shaped plants, independent arithmetic), on 24 lead-lag weight sets."""
+    A = np.array([[-0.5, 1.0, 0.0, 0.0], [-1.0, -0.6, 0.3, 0.0], [0.0, 0.0, -2.0, 1.0],
+                  [0.2, 0.0, -4.0, -1.5]])  # fmt: skip
+    b = np.array([[0.0, 0.0], [1.0, 0.2], [0.0, 0.0], [0.3, 1.0]])
+    B = np.concatenate([b, -2.5 * b[:, 1:]], axis=1)
+    C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0]])
+    D = np.zeros((3, 3))
+    Ai = np.repeat(A[None], 24, axis=0) * rng.uniform(0.7, 1.3, size=(24, 4, 4))
+    T = input_columns(np.repeat(B[None], 25, axis=0), np.zeros((25, 3, 3)))
+    np.testing.assert_array_equal(T, [[1.0, 0.0, 0.0], [0.0, 1.0, -2.5]])
+    Pi = np.stack([_resp(a, B, C, D, ZOOM_OMEGA) for a in Ai])
+    P = _resp(A, B, C, D, ZOOM_OMEGA)
+    full = ZoomGrid.from_fine(ZOOM_OMEGA, planar(P), planar(Pi), 64)
+    kept = ZoomGrid.from_fine(ZOOM_OMEGA, planar(P[..., :2]), planar(Pi[..., :2]), 64, None, T)
+    # the third column back as −2.5 times the second (the solve gave it to rounding)
+    np.testing.assert_allclose(kept.expanded().P_c, full.P_c, rtol=1e-13, atol=1e-15)
+    cn = PoleCounts(jnp.asarray(0), jnp.asarray(0))
+    n_rhp = [int(np.sum(np.linalg.eigvals(a).real > 0)) for a in Ai]
+    cp = PoleCounts(jnp.asarray(n_rhp), jnp.zeros(len(Ai), int))
+    weights = LeadLagWeights(n_inputs=3, n_outputs=3, integrators=(False, False, True))
+    lo = np.array([0.5, 0.05, 0.05] * 3 + [0.2] * 3)
+    hi = np.array([20.0, 10.0, 10.0] * 3 + [5.0] * 3)
+    th = np.exp(np.log(lo) + np.log(hi / lo) * rng.random((24, lo.size)))
+    vk, ik, _, _ = _both(kept, cn, cp, weights, th)
+    vf, if_, vd, idd = _both(full, cn, cp, weights, th)
+    assert np.any(vd < 0.5) and np.all(vd < 1.0)
+    np.testing.assert_allclose(vk, vf, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(vk, vd, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(ik, idd)
+
+
+def test_kept_columns_keep_the_winding_of_a_rank_two_plant():
+    """THETA_RANK2: the pipeline's stage (two kept columns) gives the ν-gap inside the
+    grid-free bracket (robust._nugapproof); the same zoom on the full 3 × 3 shaped plants
+    fails the winding test from a cancelled determinant."""
+    from jaxmode import nugap_certify
+    from jaxmode.pipeline._report import shaped_plants
+
+    prob = _uuv()
+    d = prob.data
+    at = functools.partial(prob.weights.freqresp_diag, jnp.asarray(THETA_RANK2))
+    v, _ = jax.jit(lambda: shaped_nugap_max_zoom(d.zoom, d.counts_nom, d.counts_pert, at))()
+    cert = nugap_certify(*shaped_plants(prob, THETA_RANK2))
+    assert cert.proven and bool(cert.winding_ok.all())
+    assert cert.value - 1e-8 <= float(v) <= cert.bound  # 0.849360274 in [0.84936028, 0.8493620]
+    vf, _ = jax.jit(
+        lambda: shaped_nugap_max_zoom(d.zoom.expanded(), d.counts_nom, d.counts_pert, at)
+    )()
+    assert float(vf) == 1.0
