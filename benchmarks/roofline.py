@@ -17,7 +17,10 @@ order nc = n + nK, N_pert perturbed plants, N_ω frequencies, N_t time samples.
 * ν-gap: per (plant, frequency) the elementwise shaping of two 3×3 responses (2·9·4), two
   Gram products 3×3 complex (2·27·8), the closed-form chordal distance (≈ 3 more 3×3 complex
   products and a 3×3 Hermitian eigenvalue, ≈ 800) and det(I + Pi*·Ps) for the winding
-  (≈ 27·8 + 14·8): ``NUGAP_POINT`` = 1 700 flops. The default problem evaluates them on the
+  (≈ 27·8 + 14·8): ``NUGAP_POINT`` = 1 700 flops. Where inputs have proportional columns
+  (the UUV's thrusters 2 and 3: ``robust._nugapzoom.input_columns``) the zoom grid keeps r < m
+  of them and a point costs :func:`nugap_point_flops` (p, r) (about 0.51 of it for 3 × 2: the
+  λmax of a 2 × 2 Hermitian in closed form, no cubic). The default problem evaluates them on the
   zoom grid (``jaxmode/robust/_nugapzoom.py``): every plant on the coarse grid (65 points
   for the UUV), then ``n_peaks`` peaks on two zoom levels (17 + 17 points, each a full point:
   the nominal's graph factor is not shared there) and ``n_phase`` phase windows (9 points,
@@ -56,6 +59,24 @@ NUGAP_POINT = 1700
 N_PEAK = {"quick": 512, "full": 2048}
 
 
+def nugap_point_flops(p: int, r: int) -> float:
+    """Model flops of one (plant, frequency) point for a p × r shaped plant, scaled so that
+    p = r = 3 gives ``NUGAP_POINT``: shaping 2·p·r·4, the Gram product I + G2 G2* p(p+1)/2·r·8,
+    its Cholesky factor ≈ 4 p³, D = G2 − G1 2 p r, the two triangular solves (p²/2·r +
+    r²/2·p)·8, W W* r(r+1)/2·p·8, λmax (150 for r = 3, the cubic; 20 for r ≤ 2), and
+    det(I + G2* G1): r²·p·8 for the product and 14·8 (r = 3) or 3·8 (r = 2) for the
+    determinant."""
+
+    def f(p, r):
+        lam = 150.0 if r >= 3 else 20.0
+        det = 14 * 8 if r >= 3 else 3 * 8
+        return (2 * p * r * 4 + p * (p + 1) / 2 * r * 8 + 4 * p**3 + 2 * p * r
+                + (p * p / 2 * r + r * r / 2 * p) * 8 + r * (r + 1) / 2 * p * 8 + lam
+                + r * r * p * 8 + det)  # fmt: skip
+
+    return NUGAP_POINT * f(p, r) / f(3, 3)
+
+
 def nugap_points(data) -> float:
     """(plant, frequency) points of the ν-gap stage for one candidate, in ``NUGAP_POINT`` units."""
     n_pert = int(data.Pi_jw.shape[0])
@@ -71,16 +92,20 @@ def nugap_points(data) -> float:
     )
 
 
-def stage_flops(ns: int, nk: int, n: int, n_pert: int, n_w: float, segments, n_sq: int) -> dict:
+def stage_flops(
+    ns: int, nk: int, n: int, n_pert: int, n_w: float, segments, n_sq: int,
+    point: float = NUGAP_POINT,
+) -> dict:  # fmt: skip
     """Model flops of each stage for one candidate (see the module docstring); ``n_w`` is the
-    ν-gap's points per perturbed plant (:func:`nugap_points` / ``n_pert``)."""
+    ν-gap's points per perturbed plant (:func:`nugap_points` / ``n_pert``), ``point`` the
+    flops of one (:func:`nugap_point_flops`)."""
     N = 2 * ns
     care = K_SIGN * 2 * N**3 + K_REFINE * K_SIGN * 6 * ns**3
     m = p = 3
     hess_solve = 8 * ns * (ns + m) + 4 * ns**2 * m + 8 * p * ns * m
     margin = 2 * (10 / 3) * ns**3 + N_MARGIN * (2 * hess_solve + 1000)
     synthesis = 2 * care + 9 * ns**3 + 6 * ns**3 + margin
-    nugap = n_pert * n_w * NUGAP_POINT
+    nugap = n_pert * n_w * point
     nc = n + nk
     n_t = 1 + sum(k for _, k in segments)
     expm = (6 * 2 + n_sq * 2) * (nc + 1) ** 3 + (2 / 3) * (nc + 1) ** 3
@@ -140,6 +165,8 @@ def run(quick: bool) -> dict:
     n = prob.data.plant.A.shape[0]
     ns = n + W1.A.shape[0]
     nk = syn.K2dof.A.shape[-1]
+    z = prob.data.zoom
+    p_out, m_in = (int(k) for k in prob.data.P_jw.shape[-2:])
     per = stage_flops(
         ns,
         nk,
@@ -148,6 +175,7 @@ def run(quick: bool) -> dict:
         nugap_points(prob.data) / int(prob.data.Pi_jw.shape[0]),
         prob.sim.segments,
         prob.sim.n_squarings,
+        nugap_point_flops(p_out, m_in if z is None or z.T is None else int(z.T.shape[0])),
     )
     per_cand = sum(per.values())
     gen_flops = per_cand * s["pop"]

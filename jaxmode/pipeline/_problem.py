@@ -54,6 +54,7 @@ from ..robust._nugapzoom import (
     ZOOM_OMEGA,
     ZoomGrid,
     input_columns,
+    kept_columns,
     shaped_nugap_max_zoom,
     zoom_stride,
 )
@@ -125,6 +126,8 @@ class ProblemData(NamedTuple):
     omega_e : Array or None  # [2] :data:`ZOOM_ENDS`, the limits beyond any grid where the
         # ν-gap stage and its surrogate also evaluate κ (the zoom grid holds a planar copy)
     P_e, Pi_e : Array or None  # [2, p, m], [n_pert, 2, p, m] complex responses there
+    cols : Array or None  # [r, m]: ``P_pl``, ``Pi_pl`` (and the zoom grid) hold r < m input
+        # columns, ``P = P_r cols`` in every plant (robust._nugapzoom.input_columns)
     """
 
     plant: SS
@@ -144,6 +147,7 @@ class ProblemData(NamedTuple):
     omega_e: Array | None = None
     P_e: Array | None = None
     Pi_e: Array | None = None
+    cols: Array | None = None
 
     @property
     def dc_ok(self) -> bool:
@@ -617,6 +621,11 @@ def make_data(
     # the limits at ω → 0 and ∞ for every plant (the supremum of κ can sit there, beyond any
     # grid: ZOOM_ENDS)
     R_e = _freqresp_np(As, Bs, C, D, ZOOM_ENDS)
+    # inputs with proportional columns in every plant (the UUV's thrusters 2 and 3) are one
+    # column of the ν-gap's responses: the same κ and windings from smaller matrices, and a
+    # determinant that does not cancel (robust._nugapzoom.input_columns)
+    T = input_columns(Bs, np.broadcast_to(D, (len(Bs), *D.shape)))
+    keep = slice(None) if T is None else np.argmax(T != 0.0, axis=1)  # each group's first
     if zoom:
         # by NumPy: a jitted freqresp of 4 097 points compiles anew for every plant count
         # (1.6–2.5 s a problem), a batched solve takes a few ms
@@ -626,12 +635,7 @@ def make_data(
 
         pl, pe = planar_np(_freqresp_np(As, Bs, C, D, ZOOM_OMEGA)), planar_np(R_e)
         stride = zoom_stride(A, B, C, D)
-        # inputs with proportional columns in every plant (the UUV's thrusters 2 and 3) are
-        # one column of the responses: the same κ and windings from smaller matrices
-        T = input_columns(Bs, np.broadcast_to(D, (len(Bs), *D.shape)))
-        if T is not None:
-            keep = np.argmax(T != 0.0, axis=1)  # the first column of each group (c = 1)
-            pl, pe = pl[:, :, keep], pe[:, :, keep]
+        pl, pe = pl[:, :, keep], pe[:, :, keep]
         ends = (ZOOM_ENDS, pe[:, :, :, 0], pe[:, :, :, 1:])
         grid = ZoomGrid.from_fine(ZOOM_OMEGA, pl[:, :, :, 0], pl[:, :, :, 1:], stride, ends, T)
     counts_pert = pole_counts(
@@ -649,8 +653,8 @@ def make_data(
         omega=jnp.asarray(omega),
         P_jw=P_jw,
         Pi_jw=Pi_jw,
-        P_pl=planar(P_jw),
-        Pi_pl=planar(Pi_jw),
+        P_pl=planar(P_jw)[:, :, keep],
+        Pi_pl=planar(Pi_jw)[:, :, keep],
         counts_nom=pole_counts(P),
         counts_pert=counts_pert,
         pert_A=jnp.asarray(Ai),
@@ -662,6 +666,7 @@ def make_data(
         omega_e=jnp.asarray(ZOOM_ENDS),
         P_e=jnp.asarray(R_e[0]),
         Pi_e=jnp.asarray(R_e[1:]),
+        cols=None if T is None else jnp.asarray(T),
     )
 
 
@@ -696,8 +701,10 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
     at = weights.freqresp_diag if hasattr(weights, "freqresp_diag") else weights.freqresp
     W1_jw, W2_jw = at(theta, data.omega)
     if max(data.P_jw.shape[-2:]) <= PAIR_CLOSED_MAX:  # responses split on the host
+        P_pl, w1 = kept_columns(data.P_pl, W1_jw, data.cols)
+        Pi_pl, _ = kept_columns(data.Pi_pl, W1_jw, data.cols)
         value, idx = shaped_nugap_max_planar(
-            data.P_pl, data.Pi_pl, data.omega, data.counts_nom, data.counts_pert, W1_jw, W2_jw
+            P_pl, Pi_pl, data.omega, data.counts_nom, data.counts_pert, w1, W2_jw
         )
     else:
         value, idx = shaped_nugap_max(

@@ -259,6 +259,18 @@ def column_weights(w1: Array, T: Array) -> Array:
     return top * jnp.sqrt(jnp.sum((a / jnp.where(top > 0, top, 1.0)[..., None]) ** 2, axis=-1))
 
 
+def kept_columns(P_pl: Array, W1_jw: Array, T: Array | None) -> tuple[Array, Array]:
+    """``(P_pl', W1')`` for :func:`jaxmode.robust._nugap._shape_planar` of responses that hold
+    the kept columns of ``P = P_r T`` (:func:`input_columns`): diagonal weights ``[k, m]``
+    become the real :func:`column_weights` ``[k, r]``; full weight matrices get all ``m``
+    columns back. ``T`` None: unchanged."""
+    if T is None:
+        return P_pl, W1_jw
+    if W1_jw.ndim == 2:
+        return P_pl, column_weights(W1_jw, T)
+    return _all_columns(P_pl, T), W1_jw
+
+
 def _shape_columns(X: Array, w1: Array, w2: Array, T: Array | None) -> _pairs.CxMat:
     """:func:`jaxmode.robust._nugap._shape_planar` of a grid's responses.
 

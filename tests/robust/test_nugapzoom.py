@@ -136,13 +136,16 @@ def test_uuv_zoom_equals_dense_fine_grid(rng):
 
 def test_dense_kernel_never_exceeds_one(rng):
     """κ ≤ 1: the dense 256-point kernel's parabola through a peak at ≈ 1 gave 1.0071; the
-    pipeline's stage (the zoom) stays in [0, 1] and gives 1, never NaN, for degenerate weights."""
+    pipeline's stage (the zoom) stays in [0, 1] and gives 1, never NaN, for degenerate weights.
+    A grid the caller gives also takes the kept columns: THETA_RANK2's winding holds there
+    (0.849360 from the grid-free bracket; 1 on all three columns)."""
     dense = Problem.from_config(default_config(), omega=np.logspace(-3.0, 4.0, 256))
-    assert dense.data.zoom is None
+    assert dense.data.zoom is None and dense.data.P_pl.shape[:3] == (2, 3, 2)
     v, _ = jax.jit(jax.vmap(lambda t: nugap_stage(t, dense.data, dense.weights)))(
-        jnp.asarray([THETA_OVER])
+        jnp.asarray([THETA_OVER, THETA_RANK2])
     )
     assert 0.99 < float(v[0]) <= 1.0
+    assert abs(float(v[1]) - 0.849360) < 1e-4
     th = _thetas(rng, 21)  # the shape the other test compiled
     th[0], th[1], th[2] = THETA_OVER, 0.0, np.nan  # all-zero weights: 0/0 at s = 0
     v = np.asarray(_stage()(jnp.asarray(th))[0])
