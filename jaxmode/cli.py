@@ -61,7 +61,9 @@ def design(
     config: Path | None = typer.Option(
         None, "--config", "-c", help="TOML design file (default: the paper's UUV case)."
     ),
-    out: Path | None = typer.Option(
+    # a str, not a Path: typer turns "" into Path("."), and `--out ""` (an unset shell
+    # variable) then wrote the results into the current folder
+    out: str | None = typer.Option(
         None, "--out", "-o", help="Results folder (default: results/<name>/)."
     ),
     engine: str | None = typer.Option(
@@ -157,7 +159,9 @@ def design(
     from .pipeline._design import design as run_design
     from .pipeline._report import validate_and_report
 
-    out_dir = out or Path("results") / cfg.name
+    if out is not None and not out.strip():
+        _fail("--out is empty: pass a folder for the results (default: results/<name>/)")
+    out_dir = Path(out) if out is not None else Path("results") / cfg.name
     if out_dir.exists() and not out_dir.is_dir():
         _fail(f"--out {out_dir} is a file, not a folder (pass a folder for the results)")
     try:

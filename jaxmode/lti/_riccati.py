@@ -207,14 +207,22 @@ def lyap_sign(F: Array, Q: Array, max_iter: int = 100) -> tuple[Array, Array]:
     return 0.5 * (X + X.T), hurwitz
 
 
-@eager_jit(static_argnames=("max_iter", "rel_margin"))
-def is_hurwitz(A: Array, max_iter: int = 100, rel_margin: float = 0.0) -> Array:
+@eager_jit(static_argnames=("max_iter", "rel_margin", "balance"))
+def is_hurwitz(
+    A: Array, max_iter: int = 100, rel_margin: float = 0.0, balance: bool = False
+) -> Array:
     """True when every eigenvalue of ``A`` has a real part below ``−rel_margin (1 + ‖A‖₁)``,
     by ``sign(A + rel_margin (1 + ‖A‖₁) I) = -I`` (``rel_margin = 0``: plain Hurwitz).
 
     Eigenvalue-free (runs on any backend). Eigenvalues within round-off of the imaginary axis
     make the sign iteration fail to converge and count as NOT Hurwitz (conservative); a
     positive ``rel_margin`` also rejects a pole that rounding put just left of the axis.
+    ``balance``: first ``A ← D⁻¹ A D`` by :func:`_osborne_exponents` (exact, same
+    eigenvalues), so the shift is relative to the balanced norm, which is the scale of the
+    eigenvalues' rounding: on a badly scaled realization the unbalanced shift can pass a
+    stable pole (a 3-state plant with states scaled by ``diag(1e-6, 1, 1e6)``: closed-loop
+    ``‖A‖₁ = 4.8e12``, shift 4.8, slowest pole −1.84; ``tests/robust/test_lsdp.py``). Cost:
+    1.11 → 1.37 ms for 16 matrices of order 16 (one core, 2026-12-24).
 
     Examples
     --------
@@ -225,25 +233,21 @@ def is_hurwitz(A: Array, max_iter: int = 100, rel_margin: float = 0.0) -> Array:
     n = A.shape[-1]
     if n == 0:
         return jnp.asarray(True)
+    if balance:
+        d = jnp.exp2(_osborne_exponents(jnp.abs(A)))
+        A = A * d[None, :] / d[:, None]
     if rel_margin:
         A = A + rel_margin * (1.0 + _norm1(A)) * jnp.eye(n, dtype=A.dtype)
     S, ok, _ = matrix_sign(A, max_iter)
     return ok & (_norm1(S + jnp.eye(n, dtype=A.dtype)) < 1e-6)
 
 
-def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array:
-    """Exponents ``e`` (integers, as floats) of a symplectic scaling ``D = diag(2^e)``.
-
-    Osborne's iteration (Parlett & Reinsch 1969) equalizes row and column 1-norms of
-    ``|H|``, ``H = [[A, -G], [-Q, -A']]``, by a diagonal similarity. A Hamiltonian stays
-    Hamiltonian only under ``diag(D, D^{-1})``, so the free exponents ``a`` (states) and
-    ``b`` (co-states) are tied afterwards as ``e = round((a - b)/2)`` (the same tie scipy's
-    ``solve_continuous_are(balanced=True)`` makes); the common part ``(a + b)/2`` is the
-    ``α`` scaling of X, handled separately.
-    """
-    n = A.shape[-1]
-    H = jnp.abs(jnp.block([[A, G], [Q, A.T]]))
-    N = 2 * n
+def _osborne_exponents(M: Array, sweeps: int = 6) -> Array:
+    """Exponents ``e`` (integers, as floats) of ``D = diag(2^e)`` that equalize the off-diagonal
+    row and column 1-norms of ``D⁻¹ M D`` for ``M ≥ 0`` elementwise (Osborne's iteration,
+    Parlett & Reinsch 1969; LAPACK's ``gebal`` without the permutations). Powers of two, so
+    the similarity is exact."""
+    N = M.shape[-1]
 
     def step(t, carry):
         M, logd = carry
@@ -260,7 +264,22 @@ def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array
         M = M * jnp.where(at_i, s, 1.0)[None, :] / jnp.where(at_i, s, 1.0)[:, None]
         return M, logd + jnp.where(at_i, f, 0.0)
 
-    _, logd = jax.lax.fori_loop(0, sweeps * N, step, (H, jnp.zeros(N, A.dtype)))
+    _, logd = jax.lax.fori_loop(0, sweeps * N, step, (M, jnp.zeros(N, M.dtype)))
+    return logd
+
+
+def _balance_hamiltonian(A: Array, G: Array, Q: Array, sweeps: int = 6) -> Array:
+    """Exponents ``e`` (integers, as floats) of a symplectic scaling ``D = diag(2^e)``.
+
+    Osborne's iteration (:func:`_osborne_exponents`) equalizes row and column 1-norms of
+    ``|H|``, ``H = [[A, -G], [-Q, -A']]``, by a diagonal similarity. A Hamiltonian stays
+    Hamiltonian only under ``diag(D, D^{-1})``, so the free exponents ``a`` (states) and
+    ``b`` (co-states) are tied afterwards as ``e = round((a - b)/2)`` (the same tie scipy's
+    ``solve_continuous_are(balanced=True)`` makes); the common part ``(a + b)/2`` is the
+    ``α`` scaling of X, handled separately.
+    """
+    n = A.shape[-1]
+    logd = _osborne_exponents(jnp.abs(jnp.block([[A, G], [Q, A.T]])), sweeps)
     return jnp.round(0.5 * (logd[:n] - logd[n:]))
 
 

@@ -219,9 +219,11 @@ def margin_b(G: SS, K: SS, omega: Array | None = None) -> tuple[Array, Array]:
 
     ``b = 1 / sup_ω σ_max([I; K](I - G K)⁻¹[I  G])(jω)`` if the loop is internally stable,
     else 0 (S&P §9.4.1, written for positive feedback; McFarlane & Glover 1992).
-    Stability is tested eigenvalue-free (:func:`jaxmode.lti._riccati.is_hurwitz`) with the
-    tolerance of :func:`jaxmode.ncfmargin`: a closed-loop pole within ``1e-12 (1 + ‖A‖₁)`` of
-    the axis (an integrator the loop neither sees nor moves) is unstable, b = 0. The supremum
+    Stability is tested eigenvalue-free (:func:`jaxmode.lti._riccati.is_hurwitz`): a
+    closed-loop pole within ``1e-12 (1 + ‖A‖₁)`` of the axis, ``A`` the closed loop's state
+    matrix balanced by a diagonal similarity first (so a state scaling does not move the
+    verdict), is unstable, b = 0 (an integrator the loop neither sees nor moves;
+    :func:`jaxmode.ncfmargin` applies ``1e-12 (1 + |λ|)`` to eigenvalues). The supremum
     is a grid search with zoom refinement (:func:`jaxmode.lti._peak.sup_over_frequency`),
     and the two ends of the axis: ``ω = 0`` as the DC gain of the closed four-block system
     itself (never ``G(j0)``, ``K(j0)`` apart, which an integrator makes infinite) and
@@ -273,7 +275,7 @@ def _skip_open_loop_poles(v: Array, open_finite: Array) -> Array:
 def _margin_b(G: SS, K: SS, omega: Array) -> tuple[Array, Array]:
     p, m = G.noutputs, G.ninputs
     four = _four_block(G, K)
-    stable = is_hurwitz(four.A, rel_margin=1e-12)
+    stable = is_hurwitz(four.A, rel_margin=1e-12, balance=True)
     # ω = 0 and ω = ∞ from the closed loop's own DC gain and feedthrough (exact, integrators
     # in G or K included); an unstable loop has a singular or meaningless DC gain, masked below
     f_zero = sigma_max(_dcgain(four))

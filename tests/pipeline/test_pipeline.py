@@ -453,6 +453,9 @@ def test_cli_out_that_is_a_file_or_cannot_be_created(tmp_path):
     assert "Traceback" not in r.output
     r = runner.invoke(app, ["design", "--out", str(f / "sub"), "--generations", "1"])
     assert r.exit_code == 2 and "cannot create the results folder" in r.output
+    # an empty --out (an unset shell variable) wrote the results into the current folder
+    r = runner.invoke(app, ["design", "--out", "", "--generations", "1"])
+    assert r.exit_code == 2 and "--out is empty" in r.output and "Traceback" not in r.output
 
 
 def test_cli_resume_from_a_damaged_checkpoint(tmp_path):

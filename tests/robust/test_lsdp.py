@@ -401,3 +401,30 @@ def test_ncfsyn_with_a_feedthrough_spread_over_seven_decades():
     assert info.margin == pytest.approx(_b_slycot(info.Gs, info.Kinf), rel=1e-6)
     _, _, static = jm.ncfsyn(np.diag([1e7, 1.0]))
     assert static.gamma_min == 1.0 and static.margin == 1.0
+
+
+def test_margin_b_is_invariant_under_a_state_scaling():
+    # a review (2026-12-24): margin_b's stability shift 1e-12 (1 + ‖A_cl‖₁) grows with a badly
+    # scaled realization, beyond the loop's slowest stable pole, and the loop counted as
+    # unstable (b = 0). The closed-loop A is now balanced first (exact diagonal similarity,
+    # powers of two). The same plant, its states scaled by diag(1e-e, 1, 1e+e): the same
+    # transfer function, so the same margin, against slycot's AB13DD of the closed four-block
+    from jaxmode.lti._riccati import is_hurwitz
+    from jaxmode.robust._lsdp import _four_block
+
+    A0 = np.array([[-1.0, 1.0, 0.0], [0.0, -2.0, 1.0], [0.0, 0.0, -5.0]])
+    B0, C0 = np.ones((3, 1)), np.array([[1.0, 0.0, 1.0]])
+    margins = []
+    for e in (0, 6, 7):
+        d = np.array([10.0**-e, 1.0, 10.0**e])
+        G = jm.ss(A0 * d[None, :] / d[:, None], B0 / d[:, None], C0 * d[None, :], np.zeros((1, 1)))
+        _, _, info = jm.ncfsyn(G)
+        Gs, Kinf = jm.as_ss(info.Gs), jm.as_ss(info.Kinf)
+        b, _ = jm.margin_b(Gs, Kinf)
+        assert float(b) == pytest.approx(_b_slycot(info.Gs, info.Kinf), rel=1e-9)
+        margins.append(float(b))
+        A_cl = _four_block(Gs, Kinf).A  # slowest pole −1.84, ‖A_cl‖₁ = 4.8e12 for e = 6
+        assert bool(is_hurwitz(A_cl, rel_margin=1e-12, balance=True))
+        if e:  # the unbalanced shift (4.8 and 480) passes the slowest pole
+            assert not bool(is_hurwitz(A_cl, rel_margin=1e-12))
+    np.testing.assert_allclose(margins, margins[0], rtol=1e-9)
