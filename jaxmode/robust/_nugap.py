@@ -671,6 +671,14 @@ def _default_grid(
     nz = np.concatenate([mags[mags > 1e-9], np.abs(zeros)[np.abs(zeros) > 1e-9]])
     at_origin = bool(np.any(mags <= 1e-9))
     lo = max(nz.min() / 100.0, 1e-8 * nz.max()) if nz.size else 1e-2
+    # below 1e-8 of the fastest, a pole may be a rounded zero eigenvalue (a double
+    # integrator's Jordan block splits into ±√(ε‖A‖)): the grid starts there unless the pole
+    # is genuine by its condition number. A slow notch beside a fast lag (1e-4 and 1e5 rad/s)
+    # was missed otherwise (0.333 against the grid-free 0.885)
+    slow = _well_conditioned_poles(S1, S2)
+    slow = slow[slow > 1e-9]
+    if slow.size:
+        lo = min(lo, slow.min() / 100.0)
     hi = nz.max() * 100.0 if nz.size else 1e2
     on_axis = np.abs(lam.real) <= 1e-9 * (1.0 + mags)
     extra = np.abs(lam.imag)
@@ -702,6 +710,25 @@ def _off_axis_poles(grid: np.ndarray, lam: np.ndarray) -> np.ndarray:
     if grid.size > 1 and grid[0] == 0.0 and np.any(mags <= 1e-9):
         grid[0] = grid[1] / 10.0
     return grid
+
+
+def _well_conditioned_poles(*systems: SS) -> np.ndarray:
+    """``|λ|`` of the poles whose first-order error bound ``ε ‖A‖_F cond(λ)`` (Wilkinson;
+    ``cond(λ) = 1 / |y* x|`` for unit left and right eigenvectors) is below ``|λ| / 100``: a
+    genuine slow pole, not a defective zero eigenvalue that rounding split (its vectors are
+    nearly parallel, ``cond ~ 1/√ε``)."""
+    out = [np.zeros(0)]
+    for S in systems:
+        if not S.nstates:
+            continue
+        A = np.asarray(S.A, float)
+        lam, yl, xr = scipy.linalg.eig(A, left=True, right=True)
+        yl = yl / np.linalg.norm(yl, axis=0)
+        xr = xr / np.linalg.norm(xr, axis=0)
+        s = np.abs(np.sum(yl.conj() * xr, axis=0))
+        bound = np.finfo(float).eps * np.linalg.norm(A) / np.maximum(s, 1e-300)
+        out.append(np.abs(lam)[bound < 0.01 * np.abs(lam)])
+    return np.concatenate(out)
 
 
 def _poles(*systems: SS) -> np.ndarray:

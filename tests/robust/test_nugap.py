@@ -469,3 +469,28 @@ def test_a_caller_grid_through_poles_on_the_axis():
     v_user, _ = nugap(h1, h2, omega=np.linspace(0.0, 10.0, 1001))
     v_default, _ = nugap(h1, h2)
     assert 0.2 < v_user < 1.0 and v_user == pytest.approx(v_default, rel=1e-9)
+
+
+def test_default_grid_reaches_a_slow_genuine_pole():
+    # a review (2026-12-24): the default grid started at 1e-8 of the fastest pole, so a
+    # lightly damped notch at 1e-4 rad/s beside a lag at 1e5 rad/s lay below it (0.333
+    # against 0.885). A pole that slow now sets the start when its condition number says it
+    # is genuine (a double integrator's split Jordan block does not: benchmarks.verify's
+    # nugap check, 283 of 300 and 17 known defects, before and after). Reference: the
+    # grid-free brackets of nugap_certify (Hamiltonian level sets)
+    w0 = 1e-4
+    notch = control.tf([1.0, 2 * 0.01 * w0, w0**2], [1.0, 2 * 0.5 * w0, w0**2])
+    lag = control.tf([1.0], [1e-5, 1.0])
+    ref = jm.nugap_certify(notch * lag, [2.0 * lag])
+    assert ref.proven and ref.value > 0.88
+    v, w = jm.nugap(notch * lag, 2.0 * lag)
+    assert v == pytest.approx(ref.value, rel=1e-8) and w == pytest.approx(w0, rel=0.05)
+    # a split Jordan block at 0 is not trusted: its eigenvalues are rounding, cond ~ 1/√ε
+    from jaxmode.robust._nugap import _well_conditioned_poles
+
+    T = np.array([[1.1, -2.3], [0.7, 3.1]])
+    A = T @ np.array([[0.0, 1.0], [0.0, 0.0]]) @ np.linalg.inv(T)
+    assert np.all(np.abs(np.linalg.eigvals(A)) > 1e-9)  # ±2.8e-9 from rounding
+    dbl = jm.ss(A, T @ [[0.0], [1.0]], np.array([[1.0, 0.0]]) @ np.linalg.inv(T), [[0.0]])
+    assert _well_conditioned_poles(jm.as_ss(dbl)).size == 0
+    assert _well_conditioned_poles(jm.as_ss(control.ss(notch * lag))).size == 3
