@@ -493,7 +493,8 @@ def _nugap_line(g: dict | None) -> str:
         f"ν-gap: {g['n_plants']} perturbed plants on {g['points']} frequencies ({lo:g} to "
         f"{hi:g} rad/s): one in {g['stride']} for all plants, every one around the peaks and "
         "in the fastest phase steps (jaxmode/robust/_nugapzoom.py): equal to the dense grid "
-        "to 4.4e-16 on 2 000 tested UUV candidates, measured, not proven. Until 2026-12-20 the "
+        "to 6.4e-15 on 2 000 tested UUV candidates (2.0e-11 on another 2 000), measured, not "
+        "proven. Until 2026-12-20 the "
         "grid had 256 points, up to 2.2e-4 below this one where δν < 0.5 "
         "(`python -m benchmarks.nugap_zoom`)."
     )

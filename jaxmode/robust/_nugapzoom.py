@@ -30,7 +30,9 @@ for one: the direction-free bounds tried inflate by 5e3–3e6 on the UUV, README
 proved"); :mod:`jaxmode.robust._nugapproof` proves the selected design's value over the whole
 axis instead, with no grid. Agreement with the dense grid is measured
 (tests/robust/test_nugapzoom.py, ``benchmarks/nugap_zoom.py``: equal to the dense fine grid to
-4.4e-16 on two sets of 2 000 UUV candidates, and on 600 weight sets of resonant 2 × 2 plants at
+6.4e-15 and 2.0e-11 on two sets of 2 000 UUV candidates (4.4e-16 before the kept input
+columns of :func:`input_columns`, whose ends at ω = 1e-9 differ from the dense stage's
+full-column ones by that much), and on 600 weight sets of resonant 2 × 2 plants at
 each of ζ = 0.1, 0.05, 0.02 with the step of :func:`zoom_stride`; twice that step still agreed
 at ζ = 0.1 and 0.05 and did not at 0.02).
 """
