@@ -92,8 +92,12 @@ def test_roofline_quick(outputs):
     assert _positive(r["peak_flops_matmul"]) and _positive(r["achieved_flops"])
     assert 0 < r["achieved_fraction"]
     # ν-gap count by construction, on the zoom grid: 4 plants × 65 coarse points, 8 peaks
-    # refined on 17 + 17 points, 8 phase windows of 9 points at a quarter of a point each
-    assert per["nugap"] == (4 * 65 + 8 * 34 + 8 * 9 / 4) * roofline.NUGAP_POINT
+    # refined on 17 + 17 points, 8 phase windows of 9 points at a quarter of a point each; a
+    # point of the UUV's 3 × 2 kept columns (thrusters 2 and 3 share one) costs 0.505 of a
+    # 3 × 3 one
+    point = roofline.nugap_point_flops(3, 2)
+    assert point == pytest.approx(0.505 * roofline.NUGAP_POINT, rel=1e-3)
+    assert per["nugap"] == pytest.approx((4 * 65 + 8 * 34 + 8 * 9 / 4) * point, rel=1e-12)
     assert r["sizes"]["nc"] == 4 + r["sizes"]["nK"]
 
 
