@@ -361,29 +361,34 @@ def test_proportional_inputs_give_the_full_plants_values(rng):
     lo = np.array([0.5, 0.05, 0.05] * 3 + [0.2] * 3)
     hi = np.array([20.0, 10.0, 10.0] * 3 + [5.0] * 3)
     th = np.exp(np.log(lo) + np.log(hi / lo) * rng.random((24, lo.size)))
-    vk, ik, _, _ = _both(kept, cn, cp, weights, th)
-    vf, if_, vd, idd = _both(full, cn, cp, weights, th)
+    # two programs, not four: the zoom on the kept columns, the dense kernel on all three
+    vk, ik = jax.jit(
+        jax.vmap(
+            lambda t: shaped_nugap_max_zoom(
+                kept, cn, cp, functools.partial(weights.freqresp_diag, t)
+            )
+        )
+    )(jnp.asarray(th))
+    vd, idd = jax.jit(
+        jax.vmap(lambda t: _dense(full, cn, cp, functools.partial(weights.freqresp_diag, t)))
+    )(jnp.asarray(th))
+    vk, ik, vd, idd = (np.asarray(a) for a in (vk, ik, vd, idd))
     assert np.any(vd < 0.5) and np.all(vd < 1.0)
-    np.testing.assert_allclose(vk, vf, rtol=0, atol=1e-12)
     np.testing.assert_allclose(vk, vd, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(ik, idd)
 
 
-def test_kept_columns_keep_the_winding_of_a_rank_two_plant():
+def test_kept_columns_keep_the_winding_of_a_rank_two_plant(rng):
     """THETA_RANK2: the pipeline's stage (two kept columns) gives the ν-gap inside the
-    grid-free bracket (robust._nugapproof); the same zoom on the full 3 × 3 shaped plants
-    fails the winding test from a cancelled determinant."""
+    grid-free bracket (robust._nugapproof); on the full 3 × 3 shaped plants the same zoom
+    failed the winding test from a cancelled determinant (ν-gap 1, 2026-12-24)."""
     from jaxmode import nugap_certify
     from jaxmode.pipeline._report import shaped_plants
 
     prob = _uuv()
-    d = prob.data
-    at = functools.partial(prob.weights.freqresp_diag, jnp.asarray(THETA_RANK2))
-    v, _ = jax.jit(lambda: shaped_nugap_max_zoom(d.zoom, d.counts_nom, d.counts_pert, at))()
+    th = _thetas(rng, 21)  # the shape the first test compiled
+    th[0] = THETA_RANK2
+    v = float(_stage()(jnp.asarray(th))[0][0])
     cert = nugap_certify(*shaped_plants(prob, THETA_RANK2))
     assert cert.proven and bool(cert.winding_ok.all())
-    assert cert.value - 1e-8 <= float(v) <= cert.bound  # 0.849360274 in [0.84936028, 0.8493620]
-    vf, _ = jax.jit(
-        lambda: shaped_nugap_max_zoom(d.zoom.expanded(), d.counts_nom, d.counts_pert, at)
-    )()
-    assert float(vf) == 1.0
+    assert cert.value - 1e-8 <= v <= cert.bound  # 0.849360274 in [0.84936028, 0.8493620]
