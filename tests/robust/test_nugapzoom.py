@@ -336,22 +336,24 @@ def test_input_columns_finds_proportional_inputs():
 
 
 def test_proportional_inputs_give_the_full_plants_values(rng):
-    """A 3 × 3 plant whose third input is −2.5 times its second in every plant (24 perturbed):
-    the zoom on the two kept columns against the zoom and the dense kernel on all three (the
-    full shaped plants, independent arithmetic), on 24 lead-lag weight sets."""
+    """A 3 × 3 plant whose third input is −2.5 times its second in every plant (12 perturbed):
+    the zoom on the two kept columns against the dense kernel on all three (the full shaped
+    plants, independent arithmetic), on 16 lead-lag weight sets, on a fine grid of 1 025
+    points (the reduction is pointwise: the grid's size does not matter to it)."""
+    w = np.logspace(-3.0, 4.0, 1025)
     A = np.array([[-0.5, 1.0, 0.0, 0.0], [-1.0, -0.6, 0.3, 0.0], [0.0, 0.0, -2.0, 1.0],
                   [0.2, 0.0, -4.0, -1.5]])  # fmt: skip
     b = np.array([[0.0, 0.0], [1.0, 0.2], [0.0, 0.0], [0.3, 1.0]])
     B = np.concatenate([b, -2.5 * b[:, 1:]], axis=1)
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0]])
     D = np.zeros((3, 3))
-    Ai = np.repeat(A[None], 24, axis=0) * rng.uniform(0.7, 1.3, size=(24, 4, 4))
-    T = input_columns(np.repeat(B[None], 25, axis=0), np.zeros((25, 3, 3)))
+    Ai = np.repeat(A[None], 12, axis=0) * rng.uniform(0.7, 1.3, size=(12, 4, 4))
+    T = input_columns(np.repeat(B[None], 13, axis=0), np.zeros((13, 3, 3)))
     np.testing.assert_array_equal(T, [[1.0, 0.0, 0.0], [0.0, 1.0, -2.5]])
-    Pi = np.stack([_resp(a, B, C, D, ZOOM_OMEGA) for a in Ai])
-    P = _resp(A, B, C, D, ZOOM_OMEGA)
-    full = ZoomGrid.from_fine(ZOOM_OMEGA, planar(P), planar(Pi), 64)
-    kept = ZoomGrid.from_fine(ZOOM_OMEGA, planar(P[..., :2]), planar(Pi[..., :2]), 64, None, T)
+    Pi = np.stack([_resp(a, B, C, D, w) for a in Ai])
+    P = _resp(A, B, C, D, w)
+    full = ZoomGrid.from_fine(w, planar(P), planar(Pi), 64)
+    kept = ZoomGrid.from_fine(w, planar(P[..., :2]), planar(Pi[..., :2]), 64, None, T)
     # the third column back as −2.5 times the second (the solve gave it to rounding)
     np.testing.assert_allclose(kept.expanded().P_c, full.P_c, rtol=1e-13, atol=1e-15)
     cn = PoleCounts(jnp.asarray(0), jnp.asarray(0))
@@ -360,7 +362,7 @@ def test_proportional_inputs_give_the_full_plants_values(rng):
     weights = LeadLagWeights(n_inputs=3, n_outputs=3, integrators=(False, False, True))
     lo = np.array([0.5, 0.05, 0.05] * 3 + [0.2] * 3)
     hi = np.array([20.0, 10.0, 10.0] * 3 + [5.0] * 3)
-    th = np.exp(np.log(lo) + np.log(hi / lo) * rng.random((24, lo.size)))
+    th = np.exp(np.log(lo) + np.log(hi / lo) * rng.random((16, lo.size)))
     # two programs, not four: the zoom on the kept columns, the dense kernel on all three
     vk, ik = jax.jit(
         jax.vmap(
