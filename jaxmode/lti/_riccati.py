@@ -257,7 +257,16 @@ def _osborne_exponents(M: Array, sweeps: int = 6) -> Array:
         c = jnp.sum(M[:, i] * off)
         r = jnp.sum(M[i, :] * off)
         usable = (c > 0) & (r > 0) & jnp.isfinite(c) & jnp.isfinite(r)
-        f = jnp.where(usable, jnp.round(0.5 * jnp.log2(jnp.where(usable, r / c, 1.0))), 0.0)
+        q = jnp.where(usable, r / c, 1.0)
+        # r / c can overflow (or underflow) where r and c are finite: then the difference of
+        # the logarithms (the quotient's where it is finite, so those bits do not move)
+        wide = (q == 0) | ~jnp.isfinite(q)
+        lg = jnp.where(
+            wide,
+            jnp.log2(jnp.where(usable, r, 1.0)) - jnp.log2(jnp.where(usable, c, 1.0)),
+            jnp.log2(jnp.where(wide, 1.0, q)),
+        )
+        f = jnp.where(usable, jnp.round(0.5 * lg), 0.0)
         # M <- D^{-1} M D with d_i <- d_i 2^f: column i times 2^f, row i divided by 2^f (as
         # masked products, not scatters: exact either way, powers of two, and faster to compile)
         s = jnp.exp2(f)

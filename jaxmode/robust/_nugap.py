@@ -713,10 +713,17 @@ def _off_axis_poles(grid: np.ndarray, lam: np.ndarray) -> np.ndarray:
 
 
 def _well_conditioned_poles(*systems: SS) -> np.ndarray:
-    """``|λ|`` of the poles whose first-order error bound ``ε ‖A‖_F cond(λ)`` (Wilkinson;
-    ``cond(λ) = 1 / |y* x|`` for unit left and right eigenvectors) is below ``|λ| / 100``: a
-    genuine slow pole, not a defective zero eigenvalue that rounding split (its vectors are
-    nearly parallel, ``cond ~ 1/√ε``)."""
+    """``|λ|`` of the poles that are genuine, not a defective zero eigenvalue that rounding split.
+
+    A simple pole is genuine when its first-order error bound ``ε ‖A‖_F cond(λ)`` (Wilkinson;
+    ``cond(λ) = 1 / |y* x|`` for unit left and right eigenvectors) is below ``|λ| / 100``. A
+    repeated defective pole has ``cond = ∞`` and rounding splits it into a cluster, so a
+    cluster (eigenvalues within 10 % of each other) counts by its mean, which is well
+    determined: genuine when the cluster's spread is below ``|mean| / 100``. A split zero
+    Jordan block of order k gives ``ε^(1/k)``-sized eigenvalues around the k-th roots of
+    unity, whose mean is rounding (a double integrator in a non-modal basis: ±2.8e-9 about 0),
+    so it stays out either way.
+    """
     out = [np.zeros(0)]
     for S in systems:
         if not S.nstates:
@@ -726,8 +733,17 @@ def _well_conditioned_poles(*systems: SS) -> np.ndarray:
         yl = yl / np.linalg.norm(yl, axis=0)
         xr = xr / np.linalg.norm(xr, axis=0)
         s = np.abs(np.sum(yl.conj() * xr, axis=0))
+        mag = np.abs(lam)
         bound = np.finfo(float).eps * np.linalg.norm(A) / np.maximum(s, 1e-300)
-        out.append(np.abs(lam)[bound < 0.01 * np.abs(lam)])
+        keep = bound < 0.01 * mag
+        for i in np.flatnonzero(~keep):
+            near = np.abs(lam - lam[i]) <= 0.1 * np.maximum(mag, mag[i])
+            if np.count_nonzero(near) < 2:
+                continue
+            mean = np.mean(lam[near])
+            if np.max(np.abs(lam[near] - mean)) < 0.01 * abs(mean):
+                keep[i] = True
+        out.append(mag[keep])
     return np.concatenate(out)
 
 

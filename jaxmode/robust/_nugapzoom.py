@@ -151,7 +151,9 @@ def input_columns(Bs, Ds, rtol: float = 4 * np.finfo(float).eps) -> np.ndarray |
     """Host: ``T [r, m]`` with ``P_k = P_r,k T`` for every plant ``k``, or None (``r = m``).
 
     Column ``j`` of ``[B_k; D_k]`` that is ``c_j`` times an earlier column ``i`` in every plant
-    (to ``rtol`` of its largest entry) is dropped from the responses, and ``T[g(i), j] = c_j``;
+    (each entry to ``rtol`` of itself: a tolerance relative to the column's largest entry
+    merged columns whose small entries differ, 1e-9 against 2e-9 beside 1e8) is dropped from
+    the responses, and ``T[g(i), j] = c_j``;
     a column that is zero in every plant gets ``T[:, j] = 0``. The UUV's thrusters 2 and 3
     have identical columns in all 65 plants (``uuv.parametric_set``: one factor for both), so
     its responses have 2 columns, not 3.
@@ -181,14 +183,13 @@ def input_columns(Bs, Ds, rtol: float = 4 * np.finfo(float).eps) -> np.ndarray |
     T = np.zeros((m, m))
     for j in range(m):
         col = M[:, :, j]
-        top = np.max(np.abs(col))
-        if top == 0.0:
+        if not np.any(col):
             continue  # an input that reaches nothing in any plant: T[:, j] = 0
         for g, i in enumerate(reps):
             ref = M[:, :, i]
             at = np.unravel_index(np.argmax(np.abs(ref)), ref.shape)
             c = col[at] / ref[at]
-            if np.max(np.abs(col - c * ref)) <= rtol * top:
+            if np.all(np.abs(col - c * ref) <= rtol * np.maximum(np.abs(col), np.abs(c * ref))):
                 T[g, j] = c
                 break
         else:

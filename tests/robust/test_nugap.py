@@ -485,6 +485,11 @@ def test_default_grid_reaches_a_slow_genuine_pole():
     assert ref.proven and ref.value > 0.88
     v, w = jm.nugap(notch * lag, 2.0 * lag)
     assert v == pytest.approx(ref.value, rel=1e-8) and w == pytest.approx(w0, rel=0.05)
+    # the same with a repeated (defective) pole at −1e-4, ζ = 1: each copy's condition number
+    # is infinite, the cluster's mean is not (a second review, the same day: 0.333 here)
+    crit = control.tf([1.0, 2 * 0.01 * w0, w0**2], [1.0, 2 * w0, w0**2])
+    ref2 = jm.nugap_certify(crit * lag, [2.0 * lag])
+    assert jm.nugap(crit * lag, 2.0 * lag)[0] == pytest.approx(ref2.value, rel=1e-8)
     # a split Jordan block at 0 is not trusted: its eigenvalues are rounding, cond ~ 1/√ε
     from jaxmode.robust._nugap import _well_conditioned_poles
 

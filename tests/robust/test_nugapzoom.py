@@ -333,6 +333,8 @@ def test_input_columns_finds_proportional_inputs():
     Ds2 = Ds.copy()
     Ds2[:, 0, 1] = 1.0  # a feedthrough on input 1 only keeps it apart from nothing else
     assert input_columns(Bs[..., :2], Ds2[..., :2]) is None  # distinct columns: no reduction
+    # entries compared each to its own size: 1e-9 against 2e-9 beside 1e8 is not proportional
+    assert input_columns(np.array([[[1e8, 1e8], [1e-9, 2e-9]]]), np.zeros((1, 1, 2))) is None
 
 
 def test_proportional_inputs_give_the_full_plants_values(rng):
