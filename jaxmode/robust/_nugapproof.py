@@ -258,7 +258,11 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
         if ok:
             right1 = _right_ncf(*n1) if right1 is None else right1
             br = hinf_bracket(*_psi(n1, n2, right1), rtol=rtol)
-            closed.append(br.proven)
+            # ‖Ψ‖∞ ≤ 1 for normalized factors: an attained σ̄ above 1 means the Riccati
+            # solutions did not normalize them to working accuracy (a plant of gain 1e13
+            # with zeros at 1e-4 rad/s attained 1.0000 where the chordal distance is 0.705),
+            # so nothing is proven for that plant
+            closed.append(br.proven and br.lower <= 1.0 + 1e-6)
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
         else:  # δν = 1 exactly

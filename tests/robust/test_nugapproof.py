@@ -159,3 +159,20 @@ def test_ncfmargin_certify_brackets_ncfmargin(rng):
     # unstable loop: 1/(s − 1) with u = −0.5 y
     cert = ncfmargin_certify(control.tf([1.0], [1.0, -1.0]), 0.5)
     assert (cert.lower, cert.upper, cert.proven) == (0.0, 0.0, False)
+
+
+def test_factors_not_normalized_prove_nothing():
+    # a review (2026-12-24): for a plant of gain up to 1e13 with lightly damped zeros at 1e-4
+    # rad/s, the Riccati solutions left the coprime factors far from normalized, σ̄(Ψ) reached
+    # 1.898 (it is ≤ 1 for normalized factors), and the certificate claimed δν = 1 "proven".
+    # The chordal distance there is 0.705 (jaxmode.nugap, its default grid and a dense one
+    # of 20 001 points agree). Such a bracket now proves nothing
+    w0 = 1e-4
+    H = control.tf([2.0], [1.0, 3.0, 2.0]) * control.tf([1.0], [1e-5, 1.0])
+    G1 = 1e8 * control.tf([1.0, 2 * 0.01 * w0, w0**2], [1.0]) * H
+    G2 = 1e8 * control.tf([1.0, 2 * 0.5 * w0, w0**2], [1.0]) * H
+    c = jm.nugap_certify(G1, [G2])
+    assert not c.proven
+    v, _ = jm.nugap(G1, G2)
+    assert v == pytest.approx(jm.nugap(G1, G2, omega=np.logspace(-9, 9, 20001))[0], rel=1e-6)
+    assert 0.70 < v < 0.71
