@@ -701,8 +701,7 @@ def nugap_stage(theta: Array, data: ProblemData, weights: WeightStructure) -> tu
     at = weights.freqresp_diag if hasattr(weights, "freqresp_diag") else weights.freqresp
     W1_jw, W2_jw = at(theta, data.omega)
     if max(data.P_jw.shape[-2:]) <= PAIR_CLOSED_MAX:  # responses split on the host
-        P_pl, w1 = kept_columns(data.P_pl, W1_jw, data.cols)
-        Pi_pl, _ = kept_columns(data.Pi_pl, W1_jw, data.cols)
+        w1, P_pl, Pi_pl = kept_columns(W1_jw, W2_jw, data.cols, data.P_pl, data.Pi_pl)
         value, idx = shaped_nugap_max_planar(
             P_pl, Pi_pl, data.omega, data.counts_nom, data.counts_pert, w1, W2_jw
         )

@@ -501,7 +501,12 @@ def _shape_planar(P_pl: Array, W1_jw: Array, W2_jw: Array) -> _pairs.CxMat:
     E = [[_pairs.Cx(P_pl[0, i, j], P_pl[1, i, j]) for j in range(m)] for i in range(p)]
     if W1_jw.ndim != 2 or W2_jw.ndim > 2:  # full weight matrices: shape as complex arrays
         return _pairs.split(_shape_plant(_pairs.join(E), W1_jw, W2_jw))
-    w1 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(W1_jw, -1, 0)]
+    # real diagonal weights (the kept columns' norms, robust._nugapzoom.column_weights)
+    # multiply as reals: half the products of a complex weight with a zero imaginary part
+    w1 = [
+        w if not jnp.iscomplexobj(W1_jw) else _pairs.Cx(jnp.real(w), jnp.imag(w))
+        for w in jnp.moveaxis(W1_jw, -1, 0)
+    ]
     w2 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(W2_jw, -1, 0)]
     if W2_jw.ndim == 1 and not jnp.iscomplexobj(W2_jw):
         return [[(E[i][j] * w1[j]) * W2_jw[i] for j in range(len(w1))] for i in range(len(E))]

@@ -262,37 +262,24 @@ def column_weights(w1: Array, T: Array) -> Array:
     return top * jnp.sqrt(jnp.sum((a / jnp.where(top > 0, top, 1.0)[..., None]) ** 2, axis=-1))
 
 
-def kept_columns(P_pl: Array, W1_jw: Array, T: Array | None) -> tuple[Array, Array]:
-    """``(P_pl', W1')`` for :func:`jaxmode.robust._nugap._shape_planar` of responses that hold
-    the kept columns of ``P = P_r T`` (:func:`input_columns`): diagonal weights ``[k, m]``
-    become the real :func:`column_weights` ``[k, r]``; full weight matrices get all ``m``
-    columns back. ``T`` None: unchanged."""
+def kept_columns(W1_jw: Array, W2_jw: Array, T: Array | None, *X: Array) -> tuple[Array, ...]:
+    """``(W1', *X')`` for :func:`jaxmode.robust._nugap._shape_planar` of responses ``X`` that
+    hold the kept columns of ``P = P_r T`` (:func:`input_columns`). Diagonal weights: the
+    real :func:`column_weights` ``[k, r]`` of ``W1_jw [k, m]``, which give every κ and winding
+    number of the full shaped plant (the proof is in :func:`input_columns`); full weight
+    matrices: all ``m`` columns back. ``T`` None: unchanged."""
     if T is None:
-        return P_pl, W1_jw
-    if W1_jw.ndim == 2:
-        return P_pl, column_weights(W1_jw, T)
-    return _all_columns(P_pl, T), W1_jw
+        return (W1_jw, *X)
+    if W1_jw.ndim == 2 and W2_jw.ndim <= 2:
+        return (column_weights(W1_jw, T), *X)
+    return (W1_jw, *(_all_columns(x, T) for x in X))
 
 
-def _shape_columns(X: Array, w1: Array, w2: Array, T: Array | None) -> _pairs.CxMat:
-    """:func:`jaxmode.robust._nugap._shape_planar` of a grid's responses.
-
-    With ``T`` (:func:`input_columns`) and diagonal weights, column ``g`` of the ``r`` kept is
-    scaled by the real :func:`column_weights`, which gives every κ and winding number of the
-    full shaped plant (the proof is in :func:`input_columns`); full weight matrices shape
-    all ``m`` columns again.
-    """
-    if T is None:
-        return _shape_planar(X, w1, w2)
-    if w1.ndim != 2 or w2.ndim > 2:
-        return _shape_planar(_all_columns(X, T), w1, w2)
-    l = column_weights(w1, T)
-    p, r = X.shape[1:3]
-    E = [[_pairs.Cx(X[0, i, g], X[1, i, g]) * l[:, g] for g in range(r)] for i in range(p)]
-    if w2.ndim == 1 and not jnp.iscomplexobj(w2):
-        return [[E[i][g] * w2[i] for g in range(r)] for i in range(p)]
-    v2 = [_pairs.Cx(jnp.real(w), jnp.imag(w)) for w in jnp.moveaxis(w2, -1, 0)]
-    return [[E[i][g] * v2[i] for g in range(r)] for i in range(p)]
+def _shape_columns(w1: Array, w2: Array, T: Array | None, *X: Array) -> list[_pairs.CxMat]:
+    """:func:`jaxmode.robust._nugap._shape_planar` of each of a grid's responses ``X``
+    (:func:`kept_columns`; the column weights computed once for all of them)."""
+    w, *Y = kept_columns(w1, w2, T, *X)
+    return [_shape_planar(y, w, w2) for y in Y]
 
 
 def _kappa(E1: _pairs.CxMat, E2: _pairs.CxMat, L1=None) -> Array:
@@ -422,7 +409,7 @@ def shaped_nugap_max_zoom(
     # --- coarse grid: every plant, every S-th point ---------------------------------------------
     w1, w2 = weights_at(grid.omega_c)
     T = grid.T
-    E1, E2 = _shape_columns(grid.P_c, w1, w2, T), _shape_columns(grid.Pi_c, w1, w2, T)
+    E1, E2 = _shape_columns(w1, w2, T, grid.P_c, grid.Pi_c)
     kap = _kappa(E1, E2, _pairs.graph_factor(E1))  # [n_pert, n_c]
     f = _det_f(E1, E2)
     dot, crs = _steps(f.re, f.im)  # [n_pert, n_c − 1]
@@ -439,8 +426,9 @@ def shaped_nugap_max_zoom(
         om = _window(omega_f, None, st, S + 1, sub)
         a, b = weights_at(om)
         g = _det_f(
-            _shape_columns(_window(P_f, None, st, S + 1, sub), a, b, T),
-            _shape_columns(_window(Pi_f, i, st, S + 1, sub), a, b, T),
+            *_shape_columns(
+                a, b, T, _window(P_f, None, st, S + 1, sub), _window(Pi_f, i, st, S + 1, sub)
+            )
         )
         d, c = _steps(g.re, g.im)
         fix = jnp.sum(jnp.arctan2(c, d)) - jnp.arctan2(crs[i, k], dot[i, k])
@@ -474,9 +462,7 @@ def shaped_nugap_max_zoom(
         idx = start + step * lanes
         om = omega_f[idx]
         a, b = weights_at(om)
-        k = _kappa(
-            _shape_columns(P_f[..., idx], a, b, T), _shape_columns(Pi_f[:, :, :, i, idx], a, b, T)
-        )
+        k = _kappa(*_shape_columns(a, b, T, P_f[..., idx], Pi_f[:, :, :, i, idx]))
         best = idx[_first_max(k, jnp.max(k))]
         return best - ZOOM_SUB, jnp.ones_like(step), idx, k
 
@@ -499,8 +485,7 @@ def shaped_nugap_max_zoom(
     per = kmax.at[top].max(refined)  # each plant's best estimate of its own peak
     if grid.omega_e is not None:  # the limits beyond the grid's ends (ZOOM_ENDS)
         a, b = weights_at(grid.omega_e)
-        E1e = _shape_columns(grid.P_e, a, b, T)
-        E2e = _shape_columns(grid.Pi_e, a, b, T)
+        E1e, E2e = _shape_columns(a, b, T, grid.P_e, grid.Pi_e)
         per = jnp.maximum(per, jnp.max(_kappa(E1e, E2e, _pairs.graph_factor(E1e)), 1))
     per = jnp.where(ok, jnp.minimum(per, 1.0), 1.0)
     idx = jnp.argmax(per)

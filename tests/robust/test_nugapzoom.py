@@ -20,8 +20,8 @@ from jaxmode.robust._nugap import PoleCounts, planar, shaped_nugap_max_planar
 from jaxmode.robust._nugapzoom import (
     ZOOM_OMEGA,
     ZoomGrid,
-    column_weights,
     input_columns,
+    kept_columns,
     shaped_nugap_max_zoom,
     zoom_stride,
 )
@@ -88,9 +88,8 @@ def _dense(grid: ZoomGrid, cn, cp, at):
     """The dense kernel at every fine point (the reference), on the grid's columns: with
     proportional inputs (``grid.T``) the kept ones, shaped as the zoom shapes them."""
     w1, w2 = at(grid.omega_f)
-    if grid.T is not None:
-        w1 = column_weights(w1, grid.T)
-    return shaped_nugap_max_planar(grid.P_f, grid.Pi_f, grid.omega_f, cn, cp, w1, w2)
+    w1, P_f, Pi_f = kept_columns(w1, w2, grid.T, grid.P_f, grid.Pi_f)
+    return shaped_nugap_max_planar(P_f, Pi_f, grid.omega_f, cn, cp, w1, w2)
 
 
 def _both(grid, cn, cp, weights, thetas, **kw):
