@@ -784,6 +784,13 @@ def _as_system(name: str, sys) -> SS:
         raise type(exc)(f"{name}: {exc}") from None
 
 
+def _ncfsyn_result(Gs, W1s, W2s, Kinf: SS, gamma, **info):
+    """``ncfsyn``'s return: ``Ks = −W1·K∞·W2`` for negative feedback, and the info."""
+    Kp = series(series(W2s, Kinf), W1s)
+    K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
+    return K, gamma, NcfsynInfo(Gs=Gs.to_control(), Ks=K, Kinf=Kinf.to_control(), **info)
+
+
 def _ncfsyn_static(Gs: SS, W1s: SS, W2s: SS, factor: float):
     """:func:`ncfsyn` of a static shaped plant ``Gs = D``: its normalized coprime factors are
     static (``M = (I + DᵀD)^(-1/2)``, ``N = D M``), their Hankel norm is 0, so γ_min = 1, and
@@ -792,22 +799,11 @@ def _ncfsyn_static(Gs: SS, W1s: SS, W2s: SS, factor: float):
     ``(I + D Dᵀ)^(-1/2)[I, D]`` (orthonormal rows), so its norm is exactly 1 at every
     frequency. (Taken from the closed form: ``ncfmargin`` declines a loop whose ``I − D K``
     has a condition number above 1e12, which a gain spread like diag(1e7, 1) reaches.)"""
-    D = np.asarray(Gs.D, float)
-    Kinf = static_gain(jnp.asarray(-D.T))
-    Kp = series(series(W2s, Kinf), W1s)
-    K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
-    info = NcfsynInfo(
-        gamma_min=1.0,
-        margin=1.0,
-        omega_peak=0.0,
-        Gs=Gs.to_control(),
-        Ks=K,
-        Kinf=Kinf.to_control(),
-        X=np.zeros((0, 0)),
-        Z=np.zeros((0, 0)),
-        converged=True,
-    )
-    return K, float(factor), info
+    Kinf = static_gain(jnp.asarray(-np.asarray(Gs.D, float).T))
+    return _ncfsyn_result(
+        Gs, W1s, W2s, Kinf, float(factor), gamma_min=1.0, margin=1.0, omega_peak=0.0,
+        X=np.zeros((0, 0)), Z=np.zeros((0, 0)), converged=True,
+    )  # fmt: skip
 
 
 def ncfsyn(
@@ -903,17 +899,8 @@ def ncfsyn(
     if reason != Reason.OK:
         exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError
         raise exc(f"ncfsyn failed ({reason.name}): {_REASON_TEXT[reason]}")
-    Kp = series(series(W2s, Kinf), W1s)
-    K = SS(Kp.A, Kp.B, -Kp.C, -Kp.D).to_control()
-    info = NcfsynInfo(
-        gamma_min=float(res.gamma_min),
-        margin=b,
-        omega_peak=w_peak,
-        Gs=Gs.to_control(),
-        Ks=K,
-        Kinf=Kinf.to_control(),
-        X=np.asarray(res.X),
-        Z=np.asarray(res.Z),
+    return _ncfsyn_result(
+        Gs, W1s, W2s, Kinf, float(res.gamma), gamma_min=float(res.gamma_min), margin=b,
+        omega_peak=w_peak, X=np.asarray(res.X), Z=np.asarray(res.Z),
         converged=bool(res.X_info.converged & res.Z_info.converged),
-    )
-    return K, float(res.gamma), info
+    )  # fmt: skip
