@@ -270,13 +270,6 @@ def check_margin(rng, n) -> Tally:
     return t
 
 
-def _split_jordan(A) -> bool:
-    """A pole at 0 that rounding split off it (``0 < |λ| < 1e-6``): a double integrator in a
-    non-modal basis, whose Jordan block splits by √ε."""
-    lam = np.linalg.eigvals(np.asarray(A))
-    return bool(np.any((np.abs(lam) < 1e-6) & (np.abs(lam) > 0)))
-
-
 def check_nugap(rng, n) -> Tally:
     t = Tally("nugap vs dense-grid numpy (winding test)")
     for fam, P1 in _plants(rng, n):
@@ -298,13 +291,13 @@ def check_nugap(rng, n) -> Tally:
         # the grid reference is a lower bound of the supremum: jaxmode may be up to 1e-3 above
         err = max(ref - v, (v - ref) - 1e-3 + 1e-6, 0.0)
         excuse = "winding decided by rounding" if dmin < 1e-7 else None
-        # a double pole at 0 in a non-modal basis has eigenvalues ~1e-8 from 0 (a Jordan block
-        # splits by √ε, along the real or the imaginary axis); nugap samples G(jω) among them,
-        # or counts one as unstable, and reports a spurious peak or winding failure at ω < 1e-6
-        split = _split_jordan(A)
-        defect = "nugap: split Jordan block at s = 0" if split and w_peak < 1e-6 else None
+        # a double pole at 0 in a non-modal basis has eigenvalues ~1e-8 from 0 (its Jordan
+        # block splits by √ε): until 2026-12-24 nugap sampled G(jω) among them and reported a
+        # spurious peak at ω < 1e-6 on 17 of these 300 systems, counted as known defects. It
+        # now treats them as the poles at 0 they stand for (_nugap._pole_classes), and any
+        # disagreement is unexplained
         info = f"nugap={v:.6g} at ω={w_peak:.2g}, ref={ref:.6g} min|det|={dmin:.1e}"
-        t.add(fam, err, 1e-6, excuse, info=info, defect=defect)
+        t.add(fam, err, 1e-6, excuse, info=info)
     return t
 
 
@@ -349,7 +342,9 @@ MARGIN_GRID_ZETA = 0.1
 def _min_damping(P) -> float:
     """Smallest damping ratio ``−Re λ / |λ|`` of the poles off the origin (1 if none)."""
     lam = np.linalg.eigvals(np.asarray(P.A))
-    lam = lam[np.abs(lam) > 1e-9]
+    # off the origin: a double integrator's Jordan block, split by rounding into ±~1e-8 (often
+    # ±j·1e-8, ζ ≈ 0), is no lightly damped mode
+    lam = lam[np.abs(lam) > 1e-6]
     return float(np.min(-lam.real / np.abs(lam))) if lam.size else 1.0
 
 
@@ -399,22 +394,20 @@ def check_batched(rng, n) -> tuple[Tally, Tally]:
         A, B, C, D = (np.array(M) for M in (P1.A, P1.B, P1.C, P1.D))
         eps = 10.0 ** rng.uniform(-2, -0.5)
         P2 = control.ss(A, B + eps * rng.standard_normal(B.shape), C, D)
-        exact, w_exact = jm.nugap(P1, P2)
+        exact, _ = jm.nugap(P1, P2)
         G1 = jm.freqresp(jm.as_ss(P1), w)
         G2 = jm.freqresp(jm.as_ss(P2), w)
         r = jm.nugap_frd(G1, G2, w, jm.pole_counts(P1), jm.pole_counts(P2))
         # a grid of 400 points and parabolic refinement: agreement to 1e-3 (benchmarks/nugap.py)
-        split = _split_jordan(A) and w_exact < 1e-6
         zeta = min(_min_damping(P1), _min_damping(P2))
         tn.add(
             fam,
             abs(float(r.value) - exact),
             1e-3,
             excuse=f"plant ζ = {zeta:.3g}: a peak narrower than the grid"
-            if zeta < NUGAP_GRID_ZETA and not split
+            if zeta < NUGAP_GRID_ZETA
             else None,
             info=f"frd={float(r.value):.6g} exact={exact:.6g}",
-            defect="nugap (the reference here): split Jordan block at s = 0" if split else None,
         )
     return tb, tn
 

@@ -159,6 +159,9 @@ def sup_over_frequency(
     side_v, side_u = jnp.where(vm > vp, vm, vp), jnp.where(vm > vp, um, up)
     u_best = jnp.where(ok, u_best + du, jnp.where(side_v > best_v, side_u, u_best))
     best_v = jnp.where(ok, v_par, jnp.maximum(best_v, side_v))
+    # on the first interval (linear in ω) the parabola's vertex can fall below ω = 0 (a peak
+    # at ω = 0 of a real system, whose response is symmetric there): −7.9e-9 rad/s was reported
+    u_best = jnp.where(use_log, u_best, jnp.maximum(u_best, 0.0))
     return best_v, from_u(u_best, use_log)
 
 

@@ -171,6 +171,50 @@ def _det_i_plus(G1: Array, G2: Array) -> Array:
     return _det_small(jnp.eye(p, dtype=G1.dtype) + G1 @ _ctranspose(G2))
 
 
+def _graph_det(G1: Array, G2: Array) -> Array:
+    """``det(Q2* Q1)`` for orthonormal bases ``Q_i = [I; G_i] R_i⁻¹`` of the graphs: the phase of
+    ``det(I + G2* G1) = det(R2)* det(Q2* Q1) det(R1)``, whose triangular factors have real
+    positive diagonals, without forming ``I + G2* G1``.
+
+    That product cancels where a high gain has low rank: a 2 × 2 plant with a double
+    integrator in one direction has ``|G| ~ 1e8`` at 1e-4 rad/s, and its determinant ~1e18 came
+    out of 1e36-sized products as rounding noise, its sign flipping between grid points
+    (``benchmarks.verify``: ν-gap 1 for 0.012). ``|det(Q2* Q1)| ≤ 1`` is the product of the
+    cosines of the principal angles between the graphs. For ``m > p`` the graphs of
+    ``G2*, G1*`` (Sylvester: ``det(I_m + G2* G1) = det(I_p + G1 G2*)``).
+    """
+    p, m = G1.shape[-2:]
+    if m > p:
+        G1, G2 = _ctranspose(G2), _ctranspose(G1)
+        p, m = m, p
+    if max(p, m) > _UNROLL_MAX:  # Householder QR; its R's diagonal has a sign (or phase)
+
+        def basis(G):
+            eye = jnp.broadcast_to(jnp.eye(m, dtype=G.dtype), (*G.shape[:-2], m, m))
+            Q, R = jnp.linalg.qr(jnp.concatenate([eye, G], axis=-2))
+            d = jnp.diagonal(R, axis1=-2, axis2=-1)
+            return Q, jnp.prod(d / jnp.abs(d), axis=-1)
+
+        (Q1, s1), (Q2, s2) = basis(G1), basis(G2)
+        return jnp.linalg.det(_ctranspose(Q2) @ Q1) * s1 * jnp.conj(s2)
+    one, zero = _pairs.Cx(1.0, 0.0), _pairs.Cx(0.0, 0.0)
+
+    def basis_h(G):  # Q* = L⁻¹ [I  G*]  (m × (m + p)), L L* = I + G* G from the graph's MGS
+        E = _pairs.split(G)
+        Z = [
+            [one if i == j else zero for j in range(m)] + [E[k][i].conj() for k in range(p)]
+            for i in range(m)
+        ]
+        return _pairs.forward(_pairs.graph_factor(E), Z)
+
+    Q1h, Q2h = basis_h(G1), basis_h(G2)
+    M = [
+        [_pairs._dot([Q2h[i][c] * Q1h[j][c].conj() for c in range(m + p)]) for j in range(m)]
+        for i in range(m)
+    ]
+    return _pairs.det(M).to_complex()
+
+
 # --- pole data (host) ----------------------------------------------------------------------
 
 
@@ -190,7 +234,10 @@ class PoleCounts(NamedTuple):
 def pole_counts(G, tol: float = 1e-9) -> PoleCounts:
     """Count open-RHP and imaginary-axis poles of a system (host, from ``eig(A)``).
 
-    A pole counts as on the axis when ``|Re λ| ≤ tol·(1 + |λ|)``. The frequency-response
+    A pole counts as on the axis when ``|Re λ| ≤ tol·(1 + |λ|)``, or when it is a pole at
+    ``s = 0`` that rounding split off it (a double integrator in a non-modal basis has
+    eigenvalues ±~1e-8, which nothing in the data tells from 0; :func:`nugap` treats them
+    alike). The frequency-response
     kernels indent the contour at ``s = 0`` only, so an imaginary-axis pole at a nonzero
     frequency (an undamped oscillator) is rejected; :func:`nugap` handles those exactly.
     The realization must have no hidden unstable or imaginary-axis modes.
@@ -226,8 +273,10 @@ def pole_counts(G, tol: float = 1e-9) -> PoleCounts:
     for k, Ak in enumerate(A):
         if Ak.shape[0] == 0:
             continue
-        lam = np.linalg.eigvals(Ak)
-        on_axis = np.abs(lam.real) <= tol * (1.0 + np.abs(lam))
+        lam, _, rounded = _classify(np.asarray(Ak, float))
+        # a pole at s = 0 that rounding split off it (a double integrator in a non-modal
+        # basis: ±2.8e-9) is one at s = 0, as in nugap (_pole_classes)
+        on_axis = rounded | (np.abs(lam.real) <= tol * (1.0 + np.abs(lam)))
         if np.any(on_axis & (np.abs(lam) > math.sqrt(tol))):
             raise ValueError(
                 "G has an imaginary-axis pole at a nonzero frequency "
@@ -367,7 +416,7 @@ def nugap_frd(
     kap = jnp.where(jnp.isfinite(kap), kap, 1.0)
     v, logw = _parabolic_peak(jnp.log(omega), kap)
     v = jnp.minimum(v, 1.0)  # κ ≤ 1; the parabola through a peak at 1 can overshoot
-    ok = _winding_ok_from_phase(_det_i_plus(G1_jw, G2_jw), counts1, counts2)
+    ok = _winding_ok_from_phase(_graph_det(G1_jw, G2_jw), counts1, counts2)
     return NugapFRD(jnp.where(ok, v, 1.0), jnp.exp(logw), ok)
 
 
@@ -669,25 +718,27 @@ def _default_grid(
 
     ``n_base + n_extra + 1`` points, so the length depends only on the padded size. ω = 0 is
     included when neither system has a pole there (else :func:`_kappa_at_zero` supplies the
-    limit ``ω → 0⁺``).
+    limit ``ω → 0⁺``). Poles at ``s = 0`` that rounding split off it (:func:`_pole_classes`)
+    count as poles there, and the grid starts two decades above them.
     """
-    lam = _poles(S1, S2)
+    lam, genuine, rounded = _pole_classes(S1, S2)
     mags = np.abs(lam)
-    nz = np.concatenate([mags[mags > 1e-9], np.abs(zeros)[np.abs(zeros) > 1e-9]])
-    at_origin = bool(np.any(mags <= 1e-9))
+    nz = np.concatenate([mags[~rounded], np.abs(zeros)[np.abs(zeros) > 1e-9]])
+    at_origin = bool(np.any(rounded))
     lo = max(nz.min() / 100.0, 1e-8 * nz.max()) if nz.size else 1e-2
-    # below 1e-8 of the fastest, a pole may be a rounded zero eigenvalue (a double
-    # integrator's Jordan block splits into ±√(ε‖A‖)): the grid starts there unless the pole
-    # is genuine by its condition number. A slow notch beside a fast lag (1e-4 and 1e5 rad/s)
-    # was missed otherwise (0.333 against the grid-free 0.885)
-    slow = _well_conditioned_poles(S1, S2)
-    slow = slow[slow > 1e-9]
+    # below 1e-8 of the fastest, a pole may be a rounded zero eigenvalue: the grid starts
+    # there unless the pole is genuine by its condition number. A slow notch beside a fast
+    # lag (1e-4 and 1e5 rad/s) was missed otherwise (0.333 against the grid-free 0.885)
+    slow = mags[genuine]
     if slow.size:
         lo = min(lo, slow.min() / 100.0)
-    hi = nz.max() * 100.0 if nz.size else 1e2
-    on_axis = np.abs(lam.real) <= 1e-9 * (1.0 + mags)
+    if at_origin:
+        # G(jω) near a split zero block is rounding: 0.99 instead of 0.011 for a double
+        # integrator in a random basis (benchmarks.verify, 17 of 300 systems until 2026-12-24)
+        lo = max(lo, 100.0 * mags[rounded].max())
+    hi = max(nz.max() * 100.0 if nz.size else 1e2, 10.0 * lo)
     extra = np.abs(lam.imag)
-    extra = extra[(extra >= lo) & ~on_axis]  # resonances sit near |Im λ|
+    extra = extra[(extra >= lo) & ~_on_axis(lam)]  # resonances sit near |Im λ|
     extra = np.concatenate([extra, np.abs(zeros.imag)[np.abs(zeros.imag) >= lo]])
     grid = np.logspace(np.log10(lo), np.log10(hi), n_base + n_extra)
     # move the nearest log point onto each special frequency instead of inserting it: an
@@ -697,66 +748,76 @@ def _default_grid(
         k = int(np.argmin(np.abs(logg - np.log(w0))))
         if 0 < k < grid.size - 1:
             grid[k] = w0
-    grid = _off_axis_poles(np.sort(grid), lam)
+    grid = _off_axis_poles(np.sort(grid), lam, at_origin)
     return np.concatenate([[lo / 10.0 if at_origin else 0.0], grid])
 
 
-def _off_axis_poles(grid: np.ndarray, lam: np.ndarray) -> np.ndarray:
+def _on_axis(lam: np.ndarray) -> np.ndarray:
+    """Poles on the imaginary axis (``|Re λ| ≤ 1e-9 (1 + |λ|)``)."""
+    return np.abs(lam.real) <= 1e-9 * (1.0 + np.abs(lam))
+
+
+def _off_axis_poles(grid: np.ndarray, lam: np.ndarray, at_origin: bool) -> np.ndarray:
     """``grid`` with no point exactly at an imaginary-axis pole (``G`` is infinite there: the
     point would count as an unbounded peak, κ = 1): such a point moves by 1e-6 relative, and
-    ω = 0 with a pole at the origin moves to a tenth of the next point (the limit ω → 0⁺ is
-    then taken exactly, :func:`_kappa_at_zero`)."""
+    ω = 0 with a pole at the origin (``at_origin``, :func:`_pole_classes`) moves to a tenth of
+    the next point (the limit ω → 0⁺ is then taken exactly, :func:`_kappa_at_zero`)."""
     grid = np.array(grid, dtype=float)
     mags = np.abs(lam)
-    on_axis = np.abs(lam.real) <= 1e-9 * (1.0 + mags)
-    for w0 in np.abs(lam.imag[on_axis & (mags > 1e-9)]):
+    for w0 in np.abs(lam.imag[_on_axis(lam) & (mags > 1e-9)]):
         hit = np.abs(grid - w0) <= 1e-9 * w0
         grid[hit] = w0 * (1.0 + 1e-6)
-    if grid.size > 1 and grid[0] == 0.0 and np.any(mags <= 1e-9):
+    if grid.size > 1 and grid[0] == 0.0 and at_origin:
         grid[0] = grid[1] / 10.0
     return grid
 
 
-def _well_conditioned_poles(*systems: SS) -> np.ndarray:
-    """``|λ|`` of the poles that are genuine, not a defective zero eigenvalue that rounding split.
+def _pole_classes(*systems: SS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every system's poles, one array, with two masks: ``(λ, genuine, rounded_zero)``.
 
-    A simple pole is genuine when its first-order error bound ``ε ‖A‖_F cond(λ)`` (Wilkinson;
+    *Genuine*: a simple pole whose first-order error bound ``ε ‖A‖_F cond(λ)`` (Wilkinson;
     ``cond(λ) = 1 / |y* x|`` for unit left and right eigenvectors) is below ``|λ| / 100``. A
     repeated defective pole has ``cond = ∞`` and rounding splits it into a cluster, so a
     cluster (eigenvalues within 10 % of each other) counts by its mean, which is well
-    determined: genuine when the cluster's spread is below ``|mean| / 100``. A split zero
-    Jordan block of order k gives ``ε^(1/k)``-sized eigenvalues around the k-th roots of
-    unity, whose mean is rounding (a double integrator in a non-modal basis: ±2.8e-9 about 0),
-    so it stays out either way.
+    determined: genuine when the cluster's spread is below ``|mean| / 100``.
+
+    *Rounded zero*: a pole at ``s = 0`` that rounding moved off it, so that nothing in the
+    data tells it from 0: ``|λ| ≤ 1e-9``, or ``|λ|`` within ten times its own error bound. A
+    zero Jordan block of order ``k`` in a non-modal basis splits into ``ε^(1/k)``-sized
+    eigenvalues (a double integrator: ±2.8e-9, whose bound is about ``|λ| / 2``); ``G(jω)``
+    below a few times ``|λ|`` is then rounding, and ``nugap`` treats such poles as the poles at
+    ``s = 0`` they stand for (the grid stays above them, ``ω → 0`` is the limit of the graph).
     """
-    out = [np.zeros(0)]
-    for S in systems:
-        if not S.nstates:
+    parts = [_classify(np.asarray(S.A, float)) for S in systems if S.nstates]
+    if not parts:
+        return np.zeros(0, complex), np.zeros(0, bool), np.zeros(0, bool)
+    return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
+
+
+def _classify(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_pole_classes` of one state matrix ``A`` (``n ≥ 1``)."""
+    lam, yl, xr = scipy.linalg.eig(A, left=True, right=True)
+    yl = yl / np.linalg.norm(yl, axis=0)
+    xr = xr / np.linalg.norm(xr, axis=0)
+    s = np.abs(np.sum(yl.conj() * xr, axis=0))
+    mag = np.abs(lam)
+    bound = np.finfo(float).eps * np.linalg.norm(A) / np.maximum(s, 1e-300)
+    keep = bound < 0.01 * mag
+    tiny = mag <= 1e-9
+    for i in np.flatnonzero(~keep):
+        near = np.abs(lam - lam[i]) <= 0.1 * np.maximum(mag, mag[i])
+        if np.count_nonzero(near) < 2:
             continue
-        A = np.asarray(S.A, float)
-        lam, yl, xr = scipy.linalg.eig(A, left=True, right=True)
-        yl = yl / np.linalg.norm(yl, axis=0)
-        xr = xr / np.linalg.norm(xr, axis=0)
-        s = np.abs(np.sum(yl.conj() * xr, axis=0))
-        mag = np.abs(lam)
-        bound = np.finfo(float).eps * np.linalg.norm(A) / np.maximum(s, 1e-300)
-        keep = bound < 0.01 * mag
-        for i in np.flatnonzero(~keep):
-            near = np.abs(lam - lam[i]) <= 0.1 * np.maximum(mag, mag[i])
-            if np.count_nonzero(near) < 2:
-                continue
-            mean = np.mean(lam[near])
-            if np.max(np.abs(lam[near] - mean)) < 0.01 * abs(mean):
-                keep[i] = True
-        out.append(mag[keep])
-    return np.concatenate(out)
+        mean = np.mean(lam[near])
+        if np.max(np.abs(lam[near] - mean)) < 0.01 * abs(mean):
+            keep[i] = True
+    return lam, keep & ~tiny, tiny | (~keep & (mag <= 10.0 * bound))
 
 
-def _poles(*systems: SS) -> np.ndarray:
-    """The eigenvalues of every system's ``A``, one array (empty for static gains)."""
-    return np.concatenate(
-        [np.linalg.eigvals(np.asarray(S.A)) for S in systems if S.nstates] + [np.zeros(0, complex)]
-    )
+def _well_conditioned_poles(*systems: SS) -> np.ndarray:
+    """``|λ|`` of the genuine poles (:func:`_pole_classes`)."""
+    lam, genuine, _ = _pole_classes(*systems)
+    return np.abs(lam[genuine])
 
 
 def _graph_at_zero(S: SS) -> np.ndarray:
@@ -854,7 +915,8 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
         grid = _default_grid(S1, S2, zeros, n_extra=4 * n_pad)
     else:
         # the caller's grid, kept off the poles on the axis (ω = 0 of an integrator gave 1)
-        grid = _off_axis_poles(_check_omega(omega), _poles(S1, S2))
+        lam, _, rounded = _pole_classes(S1, S2)
+        grid = _off_axis_poles(_check_omega(omega), lam, bool(np.any(rounded)))
     v, w = _chordal_sup(
         schur_ss(_padded(S1, n_pad, k_pad)), schur_ss(_padded(S2, n_pad, k_pad)), jnp.asarray(grid)
     )

@@ -499,3 +499,107 @@ def test_default_grid_reaches_a_slow_genuine_pole():
     dbl = jm.ss(A, T @ [[0.0], [1.0]], np.array([[1.0, 0.0]]) @ np.linalg.inv(T), [[0.0]])
     assert _well_conditioned_poles(jm.as_ss(dbl)).size == 0
     assert _well_conditioned_poles(jm.as_ss(control.ss(notch * lag))).size == 3
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_double_integrator_in_a_random_basis_matches_its_modal_form(seed):
+    # A double pole at 0 written in a non-modal basis: rounding splits the Jordan block into
+    # eigenvalues ±~1e-8, and G(jω) among them is rounding. nugap gave 0.99 where the
+    # reference is 0.011, and κ = 1 at ω = 0 or 1e-8 rad/s, on 17 of benchmarks.verify's 300
+    # systems (until 2026-12-24). Reference: benchmarks.verify's ν-gap of the same pair in
+    # modal form (an exact Jordan block), from scipy's normalized coprime factors on a dense
+    # grid with the winding test; and nugap of the modal pair.
+    from benchmarks.verify import nugap_reference
+
+    rng = np.random.default_rng(seed)
+    p = m = 1 + seed % 2
+    J = sla.block_diag([[0.0, 1.0], [0.0, 0.0]], np.diag(-rng.uniform(0.3, 3.0, 2)))
+    Bj, Cj = rng.standard_normal((4, m)), rng.standard_normal((p, 4))
+    D = rng.standard_normal((p, m)) * (seed % 3 == 0)
+    Bj2 = Bj + 0.05 * rng.standard_normal(Bj.shape)
+    Cj2 = Cj + 0.05 * rng.standard_normal(Cj.shape)
+    T = rng.standard_normal((4, 4)) + 2.0 * np.eye(4)
+    Ti = np.linalg.inv(T)
+    A = T @ J @ Ti
+    lam = np.linalg.eigvals(A)
+    assert np.min(np.abs(lam)) > 1e-12  # the block is split: no exact zero eigenvalue
+    v, w = jm.nugap(jm.ss(A, T @ Bj, Cj @ Ti, D), jm.ss(A, T @ Bj2, Cj2 @ Ti, D))
+    v_modal, _ = jm.nugap(jm.ss(J, Bj, Cj, D), jm.ss(J, Bj2, Cj2, D))
+    ref, dmin = nugap_reference(control.ss(J, Bj, Cj, D), control.ss(J, Bj2, Cj2, D))
+    assert dmin > 1e-3  # the reference's winding verdict is not decided by rounding
+    assert v == pytest.approx(v_modal, abs=1e-8)
+    assert ref - 1e-12 <= v <= ref + 1e-5
+    # a peak that is genuine, not among the split poles: at ω = 0 (the graphs' limit) or
+    # above them; nan where the winding condition fails (in the reference too). Before the
+    # fix, seeds 1 and 5 peaked at 3.0e-8 and 5.0e-8 rad/s, 0.2523 and 0.0496 against the
+    # reference's 0.2224 and 0.0370
+    assert np.isnan(w) if ref == 1.0 else (w == 0.0 or w > 1e-5)
+
+
+def test_peak_frequency_is_never_negative():
+    # a chordal peak at ω = 0 refined on the first (linear) interval: the parabola's vertex
+    # fell below 0 and nugap reported ω = −3.0e-9 rad/s (13 of benchmarks.verify's 300 systems)
+    A1 = [[-0.05266900910346955, -0.31197710068796364], [1.202587018057433, -1.3605526774128256]]
+    A2 = [[-0.0516632564584559, -0.36129187087212306], [1.2674807590957742, -1.3430528736901186]]
+    G1 = jm.ss(
+        A1,
+        [[0.03977351326601446], [0.3461098604958044]],
+        [[0.23159282425337283, -0.5623656792066868]],
+        [[0.0]],
+    )
+    G2 = jm.ss(
+        A2,
+        [[0.1345059187654414], [0.3260636603879211]],
+        [[0.15819798266461832, -0.5688773449434551]],
+        [[0.0]],
+    )
+    v, w = jm.nugap(G1, G2)
+    assert w == 0.0 and v == pytest.approx(0.0705665115249224, rel=1e-9)
+    assert v == pytest.approx(float(chordal_distance(jm.dcgain(G1), jm.dcgain(G2))), rel=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (2, 2), (3, 2), (2, 3), (3, 3), (9, 9)])
+def test_graph_determinant_has_the_phase_of_det_i_plus(shape):
+    # nugap_frd's winding phase comes from det(Q2* Q1) of orthonormal graph bases, not from
+    # det(I + G2* G1) itself: the same phase (the factors between them are real positive)
+    from jaxmode.robust._nugap import _graph_det
+
+    rng = np.random.default_rng(sum(shape))
+    p, m = shape
+    G1 = rng.standard_normal((5, p, m)) + 1j * rng.standard_normal((5, p, m))
+    G2 = G1 + 0.3 * (rng.standard_normal((5, p, m)) + 1j * rng.standard_normal((5, p, m)))
+    f = np.linalg.det(np.eye(m) + np.conj(np.swapaxes(G2, -1, -2)) @ G1)
+    g = np.asarray(_graph_det(jnp.asarray(G1), jnp.asarray(G2)))
+    np.testing.assert_allclose(np.angle(g / f), 0.0, atol=1e-12)
+    # |det(Q2* Q1)|: the product of the cosines of the principal angles (numpy's QR)
+    k = min(p, m)
+    # for m > p the graphs of G2*, G1* (Sylvester)
+    H = lambda X: np.conj(np.swapaxes(X, -1, -2))  # noqa: E731
+    A1, A2 = (G1, G2) if m <= p else (H(G2), H(G1))
+    eye = np.broadcast_to(np.eye(k), (5, k, k))
+    Q1 = np.linalg.qr(np.concatenate([eye, A1], axis=-2))[0]
+    Q2 = np.linalg.qr(np.concatenate([eye, A2], axis=-2))[0]
+    cos = np.linalg.svd(np.conj(np.swapaxes(Q2, -1, -2)) @ Q1, compute_uv=False)
+    np.testing.assert_allclose(np.abs(g), np.prod(cos, axis=-1), rtol=1e-12)
+
+
+def test_graph_determinant_keeps_its_phase_at_a_low_rank_high_gain():
+    # a 2 × 2 response ~1e9 of rank one (a double integrator in one direction, at 1e-4 rad/s):
+    # det(I + G2* G1) ~ 1e18 from 1e36-sized products is rounding in float64 (its sign flipped
+    # between grid points: nugap_frd gave 1 for 0.012, benchmarks.verify). Reference: mpmath,
+    # 50 digits, on the same float64 entries
+    import mpmath
+
+    from jaxmode.robust._nugap import _graph_det
+
+    rng = np.random.default_rng(3)
+    u, v = rng.standard_normal((2, 1)), rng.standard_normal((1, 2))
+    G1 = 1e9 * (u @ v) + rng.standard_normal((2, 2)) + 1j * rng.standard_normal((2, 2))
+    G2 = G1 + 0.05 * (rng.standard_normal((2, 2)) + 1j * rng.standard_normal((2, 2)))
+    with mpmath.workdps(50):
+        M1, M2 = (mpmath.matrix([[mpmath.mpc(complex(x)) for x in r] for r in G]) for G in (G1, G2))
+        exact = complex(mpmath.det(mpmath.eye(2) + M2.H * M1))
+    g = complex(_graph_det(jnp.asarray(G1[None]), jnp.asarray(G2[None]))[0])
+    assert abs(np.angle(g / exact)) < 1e-6
+    f = np.linalg.det(np.eye(2) + G2.conj().T @ G1)  # the direct product loses it
+    assert abs(f - exact) > 1e-3 * abs(exact)
