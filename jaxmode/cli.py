@@ -273,7 +273,9 @@ def _parse_target(text: str, cfg, problem) -> tuple[np.ndarray, str]:
 
 @app.command()
 def refine(
-    results_dir: Path = typer.Argument(
+    # a str, not a Path: typer turns "" (an unset shell variable) into Path("."), the
+    # current folder, which then read or wrote another design's files
+    results_dir: str = typer.Argument(
         ..., help="A design's results folder (it must hold the results.json of `jaxmode design`)."
     ),
     starts: int = typer.Option(
@@ -331,6 +333,9 @@ def refine(
 
     from .pipeline._config import ConfigError, config_from_dict
 
+    if not results_dir.strip():
+        _fail("RESULTS_DIR is empty: pass a design's results folder (e.g. results/uuv)")
+    results_dir = Path(results_dir)
     _setup_cache(cache)
     path = results_dir / "results.json"
     if not results_dir.is_dir():

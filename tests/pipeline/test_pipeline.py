@@ -456,6 +456,9 @@ def test_cli_out_that_is_a_file_or_cannot_be_created(tmp_path):
     # an empty --out (an unset shell variable) wrote the results into the current folder
     r = runner.invoke(app, ["design", "--out", "", "--generations", "1"])
     assert r.exit_code == 2 and "--out is empty" in r.output and "Traceback" not in r.output
+    # the same for refine's folder (typer read "" as the current folder)
+    r = runner.invoke(app, ["refine", ""])
+    assert r.exit_code == 2 and "RESULTS_DIR is empty" in r.output and "Traceback" not in r.output
 
 
 def test_cli_resume_from_a_damaged_checkpoint(tmp_path):
