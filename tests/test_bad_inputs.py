@@ -129,13 +129,33 @@ CLI_ROWS = [
     ("bad --rule", ["design", "--rule", "best"], "selection.rule"),
     ("missing --config", ["design", "--config", "{dir}/none.toml"], "config file not found"),
     ("refine of a non-folder", ["refine", "{file}"], "is not a folder"),
-]
+    ("integrators on proportional inputs", ["design", "--config", "{dir}/four.toml",
+     "--out", "{dir}/out"], "weights.integrators: inputs [0, 2] have proportional columns"),
+]  # fmt: skip
+
+# a 2 × 4 plant whose inputs 3 and 4 are 2 × input 1 and −1.5 × input 2 (its perturbation
+# groups keep the pairs), with integrators on inputs 1 and 3: the plant sees one combination of
+# the two, and every synthesis failed (2026-12-24)
+FOUR_TOML = """name = "four"
+[plant]
+A = [[-0.5, 1.0, 0.0, 0.0], [-1.0, -0.6, 0.3, 0.0], [0.0, 0.0, -2.0, 1.0], [0.2, 0.0, -4.0, -1.5]]
+B = [[0.0, 0.0, 0.0, 0.0], [1.0, 0.2, 2.0, -0.3], [0.0, 0.0, 0.0, 0.0], [0.3, 1.0, 0.6, -1.5]]
+C = [[1.0, 0, 0, 0], [0, 0, 1.0, 0]]
+[uncertainty]
+percent = 20.0
+B_column_groups = [[0, 2], [1, 3]]
+[weights]
+integrators = [true, true, true, false]
+[simulation]
+track = 0
+"""
 
 
 @pytest.mark.parametrize("what, args, msg", CLI_ROWS, ids=[r[0] for r in CLI_ROWS])
 def test_cli_bad_input_row(tmp_path, what, args, msg):
     f = tmp_path / "a_file"
     f.write_text("x")
+    (tmp_path / "four.toml").write_text(FOUR_TOML)
     args = [a.format(file=f, dir=tmp_path) for a in args]
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 2, r.output

@@ -238,11 +238,12 @@ class Problem:
         unc = cfg.uncertainty
         pset = ParametricSet.from_exact(pc.A, pc.B, unc.percent, unc.exact_A, unc.B_column_groups)
         Ai, Bi = pset.sample(unc.n_plants, unc.seed)
-        # The ν-gap on the fine zoom grid where its kernel applies (≤ 3 inputs and outputs,
-        # lead-lag weights); a grid the caller gives is evaluated on every point instead.
-        zoom = omega is None and max(m, p) <= PAIR_CLOSED_MAX
+        # The ν-gap on the fine zoom grid where its kernel applies (≤ 3 outputs and kept input
+        # columns, make_data); a grid the caller gives is evaluated on every point instead.
+        zoom = omega is None
         omega = np.asarray(DEFAULT_NUGAP_OMEGA if omega is None else omega, float)
         data = make_data(P, Ai, Bi, omega, zoom=zoom)
+        _check_integrators(cfg.weights.integrators, data.cols)
         sim = _sim_settings(cfg, pc.C)
         return Problem(
             weights=weights,
@@ -568,6 +569,26 @@ def _concat(parts: list, pop: int):
     return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs)[:pop], *parts)
 
 
+def _check_integrators(integrators, cols) -> None:
+    """Refuse integrators on two inputs whose columns of ``[B; D]`` are proportional in every
+    plant (``cols``, :func:`~jaxmode.robust._nugapzoom.input_columns`): the plant sees one
+    combination of the two integrators' states, the other is an integrator no controller
+    reaches, and every candidate's synthesis fails (found 2026-12-24: all infeasible)."""
+    if cols is None:
+        return
+    integ = np.asarray(integrators, bool)
+    for row in np.asarray(cols):
+        group = np.flatnonzero(row != 0.0)
+        both = group[integ[group]]
+        if both.size > 1:
+            raise ValueError(
+                f"weights.integrators: inputs {both.tolist()} have proportional columns of B "
+                "(and D) in every plant and each has an integrator; the plant sees one "
+                "combination of them, so the other is an integrator no controller can "
+                f"stabilize. Keep one integrator among inputs {group.tolist()}"
+            )
+
+
 def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:
     """Objective settings: the tracked output must be a plant state (a unit row of C)."""
     track = cfg.simulation.track
@@ -606,7 +627,8 @@ def make_data(
     """Precompute the plant-side frequency responses and pole counts (host, once).
 
     ``zoom``: also the responses on :data:`ZOOM_OMEGA` for the ν-gap stage
-    (:class:`ZoomGrid`, coarse step from :func:`zoom_stride` of the nominal plant).
+    (:class:`ZoomGrid`, coarse step from :func:`zoom_stride` of the nominal plant), where the
+    plant has at most 3 outputs and 3 kept input columns (:func:`input_columns`).
     """
 
     def responses(w):
@@ -626,7 +648,10 @@ def make_data(
     # determinant that does not cancel (robust._nugapzoom.input_columns)
     T = input_columns(Bs, np.broadcast_to(D, (len(Bs), *D.shape)))
     keep = slice(None) if T is None else np.argmax(T != 0.0, axis=1)  # each group's first
-    if zoom:
+    # the zoom's kernel has closed forms up to 3 × 3: a plant of 4 inputs in 2 proportional
+    # pairs qualifies by its kept columns
+    kept = B.shape[1] if T is None else T.shape[0]
+    if zoom and max(C.shape[0], kept) <= PAIR_CLOSED_MAX:
         # by NumPy: a jitted freqresp of 4 097 points compiles anew for every plant count
         # (1.6–2.5 s a problem), a batched solve takes a few ms
 

@@ -395,3 +395,39 @@ def test_kept_columns_keep_the_winding_of_a_rank_two_plant(rng):
     cert = nugap_certify(*shaped_plants(prob, THETA_RANK2))
     assert cert.proven and bool(cert.winding_ok.all())
     assert cert.value - 1e-8 <= v <= cert.bound  # 0.849360274 in [0.84936028, 0.8493620]
+
+
+def test_four_inputs_in_two_proportional_pairs_take_the_zoom(rng):
+    """A 2 × 4 plant whose inputs 3 and 4 are 2 × input 1 and −1.5 × input 2 in every plant
+    (the perturbation groups keep the pairs): two kept columns, so the ν-gap stage runs on
+    the fine zoom grid (before 2026-12-24 the gate looked at the 4 inputs and took the
+    256-point grid). Reference: the grid-free bracket of nugap_certify on the full 2 × 4
+    shaped plants."""
+    from jaxmode import nugap_certify
+    from jaxmode.pipeline._config import config_from_dict
+    from jaxmode.pipeline._report import shaped_plants
+
+    A = [[-0.5, 1.0, 0.0, 0.0], [-1.0, -0.6, 0.3, 0.0], [0.0, 0.0, -2.0, 1.0],
+         [0.2, 0.0, -4.0, -1.5]]  # fmt: skip
+    b = np.array([[0.0, 0.0], [1.0, 0.2], [0.0, 0.0], [0.3, 1.0]])
+    B = np.concatenate([b, 2.0 * b[:, :1], -1.5 * b[:, 1:]], axis=1)
+    cfg = config_from_dict(
+        {
+            "name": "four",
+            "plant": {"A": A, "B": B.tolist(), "C": [[1.0, 0, 0, 0], [0, 0, 1.0, 0]]},
+            "uncertainty": {"percent": 20.0, "B_column_groups": [[0, 2], [1, 3]], "n_plants": 8},
+            "weights": {"integrators": [True, True, False, False]},
+            "simulation": {"track": 0},
+        }
+    )
+    prob = Problem.from_config(cfg)
+    assert prob.data.zoom is not None
+    np.testing.assert_array_equal(prob.data.cols, [[1.0, 0, 2.0, 0], [0, 1.0, 0, -1.5]])
+    lo, hi = (np.asarray(x) for x in prob.bounds)
+    th = lo + (hi - lo) * rng.random((2, lo.size))
+    stage = jax.jit(jax.vmap(lambda t: nugap_stage(t, prob.data, prob.weights)))
+    v = np.asarray(stage(jnp.asarray(th))[0])
+    for k in range(2):
+        cert = nugap_certify(*shaped_plants(prob, th[k]))
+        assert cert.proven
+        assert cert.value - 1e-8 <= v[k] <= cert.bound
