@@ -621,27 +621,50 @@ def _numpy_ss(S: SS) -> tuple[np.ndarray, ...]:
     return tuple(np.asarray(M, dtype=float) for M in S)
 
 
-def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> tuple[bool, np.ndarray]:
+class ExactWinding(NamedTuple):
+    """:func:`_winding_exact`'s verdict and the data the default grid uses."""
+
+    ok: bool  # Vinnicombe's condition holds
+    proven: bool  # the verdict does not rest on a zero whose half plane rounding decides
+    zeros: np.ndarray  # the eigenvalues of A× (the roots of det(I + G2~ G1))
+    genuine: np.ndarray  # zeros that their condition numbers determine (:func:`_classify`)
+
+
+def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> ExactWinding:
     """Vinnicombe's condition by exact eigenvalue counting: ``#RHP(A×) = n2`` (module notes).
 
-    Returns the verdict and the eigenvalues of ``A×`` (the roots of ``det(I + G2~ G1)``).
+    A zero of ``det(I + G2~ G1)`` whose real part lies within its own error bound
+    (``|Re z| ≤ 10 ε ‖A×‖_F cond(z)``, or within ``tol (1 + |z|)`` of the axis) has no
+    determined half plane. Mirror pairs ``z, −z̄`` near the origin are common when ``G1`` and
+    ``G2`` are close: a slow pole at −1.1e-7 rad/s beside one at −320 gave such a pair ~1e-14
+    off the axis, read as "on the axis", and ν-gap 1 between two realizations of ONE transfer
+    function (a review, 2026-12-24). The condition holds when some assignment of those zeros
+    to the half planes satisfies the count; a zero that really lies on the axis makes the
+    determinant vanish there, which the chordal distance shows as κ = 1 at that frequency
+    (the default grid has a point at every ``|Im z|``). ``proven`` is False when the verdict
+    used such a zero (:func:`jaxmode.nugap_certify` then proves nothing for the pair).
     """
     A1, B1, C1, D1 = _numpy_ss(S1)
     A2, B2, C2, D2 = _numpy_ss(S2)
     n1, n2 = A1.shape[0], A2.shape[0]
+    none = np.zeros(0, complex)
     # G2~(s) = G2(−s)ᵀ has realization (−A2ᵀ, −C2ᵀ, B2ᵀ, D2ᵀ); H = I + G2~ G1, states [x1; x2]
     A = np.block([[A1, np.zeros((n1, n2))], [-C2.T @ C1, -A2.T]])
     B = np.vstack([B1, -C2.T @ D1])
     C = np.hstack([D2.T @ C1, B2.T])
     D = np.eye(D1.shape[1]) + D2.T @ D1
     if np.linalg.cond(D) > 1e12:  # det(I + G2~ G1) vanishes at ω = ∞
-        return False, np.zeros(0, complex)
+        return ExactWinding(False, True, none, np.zeros(0, bool))
     if n1 + n2 == 0:
-        return True, np.zeros(0, complex)
-    z = np.linalg.eigvals(A - B @ np.linalg.solve(D, C))
-    if np.any(np.abs(z.real) <= tol * (1.0 + np.abs(z))):  # a zero of the det on the axis
-        return False, z
-    return int(np.sum(z.real > 0)) == n2, z
+        return ExactWinding(True, True, none, np.zeros(0, bool))
+    Ax = A - B @ np.linalg.solve(D, C)
+    z, genuine, bound = _classify(Ax, with_bound=True)
+    undecided = (np.abs(z.real) <= 10.0 * bound) | (np.abs(z.real) <= tol * (1.0 + np.abs(z)))
+    rhp = int(np.sum(~undecided & (z.real > 0)))
+    u = int(np.sum(undecided))
+    ok = rhp <= n2 <= rhp + u
+    # proven: no undecided zero, or none of their assignments satisfies the count
+    return ExactWinding(ok, u == 0 or not ok, z, genuine)
 
 
 class SchurSS(NamedTuple):
@@ -709,7 +732,12 @@ def _padded(S: SS, n: int, k: int) -> SS:
 
 
 def _default_grid(
-    S1: SS, S2: SS, zeros: np.ndarray, n_extra: int, n_base: int = 2000
+    S1: SS,
+    S2: SS,
+    zeros: np.ndarray,
+    n_extra: int,
+    n_base: int = 2000,
+    genuine_zeros: np.ndarray | None = None,
 ) -> np.ndarray:
     """Log grid two decades beyond the poles on each side plus every pole's frequency.
 
@@ -729,7 +757,13 @@ def _default_grid(
     # below 1e-8 of the fastest, a pole may be a rounded zero eigenvalue: the grid starts
     # there unless the pole is genuine by its condition number. A slow notch beside a fast
     # lag (1e-4 and 1e5 rad/s) was missed otherwise (0.333 against the grid-free 0.885)
+    # so do genuine zeros of det(I + G2~ G1): two integrators k/s and 2k/s cross over at
+    # ω = √2 k, and with k = 1e-7 beside a pole at −1e3 the grid started at 1e-5 and gave
+    # 0.098 instead of 1/3 (a review, 2026-12-24)
     slow = mags[genuine]
+    if genuine_zeros is not None:
+        slow = np.concatenate([slow, np.abs(zeros[genuine_zeros])])
+    slow = slow[slow > 1e-300]
     if slow.size:
         lo = min(lo, slow.min() / 100.0)
     if at_origin:
@@ -794,8 +828,11 @@ def _pole_classes(*systems: SS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
 
 
-def _classify(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_pole_classes` of one state matrix ``A`` (``n ≥ 1``)."""
+def _classify(A: np.ndarray, with_bound: bool = False):
+    """:func:`_pole_classes` of one state matrix ``A`` (``n ≥ 1``): ``(λ, genuine,
+    rounded_zero)``, or with ``with_bound`` ``(λ, genuine, bound)``, the eigenvalues' first-order
+    error bounds (in ``A``'s own basis: balancing first made them larger, not smaller, for the
+    zeros ±1.4e-7 of two slow integrators' ``A×``, 1.4e-8 against 2.2e-10)."""
     lam, yl, xr = scipy.linalg.eig(A, left=True, right=True)
     yl = yl / np.linalg.norm(yl, axis=0)
     xr = xr / np.linalg.norm(xr, axis=0)
@@ -811,6 +848,8 @@ def _classify(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         mean = np.mean(lam[near])
         if np.max(np.abs(lam[near] - mean)) < 0.01 * abs(mean):
             keep[i] = True
+    if with_bound:
+        return lam, keep & ~tiny, bound
     return lam, keep & ~tiny, tiny | (~keep & (mag <= 10.0 * bound))
 
 
@@ -906,13 +945,14 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
             f"G1 and G2 must have the same I/O sizes, got {S1.noutputs}x{S1.ninputs} "
             f"and {S2.noutputs}x{S2.ninputs}"
         )
-    ok, zeros = _winding_exact(S1, S2)
-    if not ok:
+    wind = _winding_exact(S1, S2)
+    if not wind.ok:
         return 1.0, math.nan
+    zeros = wind.zeros
     n_pad = 8 * max(1, -(-max(S1.nstates, S2.nstates) // 8))
     k_pad = max(S1.noutputs, S1.ninputs)
     if omega is None:
-        grid = _default_grid(S1, S2, zeros, n_extra=4 * n_pad)
+        grid = _default_grid(S1, S2, zeros, n_extra=4 * n_pad, genuine_zeros=wind.genuine)
     else:
         # the caller's grid, kept off the poles on the axis (ω = 0 of an integrator gave 1)
         lam, _, rounded = _pole_classes(S1, S2)

@@ -253,7 +253,8 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
             raise ValueError(
                 f"G2s[{i}] is {S2.noutputs}x{S2.ninputs}, G1 is {S1.noutputs}x{S1.ninputs}"
             )
-        ok, _ = _winding_exact(S1, S2)
+        wind = _winding_exact(S1, S2)
+        ok = wind.ok
         oks.append(ok)
         if ok:
             right1 = _right_ncf(*n1) if right1 is None else right1
@@ -262,7 +263,9 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
             # solutions did not normalize them to working accuracy (a plant of gain 1e13
             # with zeros at 1e-4 rad/s attained 1.0000 where the chordal distance is 0.705),
             # so nothing is proven for that plant
-            closed.append(br.proven and br.lower <= 1.0 + 1e-6)
+            # and a winding verdict that rests on a zero of det(I + G2~ G1) within rounding of
+            # the axis proves nothing either (_nugap._winding_exact)
+            closed.append(br.proven and br.lower <= 1.0 + 1e-6 and wind.proven)
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
         else:  # δν = 1 exactly

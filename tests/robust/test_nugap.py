@@ -603,3 +603,42 @@ def test_graph_determinant_keeps_its_phase_at_a_low_rank_high_gain():
     assert abs(np.angle(g / exact)) < 1e-6
     f = np.linalg.det(np.eye(2) + G2.conj().T @ G1)  # the direct product loses it
     assert abs(f - exact) > 1e-3 * abs(exact)
+
+
+def test_slow_integrators_cross_over_on_the_grid():
+    # k/s and 2k/s (with a lag at 1e3 rad/s): κ = k ω / √((ω² + k²)(ω² + 4k²)) peaks at 1/3 at
+    # ω = √2 k (closed form). With k = 1e-7 the default grid started at 1e-8 of the fastest
+    # pole and gave 0.098; the zeros ±√2 k of det(I + G2~ G1), genuine by their condition
+    # numbers, now set the start as slow poles do (a review, 2026-12-24)
+    k = 1e-7
+    v, w = jm.nugap(control.tf([k * 1e3], [1, 1e3, 0]), control.tf([2 * k * 1e3], [1, 1e3, 0]))
+    assert v == pytest.approx(1 / 3, rel=1e-8) and w == pytest.approx(np.sqrt(2) * k, rel=1e-3)
+
+
+def test_two_realizations_of_one_plant_with_a_slow_pole():
+    # one 2 × 2 transfer function (poles −1.1e-7 and −320 rad/s) in two bases: δν must be ~0.
+    # det(I + G2~ G1) has a mirror pair of zeros within rounding of the axis (±7e-7 j, 3e-14
+    # off it), which the exact winding count read as "on the axis": ν-gap 1 (a review,
+    # 2026-12-24). Such zeros now have no determined half plane; the count holds when some
+    # assignment satisfies it, and nugap_certify proves nothing from it
+    A = np.diag([-1.1081743735023419e-07, -3.2045706544065860e02])
+    B = np.array(
+        [[0.2284654457079825, 0.11266938480610143], [-0.5082536014848729, -0.29868210051896954]]
+    )
+    C = np.array(
+        [
+            [-5.0779508778645351e-08, -2.1752314406407606e02],
+            [1.4340316814660791e-07, -6.4358731585351620e02],
+        ]
+    )
+    T1 = np.array(
+        [[1.346002259006144, -1.1777422636643677], [-0.7862472635332998, 2.420888241506915]]
+    )
+    T2 = np.array([[2.129736175536615, 0.027185609827515], [1.5396665273911485, 4.133976480887879]])
+    G1, G2 = (
+        jm.ss(T @ A @ np.linalg.inv(T), T @ B, C @ np.linalg.inv(T), np.zeros((2, 2)))
+        for T in (T1, T2)
+    )
+    v, _ = jm.nugap(G1, G2)
+    assert v < 1e-6
+    assert not jm.nugap_certify(G1, [G2]).proven
