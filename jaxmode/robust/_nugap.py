@@ -731,6 +731,13 @@ def _padded(S: SS, n: int, k: int) -> SS:
     return SS(*(jnp.asarray(M) for M in (Ap, Bp, Cp, Dp)))
 
 
+#: How far above the largest pole that rounding split off s = 0 the default grid starts: the
+#: response evaluated in float64 near such a cluster is rounding's (a triple integrator in a
+#: random basis splits by ε^(1/3) ≈ 6e-6; at 100 times that κ was 1e-5 too high, a review
+#: 2026-12-24). Below, the limit ω → 0 of the graphs stands for the whole interval.
+SPLIT_GAP = 1e4
+
+
 def _default_grid(
     S1: SS,
     S2: SS,
@@ -747,7 +754,7 @@ def _default_grid(
     ``n_base + n_extra + 1`` points, so the length depends only on the padded size. ω = 0 is
     included when neither system has a pole there (else :func:`_kappa_at_zero` supplies the
     limit ``ω → 0⁺``). Poles at ``s = 0`` that rounding split off it (:func:`_pole_classes`)
-    count as poles there, and the grid starts two decades above them.
+    count as poles there, and the grid starts :data:`SPLIT_GAP` times above them.
     """
     lam, genuine, rounded = _pole_classes(S1, S2)
     mags = np.abs(lam)
@@ -769,7 +776,7 @@ def _default_grid(
     if at_origin:
         # G(jω) near a split zero block is rounding: 0.99 instead of 0.011 for a double
         # integrator in a random basis (benchmarks.verify, 17 of 300 systems until 2026-12-24)
-        lo = max(lo, 100.0 * mags[rounded].max())
+        lo = max(lo, SPLIT_GAP * mags[rounded].max())
     hi = max(nz.max() * 100.0 if nz.size else 1e2, 10.0 * lo)
     extra = np.abs(lam.imag)
     extra = extra[(extra >= lo) & ~_on_axis(lam)]  # resonances sit near |Im λ|

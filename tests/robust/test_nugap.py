@@ -642,3 +642,24 @@ def test_two_realizations_of_one_plant_with_a_slow_pole():
     v, _ = jm.nugap(G1, G2)
     assert v < 1e-6
     assert not jm.nugap_certify(G1, [G2]).proven
+
+
+@pytest.mark.parametrize("seed", [3, 9, 11])
+def test_triple_integrator_in_a_random_basis_matches_its_modal_form(seed):
+    # a Jordan block of order 3 at 0 splits by ε^(1/3) ≈ 6e-6; with the grid two decades above
+    # the split, κ there was 1e-6..3e-5 too high (a review, 2026-12-24; seed 11: 4.8e-6 above
+    # the reference at 2.7e-4 rad/s, where its peak is the limit ω → 0): SPLIT_GAP
+    from benchmarks.verify import nugap_reference
+
+    rng = np.random.default_rng(100 + seed)
+    J = sla.block_diag(np.diag([1.0, 1.0], 1), np.diag(-rng.uniform(0.3, 3.0, 2)))
+    Bj, Cj = rng.standard_normal((5, 2)), rng.standard_normal((2, 5))
+    Bj2 = Bj + 0.05 * rng.standard_normal(Bj.shape)
+    Cj2 = Cj + 0.05 * rng.standard_normal(Cj.shape)
+    T = rng.standard_normal((5, 5)) + 2.0 * np.eye(5)
+    Ti = np.linalg.inv(T)
+    A, D = T @ J @ Ti, np.zeros((2, 2))
+    v, _ = jm.nugap(jm.ss(A, T @ Bj, Cj @ Ti, D), jm.ss(A, T @ Bj2, Cj2 @ Ti, D))
+    ref, dmin = nugap_reference(control.ss(J, Bj, Cj, D), control.ss(J, Bj2, Cj2, D))
+    assert dmin > 1e-3
+    assert ref - 1e-9 <= v <= ref + 1e-6
