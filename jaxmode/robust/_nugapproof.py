@@ -44,7 +44,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._margin import _stable_four_block
-from ._nugap import _as_checked_ss, _numpy_ss, _winding_exact
+from ._nugap import _as_checked_ss, _numpy_ss, _pole_classes, _winding_exact
 
 #: Eigenvalues of ``H(γ)`` taken as near the imaginary axis: ``|Re λ| ≤ NEAR_REL |λ|`` or
 #: ``≤ IMAG_TOL ‖H‖₁`` (module notes).
@@ -256,6 +256,12 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
         wind = _winding_exact(S1, S2)
         ok = wind.ok
         oks.append(ok)
+        # a pole that rounding split off s = 0 (a double integrator in a random basis: ±~1e-8)
+        # sits within rounding of the axis, where the Riccati equations of the coprime factors
+        # lose digits: such a pair "proved" δν ≤ 0.528633 where the ν-gap of the same float64
+        # matrices is 0.528766 (a review, 2026-12-24). Exact integrators (|λ| ≤ 1e-9) are fine
+        lam, _, rounded = _pole_classes(S1, S2)
+        split = bool(np.any(rounded & (np.abs(lam) > 1e-9)))
         if ok:
             right1 = _right_ncf(*n1) if right1 is None else right1
             br = hinf_bracket(*_psi(n1, n2, right1), rtol=rtol)
@@ -265,7 +271,7 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
             # so nothing is proven for that plant
             # and a winding verdict that rests on a zero of det(I + G2~ G1) within rounding of
             # the axis proves nothing either (_nugap._winding_exact)
-            closed.append(br.proven and br.lower <= 1.0 + 1e-6 and wind.proven)
+            closed.append(br.proven and br.lower <= 1.0 + 1e-6 and wind.proven and not split)
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
         else:  # δν = 1 exactly

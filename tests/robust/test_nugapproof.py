@@ -176,3 +176,38 @@ def test_factors_not_normalized_prove_nothing():
     v, _ = jm.nugap(G1, G2)
     assert v == pytest.approx(jm.nugap(G1, G2, omega=np.logspace(-9, 9, 20001))[0], rel=1e-6)
     assert 0.70 < v < 0.71
+
+
+def test_a_split_double_integrator_proves_nothing():
+    # a SISO double integrator in two random bases (poles split off 0 by rounding, ±~1e-8):
+    # nugap_certify "proved" δν ≤ 0.528633 where the ν-gap of these float64 matrices is
+    # 0.528766 (jm.nugap, the coprime-factor reference of benchmarks.verify on the modal form,
+    # mpmath on the stored matrices; a review, 2026-12-24). The Riccati factors lose digits
+    # with poles within rounding of the axis, so no proof is claimed; the modal pair is proven
+
+    J = np.array([[0.0, 1.0], [0.0, 0.0]])
+    D = np.array([[1.0933040057775474]])
+    B1, C1 = (
+        np.array([[0.5190817873516882], [-0.0025525943460012208]]),
+        np.array([[-0.13141742869926645, -0.3451078199337533]]),
+    )
+    B2, C2 = (
+        np.array([[0.49743286799378966], [-0.033866565580579704]]),
+        np.array([[-0.14815927771979048, -0.34553176261937174]]),
+    )
+    T1 = np.array(
+        [[3.1425687269229474, 0.5560215511199352], [-1.6525211010741434, -0.3024400990018048]]
+    )
+    T2 = np.array(
+        [[2.8780470035013144, 1.4921246337787286], [-0.3751952865311596, 2.535797042025096]]
+    )
+
+    def in_basis(B, C, T):
+        Ti = np.linalg.inv(T)
+        return control.ss(T @ J @ Ti, T @ B, C @ Ti, D)
+
+    G1, G2 = in_basis(B1, C1, T1), in_basis(B2, C2, T2)
+    assert not jm.nugap_certify(G1, [G2]).proven
+    assert jm.nugap(G1, G2)[0] == pytest.approx(0.528765732, abs=1e-8)
+    modal = jm.nugap_certify(control.ss(J, B1, C1, D), [control.ss(J, B2, C2, D)])
+    assert modal.proven and modal.value - 1e-9 <= 0.528765732 <= modal.bound
