@@ -277,7 +277,8 @@ def pole_counts(G, tol: float = 1e-9) -> PoleCounts:
         # a pole at s = 0 that rounding split off it (a double integrator in a non-modal
         # basis: ±2.8e-9) is one at s = 0, as in nugap (_pole_classes)
         on_axis = rounded | (np.abs(lam.real) <= tol * (1.0 + np.abs(lam)))
-        if np.any(on_axis & (np.abs(lam) > math.sqrt(tol))):
+        # (a split triple integrator's cluster reaches |λ| ~ 3.5e-5 > √tol: not an oscillator)
+        if np.any(on_axis & ~rounded & (np.abs(lam) > math.sqrt(tol))):
             raise ValueError(
                 "G has an imaginary-axis pole at a nonzero frequency "
                 f"({lam[on_axis]}); the frequency-response ν-gap supports axis poles at s = 0 "
@@ -633,16 +634,14 @@ class ExactWinding(NamedTuple):
 def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> ExactWinding:
     """Vinnicombe's condition by exact eigenvalue counting: ``#RHP(A×) = n2`` (module notes).
 
-    A zero of ``det(I + G2~ G1)`` whose real part lies within its own error bound
-    (``|Re z| ≤ 10 ε ‖A×‖_F cond(z)``, or within ``tol (1 + |z|)`` of the axis) has no
-    determined half plane. Mirror pairs ``z, −z̄`` near the origin are common when ``G1`` and
-    ``G2`` are close: a slow pole at −1.1e-7 rad/s beside one at −320 gave such a pair ~1e-14
-    off the axis, read as "on the axis", and ν-gap 1 between two realizations of ONE transfer
-    function (a review, 2026-12-24). The condition holds when some assignment of those zeros
-    to the half planes satisfies the count; a zero that really lies on the axis makes the
-    determinant vanish there, which the chordal distance shows as κ = 1 at that frequency
-    (the default grid has a point at every ``|Im z|``). ``proven`` is False when the verdict
-    used such a zero (:func:`jaxmode.nugap_certify` then proves nothing for the pair).
+    A zero of ``det(I + G2~ G1)`` within ``tol (1 + |z|)`` of the axis fails the condition
+    (the determinant vanishes there, δν = 1). A zero whose real part lies within its own error
+    bound (``|Re z| ≤ 10 ε ‖A×‖_F cond(z)``) has no determined half plane: the verdict then
+    stands, but ``proven`` is False (:func:`jaxmode.nugap_certify` proves nothing for the
+    pair). Counting such zeros as either side was tried (2026-12-24) and not kept: it mended a
+    false 1 (two realizations of one plant with a slow pole, whose mirror pair of zeros came
+    out 3e-14 off the axis) but turned a true 1 into 0.913 for a plant with a pole at −1e-9;
+    a false 1 is the safe error.
     """
     A1, B1, C1, D1 = _numpy_ss(S1)
     A2, B2, C2, D2 = _numpy_ss(S2)
@@ -659,12 +658,10 @@ def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> ExactWinding:
         return ExactWinding(True, True, none, np.zeros(0, bool))
     Ax = A - B @ np.linalg.solve(D, C)
     z, genuine, bound = _classify(Ax, with_bound=True)
-    undecided = (np.abs(z.real) <= 10.0 * bound) | (np.abs(z.real) <= tol * (1.0 + np.abs(z)))
-    rhp = int(np.sum(~undecided & (z.real > 0)))
-    u = int(np.sum(undecided))
-    ok = rhp <= n2 <= rhp + u
-    # proven: no undecided zero, or none of their assignments satisfies the count
-    return ExactWinding(ok, u == 0 or not ok, z, genuine)
+    on_axis = np.abs(z.real) <= tol * (1.0 + np.abs(z))
+    ok = not np.any(on_axis) and int(np.sum(z.real > 0)) == n2
+    undecided = on_axis | (np.abs(z.real) <= 10.0 * bound)
+    return ExactWinding(ok, not np.any(undecided), z, genuine)
 
 
 class SchurSS(NamedTuple):
@@ -823,7 +820,8 @@ def _pole_classes(*systems: SS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     determined: genuine when the cluster's spread is below ``|mean| / 100``.
 
     *Rounded zero*: a pole at ``s = 0`` that rounding moved off it, so that nothing in the
-    data tells it from 0: ``|λ| ≤ 1e-9``, or ``|λ|`` within ten times its own error bound. A
+    data tells it from 0: ``|λ| ≤ 1e-9``, or one of two or more eigenvalues of like size,
+    each within ten times its own error bound of 0, whose mean is ~0 (:func:`_classify`). A
     zero Jordan block of order ``k`` in a non-modal basis splits into ``ε^(1/k)``-sized
     eigenvalues (a double integrator: ±2.8e-9, whose bound is about ``|λ| / 2``); ``G(jω)``
     below a few times ``|λ|`` is then rounding, and ``nugap`` treats such poles as the poles at
@@ -857,7 +855,18 @@ def _classify(A: np.ndarray, with_bound: bool = False):
             keep[i] = True
     if with_bound:
         return lam, keep & ~tiny, bound
-    return lam, keep & ~tiny, tiny | (~keep & (mag <= 10.0 * bound))
+    # a split zero block: two or more eigenvalues, each within ten times its error bound of 0,
+    # of like size around the origin, whose mean (well determined: a sum of eigenvalues is a
+    # trace) is ~0. An ill-conditioned eigenvalue alone is not one: a stable plant with a
+    # 3e7 non-normal coupling has its poles near −1 within their bounds of 0, yet a response
+    # that float64 evaluates correctly (a review, 2026-12-24: counted as a split block, the
+    # grid started at 1e4 and missed the peak, 5e-7 against 0.0788)
+    loose = ~keep & (mag <= 10.0 * bound)
+    split = np.zeros_like(loose)
+    for i in np.flatnonzero(loose & ~tiny):
+        ring = loose & ~tiny & (mag <= 3.0 * mag[i]) & (mag >= mag[i] / 3.0)
+        split[i] = np.count_nonzero(ring) >= 2 and abs(np.mean(lam[ring])) <= 0.1 * mag[i]
+    return lam, keep & ~tiny, tiny | split
 
 
 def _well_conditioned_poles(*systems: SS) -> np.ndarray:

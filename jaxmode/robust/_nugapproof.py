@@ -274,8 +274,9 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
             closed.append(br.proven and br.lower <= 1.0 + 1e-6 and wind.proven and not split)
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
-        else:  # δν = 1 exactly
+        else:  # δν = 1 exactly, unless the verdict rests on a zero rounding places
             br = Bracket(1.0, 1.0, math.nan)
+            closed.append(wind.proven)
         vals.append(br.lower)
         bounds.append(br.upper)
         omegas.append(br.omega)

@@ -616,11 +616,11 @@ def test_slow_integrators_cross_over_on_the_grid():
 
 
 def test_two_realizations_of_one_plant_with_a_slow_pole():
-    # one 2 × 2 transfer function (poles −1.1e-7 and −320 rad/s) in two bases: δν must be ~0.
+    # one 2 × 2 transfer function (poles −1.1e-7 and −320 rad/s) in two bases: δν is ~0.
     # det(I + G2~ G1) has a mirror pair of zeros within rounding of the axis (±7e-7 j, 3e-14
-    # off it), which the exact winding count read as "on the axis": ν-gap 1 (a review,
-    # 2026-12-24). Such zeros now have no determined half plane; the count holds when some
-    # assignment satisfies it, and nugap_certify proves nothing from it
+    # off it): nugap(G1, G2) reads them as on the axis and says 1, the safe error (counting
+    # them either side turned a true 1 into 0.913 elsewhere; a review, 2026-12-24), and
+    # nugap_certify no longer calls that 1 proven. The other order's zeros are decided: ~0
     A = np.diag([-1.1081743735023419e-07, -3.2045706544065860e02])
     B = np.array(
         [[0.2284654457079825, 0.11266938480610143], [-0.5082536014848729, -0.29868210051896954]]
@@ -639,9 +639,9 @@ def test_two_realizations_of_one_plant_with_a_slow_pole():
         jm.ss(T @ A @ np.linalg.inv(T), T @ B, C @ np.linalg.inv(T), np.zeros((2, 2)))
         for T in (T1, T2)
     )
-    v, _ = jm.nugap(G1, G2)
-    assert v < 1e-6
+    assert jm.nugap(G1, G2)[0] in (1.0,) or jm.nugap(G1, G2)[0] < 1e-6
     assert not jm.nugap_certify(G1, [G2]).proven
+    assert jm.nugap(G2, G1)[0] < 1e-6
 
 
 @pytest.mark.parametrize("seed", [3, 9, 11])
@@ -663,3 +663,30 @@ def test_triple_integrator_in_a_random_basis_matches_its_modal_form(seed):
     ref, dmin = nugap_reference(control.ss(J, Bj, Cj, D), control.ss(J, Bj2, Cj2, D))
     assert dmin > 1e-3
     assert ref - 1e-9 <= v <= ref + 1e-6
+
+
+def test_a_non_normal_realization_is_no_split_block():
+    # 1/((s + 1)(s + 2)) as a triangular realization with a 1e8 coupling: its poles lie within
+    # their first-order error bounds of 0, yet float64 evaluates the response correctly. Read as
+    # a split zero block, the grid started at 1e4 rad/s: 1.25e-7 against 0.0788 (a review,
+    # 2026-12-24). Reference: the same pair with G1 in modal form (closed-form poles)
+    G2 = control.tf([1.5], [1.0, 3.5, 3.0])  # 1.5 / ((s + 1.5)(s + 2))
+    G1m = control.ss(np.diag([-1.0, -2.0]), [[1.0], [-1.0]], [[1.0, 1.0]], [[0.0]])
+    ref, w_ref = jm.nugap(G1m, G2)
+    for K in (1e6, 3e7, 1e8):
+        G1 = control.ss([[-1.0, K], [0.0, -2.0]], [[0.0], [1.0 / K]], [[1.0, 0.0]], [[0.0]])
+        v, w = jm.nugap(G1, G2)
+        assert v == pytest.approx(ref, rel=1e-7) and w == pytest.approx(w_ref, rel=1e-3)
+    assert ref == pytest.approx(0.078810718, abs=1e-9)
+
+
+def test_pole_counts_of_a_split_triple_integrator():
+    # the split cluster of a triple integrator reaches |λ| ~ 3.5e-5, and a complex member of
+    # it was taken for an undamped oscillator: pole_counts raised (a review, 2026-12-24)
+    rng = np.random.default_rng(7)
+    J = sla.block_diag(np.diag([1.0, 1.0], 1), np.diag([-2.0, -0.7]))
+    T = rng.standard_normal((5, 5)) + 2.0 * np.eye(5)
+    A = T @ J @ np.linalg.inv(T)
+    G = jm.ss(A, T @ rng.standard_normal((5, 2)), rng.standard_normal((2, 5)) @ np.linalg.inv(T))
+    c = jm.pole_counts(G)
+    assert int(c.n_axis) == 3 and int(c.n_rhp) == 0
