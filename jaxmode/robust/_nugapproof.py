@@ -160,7 +160,28 @@ def _right_ncf(A, B, C, D):
     return A + B @ F, B @ Rh, np.vstack([F, C + D @ F]), np.vstack([Rh, D @ Rh])
 
 
-def _psi(S1, S2, right1=None) -> tuple[np.ndarray, ...]:
+def _inner_residual(a, b, c, d, omega: np.ndarray) -> float:
+    """``max_ω max_i |σ_i(H(jω)) − 1|`` for ``H = [M; N]`` from :func:`_right_ncf`, on ``omega``
+    and at ω = 0: normalized factors are inner, every singular value 1 on the whole axis."""
+    n = a.shape[0]
+    if n == 0:
+        return float(np.max(np.abs(np.linalg.svd(d, compute_uv=False) - 1.0)))
+    w = np.concatenate([[0.0], omega])
+    rhs = np.broadcast_to(b, (len(w), *b.shape))
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(n) - a, rhs)
+    sv = np.linalg.svd(c @ X + d, compute_uv=False)
+    return float(np.max(np.abs(sv - 1.0)))
+
+
+def _factor_grid(*factors) -> np.ndarray:
+    """A log grid two decades beyond the poles of the factors (64 points a decade at most 800)."""
+    mags = np.concatenate([np.abs(np.linalg.eigvals(f[0])) for f in factors if f[0].size] + [[1.0]])
+    mags = mags[mags > 0]
+    lo, hi = np.log10(mags.min()) - 2.0, np.log10(mags.max()) + 2.0
+    return np.logspace(lo, hi, int(min(800, max(64, 16 * (hi - lo)))))
+
+
+def _psi(S1, S2, right1=None, right2t=None) -> tuple[np.ndarray, ...]:
     """``Ψ = Ñ2 M1 − M̃2 N1``, whose largest singular value on the axis is ``κ(G1, G2)``.
 
     The left factors of ``G2`` are the transposed right factors of ``G2ᵀ``:
@@ -171,7 +192,8 @@ def _psi(S1, S2, right1=None) -> tuple[np.ndarray, ...]:
     p = D2.shape[0]
     # outputs [M1 (m); N1 (p)]
     a, b, c, d = _right_ncf(*S1) if right1 is None else right1
-    at, bt, ct, dt = _right_ncf(A2.T, C2.T, B2.T, D2.T)  # G2ᵀ: outputs [Mt (p); Nt (m)]
+    # G2ᵀ: outputs [Mt (p); Nt (m)]
+    at, bt, ct, dt = _right_ncf(A2.T, C2.T, B2.T, D2.T) if right2t is None else right2t
     # [Ñ2, −M̃2] = [Ntᵀ, −Mtᵀ], inputs [M1-part (m); N1-part (p)]: transpose of [Nt; −Mt]
     cl = np.vstack([ct[p:], -ct[:p]])
     dl = np.vstack([dt[p:], -dt[:p]])
@@ -264,7 +286,19 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
         split = bool(np.any(rounded & (np.abs(lam) > 1e-9)))
         if ok:
             right1 = _right_ncf(*n1) if right1 is None else right1
-            br = hinf_bracket(*_psi(n1, n2, right1), rtol=rtol)
+            A2, B2, C2, D2 = n2
+            right2t = _right_ncf(A2.T, C2.T, B2.T, D2.T)
+            try:
+                br = hinf_bracket(*_psi(n1, n2, right1, right2t), rtol=rtol)
+            except ValueError:  # the factors' realization came out unstable (a slow pole
+                # beside a fast one, 2026-12-24): nothing attained, nothing proven
+                br = Bracket(0.0, 1.0, math.nan)
+            # the factors must be inner to working accuracy where they are sampled: with a
+            # slow pole beside a fast one (−2.8e-6 and −189 rad/s) scipy's Riccati solutions
+            # gave factors 1e-4 off, and brackets 1e-6..2e-3 below the true ν-gap were
+            # "proven" (a review, 2026-12-24)
+            grid = _factor_grid(right1, right2t)
+            inner = max(_inner_residual(*right1, grid), _inner_residual(*right2t, grid)) <= 1e-8
             # ‖Ψ‖∞ ≤ 1 for normalized factors: an attained σ̄ above 1 means the Riccati
             # solutions did not normalize them to working accuracy (a plant of gain 1e13
             # with zeros at 1e-4 rad/s attained 1.0000 where the chordal distance is 0.705),
@@ -272,6 +306,7 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
             # and a winding verdict that rests on a zero of det(I + G2~ G1) within rounding of
             # the axis proves nothing either (_nugap._winding_exact)
             closed.append(br.proven and br.lower <= 1.0 + 1e-6 and wind.proven and not split)
+            closed[-1] = closed[-1] and inner
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
         else:  # δν = 1 exactly, unless the verdict rests on a zero rounding places

@@ -211,3 +211,37 @@ def test_a_split_double_integrator_proves_nothing():
     assert jm.nugap(G1, G2)[0] == pytest.approx(0.528765732, abs=1e-8)
     modal = jm.nugap_certify(control.ss(J, B1, C1, D), [control.ss(J, B2, C2, D)])
     assert modal.proven and modal.value - 1e-9 <= 0.528765732 <= modal.bound
+
+
+def test_factors_that_are_not_inner_prove_nothing():
+    # a slow pole beside a fast one (−6.6e-7 and −442 rad/s), SISO, random bases: scipy's
+    # Riccati solutions gave coprime factors that are not inner to working accuracy, and a
+    # bracket [0.96731, 0.96731] was "proven" where the ν-gap is 0.969186 (the modal form,
+    # benchmarks.verify's reference, mpmath on the stored matrices; a review, 2026-12-24).
+    # The factors' singular values are now checked on a grid: not 1 to 1e-8, no proof
+    A1 = np.diag([-6.598830307153349e-07, -4.416976753173733e02])
+    B1, C1 = (
+        np.array([[1.20882837497676], [-1.0075624536548788]]),
+        np.array([[-3.9317109294450856e-07, 1.1139283192267277e02]]),
+    )
+    A2 = np.diag([-6.276802225590646e-07, -4.465722370613995e02])
+    B2, C2 = (
+        np.array([[1.2033950854921687], [-0.9891646055169195]]),
+        np.array([[-7.1051799729624929e-02, 1.1140545186664517e02]]),
+    )
+    D1, D2 = np.zeros((1, 1)), np.array([[0.00632307288781292]])
+    T1 = np.array(
+        [[0.2962857823207732, 0.46132694084477743], [0.3477560405742926, 0.9508648946582714]]
+    )
+    T2 = np.array(
+        [[0.7415609239687513, 0.2500827203251652], [-0.15061555116968708, 2.100541083033469]]
+    )
+
+    def in_basis(A, B, C, D, T):
+        Ti = np.linalg.inv(T)
+        return control.ss(T @ A @ Ti, T @ B, C @ Ti, D)
+
+    cert = jm.nugap_certify(in_basis(A1, B1, C1, D1, T1), [in_basis(A2, B2, C2, D2, T2)])
+    assert not cert.proven
+    modal = jm.nugap_certify(control.ss(A1, B1, C1, D1), [control.ss(A2, B2, C2, D2)])
+    assert modal.proven and modal.value - 1e-9 <= 0.969186057 <= modal.bound
