@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
+import scipy.linalg
 
 from ..lti import _pairs, _smallla
 from ..lti._eager import eager_jit
@@ -378,6 +379,7 @@ def lsdp(
     *,
     care_tol: float = 1e-9,
     margin: bool = True,
+    XZ: tuple[Array, Array] | None = None,
 ) -> LSDPResult:
     """McFarlane–Glover loop-shaping synthesis for ONE shaped plant (general D).
 
@@ -404,6 +406,9 @@ def lsdp(
         stability); :func:`with_margin` completes the result from :func:`margin_b` of
         ``Gs`` and ``Kinf``. The optimizer's stages compile the two apart (the margin was
         6 of the synthesis's 10 s of compile).
+    XZ : (X, Z), optional
+        Riccati solutions from elsewhere (:func:`ncfsyn`'s fallback to scipy's Schur solver),
+        taken as converged; the controller and γ_min are built from them as from jaxmode's.
 
     Returns
     -------
@@ -443,16 +448,23 @@ def lsdp(
 
     Bx, Rx, Sx = pad(B, Sm, C.T @ D)
     Bz, Rz, Sz = pad(C.T, Rm, B @ D.T)
-    XZ, infos = jax.vmap(lambda *a: care(*a, tol=care_tol))(
-        jnp.stack([A, A.T]),
-        jnp.stack([Bx, Bz]),
-        jnp.stack([C.T @ C, B @ B.T]),
-        jnp.stack([Rx, Rz]),
-        jnp.stack([Sx, Sz]),
-    )
-    X, Z = XZ[0], XZ[1]
-    xi = jax.tree_util.tree_map(lambda v: v[0], infos)
-    zi = jax.tree_util.tree_map(lambda v: v[1], infos)
+    if XZ is None:
+        XZs, infos = jax.vmap(lambda *a: care(*a, tol=care_tol))(
+            jnp.stack([A, A.T]),
+            jnp.stack([Bx, Bz]),
+            jnp.stack([C.T @ C, B @ B.T]),
+            jnp.stack([Rx, Rz]),
+            jnp.stack([Sx, Sz]),
+        )
+        X, Z = XZs[0], XZs[1]
+        xi = jax.tree_util.tree_map(lambda v: v[0], infos)
+        zi = jax.tree_util.tree_map(lambda v: v[1], infos)
+    else:
+        X, Z = (jnp.asarray(M, A.dtype) for M in XZ)
+        zero = jnp.zeros((), A.dtype)
+        ok_info = CareInfo(zero, jnp.asarray(True), jnp.asarray(0, jnp.int64),
+                           jnp.asarray(0, jnp.int32))  # fmt: skip
+        xi = zi = ok_info
     riccati_ok = xi.converged & zi.converged
 
     # λ_max(XZ) (DESIGN.md) by normalized squarings of XZ (matrix products only; relative
@@ -806,6 +818,30 @@ def _ncfsyn_static(Gs: SS, W1s: SS, W2s: SS, factor: float):
     )  # fmt: skip
 
 
+def _scipy_care_pair(Gs: SS) -> tuple[np.ndarray, np.ndarray] | None:
+    """X and Z of :func:`lsdp`'s two Riccati equations by scipy (host), or None when either
+    raises or misses :data:`_NCFSYN_CARE_TOL` by the relative residual of
+    :func:`jaxmode.lti._riccati.care`."""
+    A, B, C, D = (np.asarray(M, float) for M in Gs)
+    S, R = np.eye(B.shape[1]) + D.T @ D, np.eye(C.shape[0]) + D @ D.T
+    out = []
+    for a, b, q, r, s in ((A, B, C.T @ C, S, C.T @ D), (A.T, C.T, B @ B.T, R, B @ D.T)):
+        try:
+            X = scipy.linalg.solve_continuous_are(a, b, q, r, s=s)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        K = np.linalg.solve(r, b.T @ X + s.T)
+        At, Qt = a - b @ np.linalg.solve(r, s.T), q - s @ np.linalg.solve(r, s.T)
+        AX, XGX = At.T @ X, X @ b @ np.linalg.solve(r, b.T) @ X
+        res = np.linalg.norm(AX + AX.T - XGX + Qt)
+        scale = 2.0 * np.linalg.norm(AX) + np.linalg.norm(XGX) + np.linalg.norm(Qt)
+        stable = np.all(np.linalg.eigvals(a - b @ K).real < 0)
+        if not (np.all(np.isfinite(X)) and stable and res <= _NCFSYN_CARE_TOL * scale):
+            return None
+        out.append(0.5 * (X + X.T))
+    return out[0], out[1]
+
+
 def ncfsyn(
     G, W1=None, W2=None, factor: float = 1.1, *, omega: Array | None = None
 ) -> tuple[control.StateSpace, float, NcfsynInfo]:
@@ -885,6 +921,19 @@ def ncfsyn(
         return res, Reason(int(res.reason)), Kinf, float(res.margin), float(res.omega_peak)
 
     res, reason, Kinf, b, w_peak = synthesis(margin=not exact)
+    if reason == Reason.RICCATI_NO_CONVERGENCE:
+        # the matrix sign iteration resolves a Hamiltonian eigenvalue near 0 poorly: a pole at
+        # −2.4e-6 beside one at −192 rad/s (γ_min 1.035), or integrators in a random basis
+        # (γ_min 600–2 800), failed its residual test where scipy's Schur solver (Arnold &
+        # Laub 1984) meets it (a review, 2026-12-24: 48 of 100 such slow-pole plants). Its
+        # solutions are taken when they pass the same residual test
+        XZ = _scipy_care_pair(Gs)
+        if XZ is not None:
+            res = jax.device_get(
+                _lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=not exact, XZ=XZ)
+            )
+            Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
+            reason, b, w_peak = Reason(int(res.reason)), float(res.margin), float(res.omega_peak)
     if exact and reason == Reason.OK:
         # one system: the margin from the closed four-block itself (AB13DD), which also
         # decides its stability (a grid point on an undamped mode of Gs made the loop of

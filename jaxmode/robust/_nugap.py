@@ -212,6 +212,8 @@ def _graph_det(G1: Array, G2: Array) -> Array:
         [_pairs._dot([Q2h[i][c] * Q1h[j][c].conj() for c in range(m + p)]) for j in range(m)]
         for i in range(m)
     ]
+    if m > PAIR_CLOSED_MAX:  # 4 … 8: by elimination
+        return _det_small(_pairs.join(M))
     return _pairs.det(M).to_complex()
 
 
@@ -413,11 +415,19 @@ def nugap_frd(
     >>> float(r.value), bool(r.winding_ok)
     (1.0, False)
     """
+    return _nugap_frd(G1_jw, G2_jw, omega, counts1, counts2, _graph_det)
+
+
+def _nugap_frd(G1_jw, G2_jw, omega, counts1, counts2, det) -> NugapFRD:
+    """:func:`nugap_frd` with the winding phase from ``det(G1_jw, G2_jw)``: the graph form
+    (:func:`_graph_det`) for the public function, ``det(I + G2* G1)`` itself
+    (:func:`_det_i_plus`, cheaper, the bits of before) for the pipeline's stage on plants of
+    more than 3 channels (:func:`shaped_nugap_max`)."""
     kap = chordal_distance(G1_jw, G2_jw)
     kap = jnp.where(jnp.isfinite(kap), kap, 1.0)
     v, logw = _parabolic_peak(jnp.log(omega), kap)
     v = jnp.minimum(v, 1.0)  # κ ≤ 1; the parabola through a peak at 1 can overshoot
-    ok = _winding_ok_from_phase(_graph_det(G1_jw, G2_jw), counts1, counts2)
+    ok = _winding_ok_from_phase(det(G1_jw, G2_jw), counts1, counts2)
     return NugapFRD(jnp.where(ok, v, 1.0), jnp.exp(logw), ok)
 
 
@@ -489,7 +499,9 @@ def shaped_nugap_max(
     if max(p, m) > PAIR_CLOSED_MAX:
         Ps = _shape_plant(P_jw, W1_jw, W2_jw)
         Psi = _shape_plant(Pi_jw, W1_jw, W2_jw)
-        per = jax.vmap(lambda G2, c2: nugap_frd(Ps, G2, omega, counts_nom, c2))(Psi, counts_pert)
+        per = jax.vmap(lambda G2, c2: _nugap_frd(Ps, G2, omega, counts_nom, c2, _det_i_plus))(
+            Psi, counts_pert
+        )
         idx = jnp.argmax(per.value)
         return per.value[idx], idx
     return shaped_nugap_max_planar(

@@ -428,3 +428,40 @@ def test_margin_b_is_invariant_under_a_state_scaling():
         if e:  # the unbalanced shift (4.8 and 480) passes the slowest pole
             assert not bool(is_hurwitz(A_cl, rel_margin=1e-12))
     np.testing.assert_allclose(margins, margins[0], rtol=1e-9)
+
+
+def test_ncfsyn_falls_back_to_scipy_riccati_solutions_that_pass_its_test():
+    # a triple integrator (and two stable modes) in a random basis, γ_min ≈ 1583: jaxmode's
+    # matrix sign iteration missed ncfsyn's residual tolerance and ncfsyn raised
+    # RICCATI_NO_CONVERGENCE (a review, 2026-12-24); scipy's Schur solutions pass the same
+    # test and are taken. Reference: γ_min of the modal form (jaxmode and scipy agree there)
+    A = np.zeros((5, 5))
+    A[0, 1] = A[1, 2] = 1.0
+    A[3:, 3:] = [
+        [-1.1503161781955784, 0.3315088580139796],
+        [-0.39310479274449345, -2.071596469429114],
+    ]
+    B = np.array([[-0.6376131246699738], [1.6697853513448409], [-0.06815293206538442],
+                  [-0.07744677652252227], [-1.566428775493618]])  # fmt: skip
+    C = np.array([[-0.7926080515985454, -0.36476661127941556, -1.13033591423529,
+                   0.21940377740318404, 2.235512250291949]])  # fmt: skip
+    D = np.array([[-0.38593476217057315]])
+    T = np.array([
+        [0.6424389209759271, -2.246143122167695, -0.6789878217334304, -0.02839512702584964,
+         1.0362689703864654],
+        [-1.6453547011708942, 1.6724451918939665, 1.186363815919226, 1.1302524791634423,
+         0.4678832088355733],
+        [-0.18046322866002276, 1.8858415907183188, 1.5750302862685939, 2.1208726269423335,
+         0.6853248839110793],
+        [0.9382052791217376, 0.28005725416781696, -0.9222575182373666, 2.511856187419177,
+         -2.3796207745769054],
+        [0.767243719104512, 0.5208403201306142, -1.2319352475882475, -0.16080786901370697,
+         2.5049237716817983],
+    ])  # fmt: skip
+    Ti = np.linalg.inv(T)
+    modal = jm.ncfsyn(control.ss(A, B, C, D))[2].gamma_min
+    K, _, info = jm.ncfsyn(control.ss(T @ A @ Ti, T @ B, C @ Ti, D))
+    assert info.gamma_min == pytest.approx(modal, rel=1e-7) and modal == pytest.approx(
+        1583.1336, rel=1e-7
+    )
+    assert info.margin > 0

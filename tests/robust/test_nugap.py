@@ -558,7 +558,7 @@ def test_peak_frequency_is_never_negative():
     assert v == pytest.approx(float(chordal_distance(jm.dcgain(G1), jm.dcgain(G2))), rel=1e-12)
 
 
-@pytest.mark.parametrize("shape", [(1, 1), (2, 2), (3, 2), (2, 3), (3, 3), (9, 9)])
+@pytest.mark.parametrize("shape", [(1, 1), (2, 2), (3, 2), (2, 3), (3, 3), (4, 4), (9, 9)])
 def test_graph_determinant_has_the_phase_of_det_i_plus(shape):
     # nugap_frd's winding phase comes from det(Q2* Q1) of orthonormal graph bases, not from
     # det(I + G2* G1) itself: the same phase (the factors between them are real positive)
