@@ -462,9 +462,8 @@ def lsdp(
     else:
         X, Z = (jnp.asarray(M, A.dtype) for M in XZ)
         zero = jnp.zeros((), A.dtype)
-        ok_info = CareInfo(zero, jnp.asarray(True), jnp.asarray(0, jnp.int64),
-                           jnp.asarray(0, jnp.int32))  # fmt: skip
-        xi = zi = ok_info
+        status = jnp.asarray(CareStatus.OK, jnp.int32)
+        xi = zi = CareInfo(zero, jnp.asarray(True), jnp.asarray(0, jnp.int64), status)
     riccati_ok = xi.converged & zi.converged
 
     # λ_max(XZ) (DESIGN.md) by normalized squarings of XZ (matrix products only; relative
@@ -831,7 +830,8 @@ def _scipy_care_pair(Gs: SS) -> tuple[np.ndarray, np.ndarray] | None:
         except (np.linalg.LinAlgError, ValueError):
             return None
         K = np.linalg.solve(r, b.T @ X + s.T)
-        At, Qt = a - b @ np.linalg.solve(r, s.T), q - s @ np.linalg.solve(r, s.T)
+        RiSt = np.linalg.solve(r, s.T)  # the cross term eliminated, as care() does
+        At, Qt = a - b @ RiSt, q - s @ RiSt
         AX, XGX = At.T @ X, X @ b @ np.linalg.solve(r, b.T) @ X
         res = np.linalg.norm(AX + AX.T - XGX + Qt)
         scale = 2.0 * np.linalg.norm(AX) + np.linalg.norm(XGX) + np.linalg.norm(Qt)
@@ -922,11 +922,11 @@ def ncfsyn(
 
     res, reason, Kinf, b, w_peak = synthesis(margin=not exact)
     if reason == Reason.RICCATI_NO_CONVERGENCE:
-        # the matrix sign iteration resolves a Hamiltonian eigenvalue near 0 poorly: a pole at
-        # −2.4e-6 beside one at −192 rad/s (γ_min 1.035), or integrators in a random basis
-        # (γ_min 600–2 800), failed its residual test where scipy's Schur solver (Arnold &
-        # Laub 1984) meets it (a review, 2026-12-24: 48 of 100 such slow-pole plants). Its
-        # solutions are taken when they pass the same residual test
+        # the matrix sign iteration resolves a Hamiltonian eigenvalue near 0 poorly: integrators
+        # in a random basis (γ_min 600–2 800) failed its residual test (a review, 2026-12-24).
+        # scipy's Schur solutions (Arnold & Laub 1984) are taken when they pass the same test:
+        # 1 of the review's 5 such plants; for the other 4, and for a pole at −2.4e-6 beside
+        # one at −192 rad/s, scipy's miss it too and ncfsyn still raises
         XZ = _scipy_care_pair(Gs)
         if XZ is not None:
             res = jax.device_get(

@@ -275,7 +275,7 @@ def pole_counts(G, tol: float = 1e-9) -> PoleCounts:
     for k, Ak in enumerate(A):
         if Ak.shape[0] == 0:
             continue
-        lam, _, rounded = _classify(np.asarray(Ak, float))
+        lam, _, rounded, _ = _classify(np.asarray(Ak, float))
         # a pole at s = 0 that rounding split off it (a double integrator in a non-modal
         # basis: ±2.8e-9) is one at s = 0, as in nugap (_pole_classes)
         on_axis = rounded | (np.abs(lam.real) <= tol * (1.0 + np.abs(lam)))
@@ -669,7 +669,7 @@ def _winding_exact(S1: SS, S2: SS, tol: float = 1e-9) -> ExactWinding:
     if n1 + n2 == 0:
         return ExactWinding(True, True, none, np.zeros(0, bool))
     Ax = A - B @ np.linalg.solve(D, C)
-    z, genuine, bound = _classify(Ax, with_bound=True)
+    z, genuine, _, bound = _classify(Ax)
     on_axis = np.abs(z.real) <= tol * (1.0 + np.abs(z))
     ok = not np.any(on_axis) and int(np.sum(z.real > 0)) == n2
     undecided = on_axis | (np.abs(z.real) <= 10.0 * bound)
@@ -748,16 +748,11 @@ SPLIT_GAP = 1e4
 
 
 def _default_grid(
-    S1: SS,
-    S2: SS,
-    zeros: np.ndarray,
-    n_extra: int,
-    n_base: int = 2000,
-    genuine_zeros: np.ndarray | None = None,
+    S1: SS, S2: SS, wind: ExactWinding, n_extra: int, n_base: int = 2000
 ) -> np.ndarray:
     """Log grid two decades beyond the poles on each side plus every pole's frequency.
 
-    ``zeros`` are the roots of ``det(I + G2~ G1)`` (the eigenvalues of ``A×``); their
+    ``wind.zeros`` are the roots of ``det(I + G2~ G1)`` (the eigenvalues of ``A×``); their
     frequencies are added too, since the chordal distance changes fastest near them.
 
     ``n_base + n_extra + 1`` points, so the length depends only on the padded size. ω = 0 is
@@ -766,6 +761,7 @@ def _default_grid(
     count as poles there, and the grid starts :data:`SPLIT_GAP` times above them.
     """
     lam, genuine, rounded = _pole_classes(S1, S2)
+    zeros = wind.zeros
     mags = np.abs(lam)
     nz = np.concatenate([mags[~rounded], np.abs(zeros)[np.abs(zeros) > 1e-9]])
     at_origin = bool(np.any(rounded))
@@ -776,9 +772,7 @@ def _default_grid(
     # so do genuine zeros of det(I + G2~ G1): two integrators k/s and 2k/s cross over at
     # ω = √2 k, and with k = 1e-7 beside a pole at −1e3 the grid started at 1e-5 and gave
     # 0.098 instead of 1/3 (a review, 2026-12-24)
-    slow = mags[genuine]
-    if genuine_zeros is not None:
-        slow = np.concatenate([slow, np.abs(zeros[genuine_zeros])])
+    slow = np.concatenate([mags[genuine], np.abs(zeros[wind.genuine])])
     slow = slow[slow > 1e-300]
     if slow.size:
         lo = min(lo, slow.min() / 100.0)
@@ -839,17 +833,17 @@ def _pole_classes(*systems: SS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     below a few times ``|λ|`` is then rounding, and ``nugap`` treats such poles as the poles at
     ``s = 0`` they stand for (the grid stays above them, ``ω → 0`` is the limit of the graph).
     """
-    parts = [_classify(np.asarray(S.A, float)) for S in systems if S.nstates]
+    parts = [_classify(np.asarray(S.A, float))[:3] for S in systems if S.nstates]
     if not parts:
         return np.zeros(0, complex), np.zeros(0, bool), np.zeros(0, bool)
     return tuple(np.concatenate(x) for x in zip(*parts, strict=True))
 
 
-def _classify(A: np.ndarray, with_bound: bool = False):
-    """:func:`_pole_classes` of one state matrix ``A`` (``n ≥ 1``): ``(λ, genuine,
-    rounded_zero)``, or with ``with_bound`` ``(λ, genuine, bound)``, the eigenvalues' first-order
-    error bounds (in ``A``'s own basis: balancing first made them larger, not smaller, for the
-    zeros ±1.4e-7 of two slow integrators' ``A×``, 1.4e-8 against 2.2e-10)."""
+def _classify(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_pole_classes` of one state matrix ``A`` (``n ≥ 1``), and the eigenvalues'
+    first-order error bounds: ``(λ, genuine, rounded_zero, bound)``. The bounds are in
+    ``A``'s own basis: balancing first made them larger, not smaller, for the zeros ±1.4e-7
+    of two slow integrators' ``A×`` (1.4e-8 against 2.2e-10)."""
     lam, yl, xr = scipy.linalg.eig(A, left=True, right=True)
     yl = yl / np.linalg.norm(yl, axis=0)
     xr = xr / np.linalg.norm(xr, axis=0)
@@ -865,8 +859,6 @@ def _classify(A: np.ndarray, with_bound: bool = False):
         mean = np.mean(lam[near])
         if np.max(np.abs(lam[near] - mean)) < 0.01 * abs(mean):
             keep[i] = True
-    if with_bound:
-        return lam, keep & ~tiny, bound
     # a split zero block: two or more eigenvalues, each within ten times its error bound of 0,
     # of like size around the origin, whose mean (well determined: a sum of eigenvalues is a
     # trace) is ~0. An ill-conditioned eigenvalue alone is not one: a stable plant with a
@@ -878,13 +870,7 @@ def _classify(A: np.ndarray, with_bound: bool = False):
     for i in np.flatnonzero(loose & ~tiny):
         ring = loose & ~tiny & (mag <= 3.0 * mag[i]) & (mag >= mag[i] / 3.0)
         split[i] = np.count_nonzero(ring) >= 2 and abs(np.mean(lam[ring])) <= 0.1 * mag[i]
-    return lam, keep & ~tiny, tiny | split
-
-
-def _well_conditioned_poles(*systems: SS) -> np.ndarray:
-    """``|λ|`` of the genuine poles (:func:`_pole_classes`)."""
-    lam, genuine, _ = _pole_classes(*systems)
-    return np.abs(lam[genuine])
+    return lam, keep & ~tiny, tiny | split, bound
 
 
 def _graph_at_zero(S: SS) -> np.ndarray:
@@ -976,11 +962,10 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
     wind = _winding_exact(S1, S2)
     if not wind.ok:
         return 1.0, math.nan
-    zeros = wind.zeros
     n_pad = 8 * max(1, -(-max(S1.nstates, S2.nstates) // 8))
     k_pad = max(S1.noutputs, S1.ninputs)
     if omega is None:
-        grid = _default_grid(S1, S2, zeros, n_extra=4 * n_pad, genuine_zeros=wind.genuine)
+        grid = _default_grid(S1, S2, wind, n_extra=4 * n_pad)
     else:
         # the caller's grid, kept off the poles on the axis (ω = 0 of an integrator gave 1)
         lam, _, rounded = _pole_classes(S1, S2)

@@ -268,6 +268,16 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
     if not G2s:
         raise ValueError("nugap_certify: G2s is empty")
     vals, bounds, omegas, oks, closed = [], [], [], [], []
+    # a pole that rounding split off s = 0 (a double integrator in a random basis: ±~1e-8)
+    # sits within rounding of the axis, where the Riccati equations of the coprime factors
+    # lose digits: such a pair "proved" δν ≤ 0.528633 where the ν-gap of the same float64
+    # matrices is 0.528766 (a review, 2026-12-24). Exact integrators (|λ| ≤ 1e-9) are fine
+
+    def split(S) -> bool:
+        lam, _, rounded = _pole_classes(S)
+        return bool(np.any(rounded & (np.abs(lam) > 1e-9)))
+
+    split1 = split(S1)
     for i, G2 in enumerate(G2s):
         S2 = _as_checked_ss(G2, f"G2s[{i}]")
         n2 = _numpy_ss(S2)
@@ -278,12 +288,6 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
         wind = _winding_exact(S1, S2)
         ok = wind.ok
         oks.append(ok)
-        # a pole that rounding split off s = 0 (a double integrator in a random basis: ±~1e-8)
-        # sits within rounding of the axis, where the Riccati equations of the coprime factors
-        # lose digits: such a pair "proved" δν ≤ 0.528633 where the ν-gap of the same float64
-        # matrices is 0.528766 (a review, 2026-12-24). Exact integrators (|λ| ≤ 1e-9) are fine
-        lam, _, rounded = _pole_classes(S1, S2)
-        split = bool(np.any(rounded & (np.abs(lam) > 1e-9)))
         if ok:
             right1 = _right_ncf(*n1) if right1 is None else right1
             A2, B2, C2, D2 = n2
@@ -305,8 +309,13 @@ def nugap_certify(G1, G2s, rtol: float = 1e-6) -> NugapCertificate:
             # so nothing is proven for that plant
             # and a winding verdict that rests on a zero of det(I + G2~ G1) within rounding of
             # the axis proves nothing either (_nugap._winding_exact)
-            closed.append(br.proven and br.lower <= 1.0 + 1e-6 and wind.proven and not split)
-            closed[-1] = closed[-1] and inner
+            closed.append(
+                br.proven
+                and br.lower <= 1.0 + 1e-6
+                and wind.proven
+                and inner
+                and not (split1 or split(S2))
+            )
             # κ ≤ 1 by construction: a bound above 1 proves no more than that
             br = Bracket(min(br.lower, 1.0), min(br.upper, 1.0), br.omega)
         else:  # δν = 1 exactly, unless the verdict rests on a zero rounding places

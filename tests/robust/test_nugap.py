@@ -491,7 +491,11 @@ def test_default_grid_reaches_a_slow_genuine_pole():
     ref2 = jm.nugap_certify(crit * lag, [2.0 * lag])
     assert jm.nugap(crit * lag, 2.0 * lag)[0] == pytest.approx(ref2.value, rel=1e-8)
     # a split Jordan block at 0 is not trusted: its eigenvalues are rounding, cond ~ 1/√ε
-    from jaxmode.robust._nugap import _well_conditioned_poles
+    from jaxmode.robust._nugap import _pole_classes
+
+    def _well_conditioned_poles(S):
+        lam, genuine, _ = _pole_classes(S)
+        return np.abs(lam[genuine])
 
     T = np.array([[1.1, -2.3], [0.7, 3.1]])
     A = T @ np.array([[0.0, 1.0], [0.0, 0.0]]) @ np.linalg.inv(T)
