@@ -285,8 +285,13 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         else None
     )
     highlight = {n: front.F[i] for n, i in zip(names, red, strict=True)}
-    figs["front"] = _plots.plot_front(front.F, fig / "pareto_front.png", marks, highlight).name
-    figs["parallel"] = _plots.plot_parallel(front.F, fig / "pareto_parallel.png", highlight).name
+    labels = objective_labels(cfg, problem)
+    figs["front"] = _plots.plot_front(
+        front.F, fig / "pareto_front.png", marks, highlight, labels=labels
+    ).name
+    figs["parallel"] = _plots.plot_parallel(
+        front.F, fig / "pareto_parallel.png", highlight, labels=labels
+    ).name
 
     A = result.state.mode.archive
     runs = []
@@ -312,6 +317,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "xla_fast_compile": fast_compile_info(),
         "nugap_grid": _nugap_grid(problem),
         "objective_names": list(OBJECTIVE_NAMES),
+        "objective_labels": list(objective_labels(cfg, problem)),
         "hv_reference": result.hv_ref.tolist(),
         "runs": runs,
         "front": {
@@ -534,12 +540,45 @@ def _fmt(v: float, nd: int = 4) -> str:
     return f"{v:.{nd}f}"
 
 
+def objective_labels(cfg, problem) -> tuple[str, ...]:
+    """Names of the five objectives (eq. 34) for tables and figures: the paper's for the UUV,
+    and for any other plant the ones its own state and input names give (a pendulum's report
+    should not speak of pitch and thrusters).
+
+    Examples
+    --------
+    >>> from jaxmode.pipeline._config import default_config
+    >>> cfg = default_config()
+    >>> objective_labels(cfg, None)[4]
+    'max |δT| [N]'
+    """
+    if cfg.name == "uuv":
+        return _plots.OBJECTIVE_LABELS
+    names = list(cfg.plant.state_names)
+    y = names[problem.sim.tracked_state]
+    others = ",".join(names[i] for i in problem.sim.offaxis_states) or "–"
+    return (
+        f"t_s({y}) [s]",
+        f"overshoot({y}) [%]",
+        f"|e_ss({y})|",
+        f"max t_s({others}) [s]",
+        "max |u|",
+    )
+
+
+def _table_header(name: str, labels) -> str:
+    """The objectives-and-robustness table's header: the paper's Table IV columns for the UUV,
+    ``labels`` (:func:`objective_labels`) for any other plant."""
+    if name == "uuv":
+        labels = ["t_s(θ) [s]", "OS(θ) [%]", "e_ss(θ) [rad]", "max t_s(u,w,q) [s]", "max δT"]
+    else:
+        labels = [lab.replace("|", "\\|") for lab in labels]  # a bare "|" ends a cell
+    return "| | " + " | ".join(labels) + " | γ_min | max δν | b(Ps,K∞) | feasible |"
+
+
 def _markdown(res: dict, name: str) -> str:
     obj = res["objective_names"]
-    head = (
-        "| | t_s(θ) [s] | OS(θ) [%] | e_ss(θ) [rad] | max t_s(u,w,q) [s] | max δT | γ_min "
-        "| max δν | b(Ps,K∞) | feasible |"
-    )
+    head = _table_header(name, res["objective_labels"])
     sep = "|---" * 10 + "|"
 
     def row(c):
@@ -651,8 +690,8 @@ def _markdown(res: dict, name: str) -> str:
             f"{res['validation']['pitch_mse_disturbance']:.3e} rad² "
             "(the paper reports 0.280, units unstated).",
         ]
-    L += ["", "## Reduced candidates (Table III form: decision parameters θ1…θ12)", ""]
     n_par = len(sel["theta"])
+    L += ["", f"## Reduced candidates (Table III form: decision parameters θ1…θ{n_par})", ""]
     L += ["| | " + " | ".join(f"θ{i + 1}" for i in range(n_par)) + " |", "|---" * (n_par + 1) + "|"]
     for c in res["reduced"]:
         L += [f"| {c['name']} | " + " | ".join(f"{v:.2f}" for v in c["theta"]) + " |"]

@@ -623,3 +623,40 @@ def test_a_new_problem_loads_the_stored_stages(problem, paper_eval, tmp_path):
         same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b, equal_nan=True)), ev, plain)
         assert jax.tree_util.tree_all(same)
     assert bool(jnp.any(plain.ok))  # real designs among them, not only failure codes
+
+
+def test_a_custom_plants_report_names_its_own_states_and_inputs():
+    # a pendulum's report must not speak of pitch, u/w/q and thrusters: its tables and figures
+    # take the labels from its own state names (the UUV keeps the paper's Table IV columns)
+    from jaxmode.pipeline._plots import OBJECTIVE_LABELS
+    from jaxmode.pipeline._report import _table_header, objective_labels
+
+    cfg = config_from_dict(
+        {
+            "name": "pendulum",
+            "plant": {
+                "A": [[0.0, 1.0], [4.0, -0.5]],
+                "B": [[0.0], [1.0]],
+                "C": [[1.0, 0.0]],
+                "state_names": ["phi", "dphi"],
+            },
+            "uncertainty": {"percent": 10.0, "n_plants": 4},
+            "weights": {"integrators": [True]},
+            "simulation": {"track": 0},
+        }
+    )
+    labels = objective_labels(cfg, Problem.from_config(cfg))
+    assert labels == (
+        "t_s(phi) [s]",
+        "overshoot(phi) [%]",
+        "|e_ss(phi)|",
+        "max t_s(dphi) [s]",
+        "max |u|",
+    )
+    head = _table_header(cfg.name, labels)
+    # the bars inside a label are escaped, so the header has exactly its 10 columns
+    assert len(re.findall(r"(?<!\\)\|", head)) == 11 and "\\|e_ss(phi)\\|" in head
+    assert "θ" not in head and "δT" not in head
+    assert objective_labels(default_config(), None) == OBJECTIVE_LABELS
+    uuv_head = _table_header("uuv", OBJECTIVE_LABELS)
+    assert "max t_s(u,w,q) [s]" in uuv_head and "e_ss(θ) [rad]" in uuv_head
