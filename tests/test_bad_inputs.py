@@ -101,6 +101,9 @@ ROWS = [
     ("design", "type", lambda: jm.design("cfg"), TypeError, "design: cfg must be a DesignConfig"),
     ("design", "setting", lambda: jm.with_overrides(jm.default_config(), mode={"pop_size": 2}),
      jm.ConfigError, "mode.pop_size: must be ≥ 4"),
+    ("load_config", "hv_reference", lambda: jm.with_overrides(
+        jm.default_config(), selection={"hv_reference": [20.0, 100.0, 0.2, 20.0, 0.0]}),
+     jm.ConfigError, r"selection.hv_reference: every entry must be > 0 \(objective units\)"),
     ("load_config", "missing", lambda: jm.load_config("/nonexistent.toml"), FileNotFoundError,
      "config file not found"),
     ("load_config", "type", lambda: jm.load_config(3), TypeError,

@@ -70,6 +70,10 @@ The file format (every table and key optional; omitted ones take the UUV default
     # objective limits applied to the merged front before the reduction and the selection
     # (front members beyond a limit are removed, and the report lists them); UUV default:
     limits = { ts_theta = 10.0, overshoot = 30.0 }   # seconds, percent; {} for none
+    # reference point of the reported hypervolume, in objective units (default: the horizon,
+    # 100 %, the reference step, the horizon and an actuator peak of 1e5, the UUV's newtons;
+    # set it for a plant whose input is on another scale)
+    hv_reference = [20.0, 100.0, 0.2, 20.0, 1e5]
 """
 
 from __future__ import annotations
@@ -180,6 +184,8 @@ class SelectionConfig:
     rule: str = "knee"
     priorities: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
     limits: tuple[tuple[str, float], ...] = UUV_LIMITS
+    # reference point of the reported HV (objective units); None: hv_reference's default
+    hv_reference: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -248,7 +254,7 @@ _SCHEMA: dict[str, set[str]] = {
         "target_trials",
         "target_sigma",
     },
-    "selection": {"rule", "priorities", "limits"},
+    "selection": {"rule", "priorities", "limits", "hv_reference"},
     "name": set(),
 }
 
@@ -758,7 +764,15 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
         limits = tuple(
             (k, _number(f"selection.limits.{k}", lim[k])) for k in OBJECTIVE_NAMES if k in lim
         )
-    sel = SelectionConfig(rule=rule, priorities=prio, limits=limits)
+    hv_ref = cfg.selection.hv_reference
+    if se.get("hv_reference") is not None:  # None: a results.json of the default
+        hv_ref = _vector("selection.hv_reference", se["hv_reference"], len(OBJECTIVE_NAMES))
+        if min(hv_ref) <= 0:
+            raise ConfigError(
+                f"selection.hv_reference: every entry must be > 0 (objective units), got "
+                f"{list(hv_ref)}"
+            )
+    sel = SelectionConfig(rule=rule, priorities=prio, limits=limits, hv_reference=hv_ref)
 
     return DesignConfig(
         plant=cfg.plant,

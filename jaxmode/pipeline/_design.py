@@ -57,11 +57,16 @@ Array = jax.Array
 def hv_reference(problem: Problem) -> np.ndarray:
     """Reference point of the reported hypervolume, in objective units.
 
-    Settling times at the horizon, 100 % overshoot, a steady-state error equal to the reference
-    step, and an actuator peak of 1e5 (N for the UUV, four times the largest of the paper's
-    candidates). Objectives are divided by it before the hypervolume is taken, so HV lies in
-    [0, 1] and is comparable between generations and runs.
+    ``[selection] hv_reference`` where the configuration sets it (``problem.hv_ref``); by
+    default settling times at the horizon, 100 % overshoot, a steady-state error equal to the
+    reference step, and an actuator peak of 1e5 (N for the UUV, four times the largest of the
+    paper's candidates; a plant whose input peaks near 10 should set its own, or the fifth
+    objective hardly counts). Objectives are divided by it before the hypervolume is taken, so
+    HV lies in [0, 1] and is comparable between generations and runs. The targets' and
+    refinement's δ are fractions of it.
     """
+    if getattr(problem, "hv_ref", None) is not None:
+        return np.asarray(problem.hv_ref, float)
     h = problem.sim.horizon
     return np.array([h, 100.0, abs(problem.sim.r_amplitude), h, 1e5])
 
@@ -503,7 +508,11 @@ _TARGET_KEYS = ("targets", "target_trials", "target_sigma")
 
 def _fingerprinted(settings: dict) -> dict:
     """The settings a checkpoint records and compares (``cfg.to_dict()`` less the unused
-    target settings)."""
+    target settings, and less ``selection.hv_reference`` where it is the default: checkpoints
+    written before that key existed still resume)."""
+    if settings.get("selection", {}).get("hv_reference", 0) is None:
+        sel = {k: v for k, v in settings["selection"].items() if k != "hv_reference"}
+        settings = {**settings, "selection": sel}
     if settings["mode"].get("targets"):
         return settings
     mode = {k: v for k, v in settings["mode"].items() if k not in _TARGET_KEYS}

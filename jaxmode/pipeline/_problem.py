@@ -198,6 +198,7 @@ class Problem:
     track : tuple[int, ...]  # tracked outputs
     sim : SimSettings
     parametric : ParametricSet  # where the perturbed plants come from
+    hv_ref : tuple[float, ...] or None  # ``[selection] hv_reference`` (reported HV only)
 
     Examples
     --------
@@ -218,6 +219,9 @@ class Problem:
     parametric: ParametricSet | None = None
     n_obj: int = 5
     n_con: int = 2
+    # the reported hypervolume's reference point (``[selection] hv_reference``; None: the
+    # default of jaxmode.pipeline._design.hv_reference); no kernel reads it
+    hv_ref: tuple[float, ...] | None = None
 
     @staticmethod
     def from_config(cfg: DesignConfig | None = None, omega=None) -> Problem:
@@ -254,6 +258,7 @@ class Problem:
             track=(cfg.simulation.track,),
             sim=sim,
             parametric=pset,
+            hv_ref=cfg.selection.hv_reference,
         )
 
     @property

@@ -136,6 +136,12 @@ def test_toml_file(tmp_path):
         ({"mode": {"archive_size": 10**12}}, "mode.archive_size: must be ≤ 2147483647"),
         ({"mode": {"seed": 2**64}}, "mode.seed: must be ≤ 9223372036854775807"),
         ({"uncertainty": {"seed": 2**64}}, "uncertainty.seed: must be ≤ 9223372036854775807"),
+        ({"selection": {"hv_reference": [1.0] * 4}}, "selection.hv_reference: expected 5"),
+        (
+            {"selection": {"hv_reference": [20.0, 100.0, 0.0, 20.0, 10.0]}},
+            r"selection.hv_reference: every entry must be > 0",
+        ),
+        ({"selection": {"hv_reference": [1.0] * 4 + [float("inf")]}}, "non-finite"),
     ],
 )
 def test_bad_config_names_the_key(raw, message):
@@ -310,3 +316,33 @@ def test_a_small_but_real_path_to_the_tracked_output_is_accepted():
             "C": ([[1.0, -1.0]] @ T.T).tolist()}  # fmt: skip
     with pytest.raises(ConfigError, match="no input reaches output 0"):
         config_from_dict({"name": "cancel", "plant": zero})
+
+
+def test_hv_reference_is_the_configured_one_and_resumes_old_checkpoints():
+    # [selection] hv_reference replaces the default reference point of the reported HV (whose
+    # actuator peak, 1e5, is the UUV's newtons); left out, the default, and a checkpoint's
+    # settings then do not carry the key (checkpoints written before it existed resume)
+    from jaxmode.pipeline._design import _fingerprinted, hv_reference
+    from jaxmode.pipeline._problem import Problem
+
+    raw = {
+        "name": "pendulum",
+        "plant": {"A": [[0.0, 1.0], [4.0, -0.5]], "B": [[0.0], [1.0]], "C": [[1.0, 0.0]]},
+        "uncertainty": {"n_plants": 4},
+        "weights": {"integrators": [True]},
+        "simulation": {"track": 0, "horizon": 10.0},
+    }
+    base = config_from_dict(raw)
+    sim = Problem.from_config(base).sim  # the horizon as the time grid ends, the reference step
+    default = [sim.horizon, 100.0, abs(sim.r_amplitude), sim.horizon, 1e5]
+    np.testing.assert_array_equal(hv_reference(Problem.from_config(base)), default)
+    ref = [10.0, 100.0, 1.0, 10.0, 50.0]
+    cfg = config_from_dict({**raw, "selection": {"hv_reference": ref}})
+    assert cfg.selection.hv_reference == tuple(ref)
+    np.testing.assert_array_equal(hv_reference(Problem.from_config(cfg)), ref)
+    # through results.json's settings and back
+    again = config_from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert again.selection.hv_reference == tuple(ref)
+    assert config_from_dict(json.loads(json.dumps(base.to_dict()))).selection.hv_reference is None
+    assert "hv_reference" not in _fingerprinted(base.to_dict())["selection"]
+    assert list(_fingerprinted(cfg.to_dict())["selection"]["hv_reference"]) == ref
