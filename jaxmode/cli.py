@@ -297,7 +297,8 @@ def refine(
     target: str | None = typer.Option(
         None,
         help="Aim at an aspiration point instead of polishing the spread-out front: 5 "
-        "comma-separated objective values (t_s θ, overshoot %, e_ss, max t_s, max |δT|), or, "
+        "comma-separated objective values (the tracked output's t_s, overshoot %, e_ss, the "
+        "other states' max t_s, the input peak; the UUV's θ and |δT|), or, "
         "for the UUV, a paper candidate K1..K5. The starts are then the front members nearest "
         "to it, the Chebyshev scalarization is anchored at it, and the output says whether "
         "an iterate weakly dominates it.",
@@ -375,8 +376,9 @@ def refine(
         _fail(f"--scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
 
     from .pipeline._problem import Problem
+    from .pipeline._refine import gain_text, write_refine_report
     from .pipeline._refine import refine as run_refine
-    from .pipeline._refine import write_refine_report
+    from .pipeline._report import objective_labels
 
     problem = Problem.from_config(cfg)
     if theta.ndim != 2 or theta.shape[1] != problem.n_params or len(theta) == 0:
@@ -442,10 +444,12 @@ def refine(
         )
     except ValueError as exc:
         _fail(str(exc))
-    write_refine_report(res, results_dir, settings=raw["settings"])
+    write_refine_report(
+        res, results_dir, settings=raw["settings"], labels=objective_labels(cfg, problem)
+    )
     typer.echo(
         f"hypervolume {res.hv_before:.6f} -> {res.hv_after:.6f} "
-        f"({100 * (res.hv_after / res.hv_before - 1):+.3f} %), reference "
+        f"({gain_text(res)}), reference "
         f"{[float(v) for v in res.hv_ref]}"
     )
     typer.echo(

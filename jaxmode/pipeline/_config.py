@@ -72,7 +72,8 @@ The file format (every table and key optional; omitted ones take the UUV default
     limits = { ts_theta = 10.0, overshoot = 30.0 }   # seconds, percent; {} for none
     # reference point of the reported hypervolume, in objective units (default: the horizon,
     # 100 %, the reference step, the horizon and an actuator peak of 1e5, the UUV's newtons;
-    # set it for a plant whose input is on another scale)
+    # set it for a plant whose input is on another scale). The δ of [mode] targets and of
+    # jaxmode refine are fractions of it, so it also steers a search toward a target
     hv_reference = [20.0, 100.0, 0.2, 20.0, 1e5]
 """
 
@@ -184,7 +185,8 @@ class SelectionConfig:
     rule: str = "knee"
     priorities: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
     limits: tuple[tuple[str, float], ...] = UUV_LIMITS
-    # reference point of the reported HV (objective units); None: hv_reference's default
+    # reference point of the HV (objective units; the targets' δ is 1e-4 of it); None:
+    # hv_reference's default
     hv_reference: tuple[float, ...] | None = None
 
 

@@ -198,7 +198,7 @@ class Problem:
     track : tuple[int, ...]  # tracked outputs
     sim : SimSettings
     parametric : ParametricSet  # where the perturbed plants come from
-    hv_ref : tuple[float, ...] or None  # ``[selection] hv_reference`` (reported HV only)
+    hv_ref : tuple[float, ...] or None  # ``[selection] hv_reference``
 
     Examples
     --------
@@ -219,8 +219,9 @@ class Problem:
     parametric: ParametricSet | None = None
     n_obj: int = 5
     n_con: int = 2
-    # the reported hypervolume's reference point (``[selection] hv_reference``; None: the
-    # default of jaxmode.pipeline._design.hv_reference); no kernel reads it
+    # the hypervolume's reference point (``[selection] hv_reference``; None: the default of
+    # jaxmode.pipeline._design.hv_reference). No kernel reads it; the targets' and refine's δ
+    # are fractions of it, so it steers a design with targets
     hv_ref: tuple[float, ...] | None = None
 
     @staticmethod

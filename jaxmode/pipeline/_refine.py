@@ -653,9 +653,27 @@ def target_outcome(res: RefineResult) -> str:
     return text
 
 
-def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None) -> dict:
+def hv_gain_percent(res: RefineResult) -> float | None:
+    """The refinement's HV gain in per cent; None where the front's HV before is 0 (every
+    member beyond a configured ``[selection] hv_reference``), where no ratio exists."""
+    if not res.hv_before > 0:
+        return None
+    return 100.0 * (res.hv_after / res.hv_before - 1.0)
+
+
+def gain_text(res: RefineResult) -> str:
+    """:func:`hv_gain_percent` for a message: ``+0.110 %``, or why there is none."""
+    g = hv_gain_percent(res)
+    return "no ratio: the HV before is 0 at this reference point" if g is None else f"{g:+.3f} %"
+
+
+def write_refine_report(
+    res: RefineResult, out_dir, settings: dict | None = None, labels=None
+) -> dict:
     """Write ``refine.json``, ``refine.md`` and ``refine.png`` (front before/after) into
-    ``out_dir``; returns the JSON dictionary. Keys are documented in README.md."""
+    ``out_dir``; returns the JSON dictionary. Keys are documented in README.md. ``labels``:
+    the five objectives' names for the figure (default: the UUV's;
+    :func:`jaxmode.pipeline._report.objective_labels` gives a plant's own)."""
     import json
     from pathlib import Path
 
@@ -666,6 +684,7 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    labels = OBJECTIVE_LABELS if labels is None else tuple(labels)
     names = list(OBJECTIVE_NAMES)
     ent = res.entered
     data = {
@@ -673,7 +692,7 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         "hv_reference": res.hv_ref.tolist(),
         "hv_before": res.hv_before,
         "hv_after": res.hv_after,
-        "hv_gain_percent": 100.0 * (res.hv_after / res.hv_before - 1.0),
+        "hv_gain_percent": hv_gain_percent(res),
         "seconds": res.seconds,
         "compile_seconds": res.compile_seconds,
         "surrogate_evaluations": res.surrogate_evaluations,
@@ -726,17 +745,18 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
             ax.scatter(Fe[:, a], Fe[:, b], s=14, c="C3", marker="^", label="refined (entered)")
         if res.target is not None:
             ax.scatter(res.target[a], res.target[b], s=140, c="k", marker="*", label="target")
-        ax.set_xlabel(OBJECTIVE_LABELS[a])
-        ax.set_ylabel(OBJECTIVE_LABELS[b])
+        ax.set_xlabel(labels[a])
+        ax.set_ylabel(labels[b])
         if b == 4:
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[3].bar(["before", "after"], [res.hv_before, res.hv_after], color=["0.6", "C3"])
     lo = min(res.hv_before, res.hv_after)
-    axes[3].set_ylim(lo * 0.995, max(res.hv_before, res.hv_after) * 1.002)
+    if max(res.hv_before, res.hv_after) > 0:
+        axes[3].set_ylim(lo * 0.995, max(res.hv_before, res.hv_after) * 1.002)
     axes[3].set_ylabel("normalized hypervolume")
-    axes[3].set_title(f"{100 * (res.hv_after / res.hv_before - 1):+.3f} %")
+    axes[3].set_title(gain_text(res))
     fig.suptitle(
         f"Gradient refinement: {res.n_entered} refined points entered, "
         f"{res.n_dominated_originals} originals dominated"
@@ -747,7 +767,7 @@ def write_refine_report(res: RefineResult, out_dir, settings: dict | None = None
         "# Gradient refinement of the Pareto front",
         "",
         f"- hypervolume (normalized, reference point {[float(v) for v in res.hv_ref]}): "
-        f"**{res.hv_before:.6f} → {res.hv_after:.6f}** ({data['hv_gain_percent']:+.3f} %)",
+        f"**{res.hv_before:.6f} → {res.hv_after:.6f}** ({gain_text(res)})",
         f"- extra cost: {res.seconds:.1f} s"
         + (
             f" ({res.compile_seconds:.1f} s of it the first surrogate-Jacobian call), "

@@ -543,7 +543,9 @@ def _fmt(v: float, nd: int = 4) -> str:
 def objective_labels(cfg, problem) -> tuple[str, ...]:
     """Names of the five objectives (eq. 34) for tables and figures: the paper's for the UUV,
     and for any other plant the ones its own state and input names give (a pendulum's report
-    should not speak of pitch and thrusters).
+    should not speak of pitch and thrusters): the tracked state's settling time, overshoot
+    and steady-state error, the other states' settling time, and the peak of its inputs
+    (``max |u1|``; ``max |u|`` for more than three inputs).
 
     Examples
     --------
@@ -557,12 +559,14 @@ def objective_labels(cfg, problem) -> tuple[str, ...]:
     names = list(cfg.plant.state_names)
     y = names[problem.sim.tracked_state]
     others = ",".join(names[i] for i in problem.sim.offaxis_states) or "–"
+    inputs = cfg.plant.input_names
+    u = ",".join(inputs) if len(inputs) <= 3 else "u"
     return (
         f"t_s({y}) [s]",
         f"overshoot({y}) [%]",
         f"|e_ss({y})|",
         f"max t_s({others}) [s]",
-        "max |u|",
+        f"max |{u}|",
     )
 
 
@@ -572,7 +576,8 @@ def _table_header(name: str, labels) -> str:
     if name == "uuv":
         labels = ["t_s(θ) [s]", "OS(θ) [%]", "e_ss(θ) [rad]", "max t_s(u,w,q) [s]", "max δT"]
     else:
-        labels = [lab.replace("|", "\\|") for lab in labels]  # a bare "|" ends a cell
+        # a bare "|" ends a cell, a line break the table
+        labels = [" ".join(lab.replace("|", "\\|").split()) for lab in labels]
     return "| | " + " | ".join(labels) + " | γ_min | max δν | b(Ps,K∞) | feasible |"
 
 
@@ -616,6 +621,15 @@ def _markdown(res: dict, name: str) -> str:
         f"hypervolume {res['front']['hv']:.4f} (reference point {res['hv_reference']}).",
         "",
     ]
+    F = np.asarray(res["front"]["F"], float).reshape(-1, len(res["hv_reference"]))
+    beyond = int(np.sum(np.any(F >= np.asarray(res["hv_reference"]), axis=1)))
+    if beyond:  # they add nothing to the HV: a reference point set too tight shows here
+        L += [
+            f"{beyond} of them {'lies' if beyond == 1 else 'lie'} beyond the reference point "
+            f"in some objective and {'adds' if beyond == 1 else 'add'} nothing to the "
+            "hypervolume (`[selection] hv_reference` sets the point).",
+            "",
+        ]
     for t in res.get("targets") or []:
         when = (
             f"first reached in generation {t['reached_generation']}, "

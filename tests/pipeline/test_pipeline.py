@@ -639,6 +639,7 @@ def test_a_custom_plants_report_names_its_own_states_and_inputs():
                 "B": [[0.0], [1.0]],
                 "C": [[1.0, 0.0]],
                 "state_names": ["phi", "dphi"],
+                "input_names": ["torque"],
             },
             "uncertainty": {"percent": 10.0, "n_plants": 4},
             "weights": {"integrators": [True]},
@@ -651,12 +652,14 @@ def test_a_custom_plants_report_names_its_own_states_and_inputs():
         "overshoot(phi) [%]",
         "|e_ss(phi)|",
         "max t_s(dphi) [s]",
-        "max |u|",
+        "max |torque|",
     )
     head = _table_header(cfg.name, labels)
     # the bars inside a label are escaped, so the header has exactly its 10 columns
     assert len(re.findall(r"(?<!\\)\|", head)) == 11 and "\\|e_ss(phi)\\|" in head
     assert "θ" not in head and "δT" not in head
+    # a line break inside a name would end the table's row
+    assert "\n" not in _table_header(cfg.name, ("t_s(a\nb) [s]", *labels[1:]))
     assert objective_labels(default_config(), None) == OBJECTIVE_LABELS
     uuv_head = _table_header("uuv", OBJECTIVE_LABELS)
     assert "max t_s(u,w,q) [s]" in uuv_head and "e_ss(θ) [rad]" in uuv_head

@@ -324,3 +324,36 @@ def test_nugap_surrogate_takes_the_limits_beyond_the_grid():
     for k in (0, 1):  # the rows whose supremum is at ω = 0
         fd = [(sur(th.at[k, j].add(h)) - sur(th.at[k, j].add(-h)))[k] / (2 * h) for j in range(4)]
         np.testing.assert_allclose(grad[k], np.asarray(fd), rtol=1e-5, atol=1e-9)
+
+
+def test_refine_report_with_a_zero_hv_and_a_plants_own_labels(tmp_path):
+    # a configured [selection] hv_reference can put every front member beyond it: the HV before
+    # is 0 and there is no gain ratio. That was a ZeroDivisionError after the evaluations, with
+    # nothing written (2026-12-24). The figure takes the plant's own objective names.
+    from jaxmode.pipeline._refine import gain_text, hv_gain_percent, write_refine_report
+
+    rng = np.random.default_rng(0)
+    F = rng.uniform(1.0, 2.0, (4, 5))
+    x = rng.uniform(0.0, 1.0, (4, 4))
+    G = -np.ones((4, 2))
+    res = RefineResult(
+        front_x=x, front_F=F, front_G=G, front_refined=np.zeros(4, bool),
+        original_x=x, original_F=F, original_G=G,
+        start_x=x[:1], start_index=np.zeros(1, int), weights=np.full((1, 5), 0.2),
+        candidates_x=x[:1], candidates_F=F[:1] + 1, candidates_G=G[:1],
+        candidates_member=np.zeros(1, int), candidates_feasible=np.ones(1, bool),
+        entered=np.zeros(1, bool), dominates=np.zeros((1, 4), bool),
+        hv_before=0.0, hv_after=0.0, hv_ref=np.full(5, 0.5), seconds=1.0, compile_seconds=0.0,
+        surrogate_evaluations=0, true_evaluations=1, history=np.zeros((1, 1)),
+    )  # fmt: skip
+    assert hv_gain_percent(res) is None and "HV before is 0" in gain_text(res)
+    labels = ("t_s(phi) [s]", "overshoot(phi) [%]", "|e_ss(phi)|", "max t_s(dphi) [s]", "max |u1|")
+    out = write_refine_report(res, tmp_path, labels=labels)
+    assert out["hv_gain_percent"] is None
+    saved = json.loads((tmp_path / "refine.json").read_text())
+    assert saved["hv_gain_percent"] is None
+    assert "HV before is 0" in (tmp_path / "refine.md").read_text()
+    assert (tmp_path / "refine.png").stat().st_size > 10_000
+    # a front with a positive HV still reports its gain
+    res = res._replace(hv_before=0.5, hv_after=0.51)
+    assert hv_gain_percent(res) == pytest.approx(2.0) and gain_text(res) == "+2.000 %"
