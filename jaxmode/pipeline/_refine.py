@@ -797,7 +797,9 @@ def write_refine_report(
         ]
     if ent.any():
         md += [
-            "| refined point | " + " | ".join(names) + " | dominates originals |",
+            "| refined point | "
+            + " | ".join(" ".join(lab.replace("|", "\\|").split()) for lab in labels)
+            + " | dominates originals |",
             "|---" * (len(names) + 2) + "|",
         ]
         for k, i in enumerate(np.flatnonzero(ent)[:30]):
