@@ -357,3 +357,9 @@ def test_refine_report_with_a_zero_hv_and_a_plants_own_labels(tmp_path):
     # a front with a positive HV still reports its gain
     res = res._replace(hv_before=0.5, hv_after=0.51)
     assert hv_gain_percent(res) == pytest.approx(2.0) and gain_text(res) == "+2.000 %"
+    # an entered refined point is listed under the plant's labels, a bare "|" escaped
+    res = res._replace(entered=np.ones(1, bool))
+    write_refine_report(res, tmp_path, labels=labels)
+    md = (tmp_path / "refine.md").read_text()
+    assert "| refined point | t_s(phi) [s] | overshoot(phi) [%] | \\|e_ss(phi)\\| |" in md
+    assert "max \\|u1\\| | dominates originals |" in md
