@@ -104,6 +104,9 @@ ROWS = [
     ("load_config", "hv_reference", lambda: jm.with_overrides(
         jm.default_config(), selection={"hv_reference": [20.0, 100.0, 0.2, 20.0, 0.0]}),
      jm.ConfigError, r"selection.hv_reference: every entry must be > 0 \(objective units\)"),
+    ("load_config", "hv_reference subnormal", lambda: jm.with_overrides(
+        jm.default_config(), selection={"hv_reference": [20.0, 100.0, 0.2, 20.0, 1e-310]}),
+     jm.ConfigError, r"selection.hv_reference: every entry must be ≥ 2.23e-308 \(a subnormal"),
     ("load_config", "missing", lambda: jm.load_config("/nonexistent.toml"), FileNotFoundError,
      "config file not found"),
     ("load_config", "type", lambda: jm.load_config(3), TypeError,

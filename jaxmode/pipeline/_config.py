@@ -98,6 +98,8 @@ class ConfigError(ValueError):
 
 OBJECTIVE_NAMES = ("ts_theta", "overshoot", "ess", "ts_offaxis", "max_du")
 SELECTION_RULES = ("knee", "priorities")
+#: The smallest normal float64: an HV reference entry below it is subnormal.
+_TINY = float(np.finfo(np.float64).tiny)
 ENGINES = ("default", "spmode")
 # Each engine's runs, generations and archive where [mode] leaves them out. The budget is the
 # paper's 6 runs × (10 + 1) generations × 80 = 5 280 evaluations (the initial population
@@ -773,6 +775,11 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
             raise ConfigError(
                 f"selection.hv_reference: every entry must be > 0 (objective units), got "
                 f"{list(hv_ref)}"
+            )
+        if min(hv_ref) < _TINY:  # objectives are divided by it: F / 1e-310 overflows to inf
+            raise ConfigError(
+                f"selection.hv_reference: every entry must be ≥ {_TINY:.3g} (a subnormal "
+                f"number; the objectives are divided by it), got {list(hv_ref)}"
             )
     sel = SelectionConfig(rule=rule, priorities=prio, limits=limits, hv_reference=hv_ref)
 

@@ -67,6 +67,11 @@ def hv_reference(problem: Problem) -> np.ndarray:
     """
     if getattr(problem, "hv_ref", None) is not None:
         return np.asarray(problem.hv_ref, float)
+    return _default_hv_reference(problem)
+
+
+def _default_hv_reference(problem: Problem) -> np.ndarray:
+    """:func:`hv_reference` where ``[selection] hv_reference`` is not set."""
     h = problem.sim.horizon
     return np.array([h, 100.0, abs(problem.sim.r_amplitude), h, 1e5])
 
@@ -506,17 +511,26 @@ def _resumed_seen(checkpoint, state: DesignState, space: SearchSpace, problem: P
 _TARGET_KEYS = ("targets", "target_trials", "target_sigma")
 
 
-def _fingerprinted(settings: dict) -> dict:
+def _fingerprinted(settings: dict, default_hv_ref=None) -> dict:
     """The settings a checkpoint records and compares (``cfg.to_dict()`` less the unused
-    target settings, and less ``selection.hv_reference`` where it is the default: checkpoints
-    written before that key existed still resume)."""
-    if settings.get("selection", {}).get("hv_reference", 0) is None:
+    target settings, and less ``selection.hv_reference`` where it is the default, left out or
+    written out as ``default_hv_ref``: checkpoints written before that key existed still
+    resume, and spelling the default out changes nothing)."""
+    ref = settings.get("selection", {}).get("hv_reference", 0)
+    if ref is None or (
+        default_hv_ref is not None
+        and np.shape(ref) == np.shape(default_hv_ref)
+        and np.array_equal(np.asarray(ref, float), np.asarray(default_hv_ref, float))
+    ):
         sel = {k: v for k, v in settings["selection"].items() if k != "hv_reference"}
         settings = {**settings, "selection": sel}
     if settings["mode"].get("targets"):
         return settings
     mode = {k: v for k, v in settings["mode"].items() if k not in _TARGET_KEYS}
     return {**settings, "mode": mode}
+
+
+_UNSET = object()
 
 
 def _changed_settings(path, saved: dict, settings: dict) -> str:
@@ -530,12 +544,16 @@ def _changed_settings(path, saved: dict, settings: dict) -> str:
         )
 
     def short(v) -> str:
+        if v is _UNSET:
+            return "not set: the default"
         t = json.dumps(v, default=str)
         return t if len(t) <= 40 else t[:37] + "..."
 
     def get(d: dict, key: str):
+        # a key a checkpoint does not record is one at its default (older versions did not
+        # have it; hv_reference is recorded only where it is not the default)
         for part in key.split("."):
-            d = d.get(part, "<missing>") if isinstance(d, dict) else "<missing>"
+            d = d.get(part, _UNSET) if isinstance(d, dict) else _UNSET
         return d
 
     keys = settings_diff(old, settings)
@@ -709,7 +727,7 @@ def design(
         hv=jnp.full((runs, n_gen + 1), jnp.nan),
         feasible=jnp.full((runs, n_gen + 1), jnp.nan),
     )
-    settings = _fingerprinted(cfg.to_dict())
+    settings = _fingerprinted(cfg.to_dict(), _default_hv_reference(problem))
     meta = {"fingerprint": fingerprint(settings), "generation": 0, "settings": settings}
     start = 0
     if resume and checkpoint is not None and Path(checkpoint).exists():

@@ -142,6 +142,7 @@ def test_toml_file(tmp_path):
             r"selection.hv_reference: every entry must be > 0",
         ),
         ({"selection": {"hv_reference": [1.0] * 4 + [float("inf")]}}, "non-finite"),
+        ({"selection": {"hv_reference": [1.0] * 4 + [1e-310]}}, "subnormal"),
     ],
 )
 def test_bad_config_names_the_key(raw, message):
@@ -346,3 +347,7 @@ def test_hv_reference_is_the_configured_one_and_resumes_old_checkpoints():
     assert config_from_dict(json.loads(json.dumps(base.to_dict()))).selection.hv_reference is None
     assert "hv_reference" not in _fingerprinted(base.to_dict())["selection"]
     assert list(_fingerprinted(cfg.to_dict())["selection"]["hv_reference"]) == ref
+    # the default written out is the default: the same fingerprint as leaving it out
+    spelled = config_from_dict({**raw, "selection": {"hv_reference": default}})
+    assert _fingerprinted(spelled.to_dict(), np.array(default)) == _fingerprinted(base.to_dict())
+    assert "hv_reference" in _fingerprinted(cfg.to_dict(), np.array(default))["selection"]

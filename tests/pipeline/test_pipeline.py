@@ -256,6 +256,12 @@ def test_resume_gives_the_same_archive(problem, tmp_path):
     cfg = replace(cfg, mode=replace(cfg.mode, pop_size=6))
     with pytest.raises(ValueError, match=msg):
         design(cfg, checkpoint=ck, resume=True)
+    # a key the checkpoint does not record (a default) is named so, not as "<missing>"
+    cfg = _tiny(seed=5, generations=3)
+    cfg = replace(cfg, selection=replace(cfg.selection, hv_reference=(9.0, 90.0, 0.1, 9.0, 1e4)))
+    msg = r"selection.hv_reference \(checkpoint not set: the default, now \[9.0, 90.0, 0.1"
+    with pytest.raises(ValueError, match=msg):
+        design(cfg, checkpoint=ck, resume=True, problem=problem)
 
 
 def _record_evaluations(monkeypatch):
