@@ -817,29 +817,86 @@ def _ncfsyn_static(Gs: SS, W1s: SS, W2s: SS, factor: float):
     )  # fmt: skip
 
 
-def _scipy_care_pair(Gs: SS) -> tuple[np.ndarray, np.ndarray] | None:
-    """X and Z of :func:`lsdp`'s two Riccati equations by scipy (host), or None when either
-    raises or misses :data:`_NCFSYN_CARE_TOL` by the relative residual of
-    :func:`jaxmode.lti._riccati.care`."""
+def _care_data(Gs: SS) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """``(a, b, q, r, s)`` of :func:`lsdp`'s two Riccati equations (X's, then Z's), in
+    scipy's ``solve_continuous_are`` convention."""
     A, B, C, D = (np.asarray(M, float) for M in Gs)
     S, R = np.eye(B.shape[1]) + D.T @ D, np.eye(C.shape[0]) + D @ D.T
-    out = []
-    for a, b, q, r, s in ((A, B, C.T @ C, S, C.T @ D), (A.T, C.T, B @ B.T, R, B @ D.T)):
-        try:
-            X = scipy.linalg.solve_continuous_are(a, b, q, r, s=s)
-        except (np.linalg.LinAlgError, ValueError):
-            return None
-        K = np.linalg.solve(r, b.T @ X + s.T)
-        RiSt = np.linalg.solve(r, s.T)  # the cross term eliminated, as care() does
-        At, Qt = a - b @ RiSt, q - s @ RiSt
-        AX, XGX = At.T @ X, X @ b @ np.linalg.solve(r, b.T) @ X
-        res = np.linalg.norm(AX + AX.T - XGX + Qt)
-        scale = 2.0 * np.linalg.norm(AX) + np.linalg.norm(XGX) + np.linalg.norm(Qt)
-        stable = np.all(np.linalg.eigvals(a - b @ K).real < 0)
-        if not (np.all(np.isfinite(X)) and stable and res <= _NCFSYN_CARE_TOL * scale):
-            return None
-        out.append(0.5 * (X + X.T))
-    return out[0], out[1]
+    return (A, B, C.T @ C, S, C.T @ D), (A.T, C.T, B @ B.T, R, B @ D.T)
+
+
+def _care_parts(a, b, q, r, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Ã, G, Q̃)`` of ``ÃᵀX + XÃ − XGX + Q̃ = 0``: the cross term eliminated, as
+    :func:`jaxmode.lti._riccati.care` does."""
+    RiSt = np.linalg.solve(r, s.T)
+    return a - b @ RiSt, b @ np.linalg.solve(r, b.T), q - s @ RiSt
+
+
+def _scipy_care(a, b, q, r, s) -> np.ndarray | None:
+    """One of :func:`lsdp`'s Riccati equations by scipy (host; Arnold & Laub's Schur method),
+    or None when it raises or misses :data:`_NCFSYN_CARE_TOL` by the relative residual of
+    :func:`jaxmode.lti._riccati.care`."""
+    try:
+        X = scipy.linalg.solve_continuous_are(a, b, q, r, s=s)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    At, G, Qt = _care_parts(a, b, q, r, s)
+    AX, XGX = At.T @ X, X @ G @ X
+    res = np.linalg.norm(AX + AX.T - XGX + Qt)
+    scale = 2.0 * np.linalg.norm(AX) + np.linalg.norm(XGX) + np.linalg.norm(Qt)
+    stable = np.all(np.linalg.eigvals(At - G @ X).real < 0)
+    if not (np.all(np.isfinite(X)) and stable and res <= _NCFSYN_CARE_TOL * scale):
+        return None
+    return 0.5 * (X + X.T)
+
+
+def _scipy_care_pair(Gs: SS) -> tuple[np.ndarray, np.ndarray] | None:
+    """X and Z of :func:`lsdp` by scipy (:func:`_scipy_care`), or None when either fails."""
+    X, Z = (_scipy_care(*eq) for eq in _care_data(Gs))
+    return None if X is None or Z is None else (X, Z)
+
+
+def _newton_step(a, b, q, r, s, X) -> float:
+    """Relative size ``‖ΔX‖/‖X‖`` of one Newton–Kleinman step from ``X`` (Kleinman, IEEE TAC
+    13(1), 1968): ``(Ã − GX)ᵀΔX + ΔX(Ã − GX) = −Res(X)``. Newton converges quadratically, so
+    near the solution the step estimates ``X``'s forward error, which the residual does not:
+    for an ill-conditioned equation two solutions with the same relative residual (2e-9, at
+    the rounding floor of storing X) can be 4e-5 apart (``inf`` where the solve fails)."""
+    At, G, Qt = _care_parts(a, b, q, r, s)
+    AX = At.T @ X
+    res = AX + AX.T - X @ G @ X + Qt
+    try:
+        dX = scipy.linalg.solve_continuous_lyapunov((At - G @ X).T, -res)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.inf
+    size = np.linalg.norm(dX) / max(np.linalg.norm(X), np.finfo(float).tiny)
+    return float(size) if np.isfinite(size) else np.inf
+
+
+#: Relative difference between jaxmode's and scipy's solution of one Riccati equation above
+#: which :func:`ncfsyn` keeps the one with the smaller Newton step (:func:`_newton_step`).
+#: Well-conditioned plants agree far below it and keep jaxmode's solution, bit for bit.
+_CARE_AGREE = 1e-8
+
+
+def _more_accurate_pair(Gs: SS, X: np.ndarray, Z: np.ndarray):
+    """``(X, Z)`` with each replaced by scipy's solution where the two disagree by more than
+    :data:`_CARE_AGREE` and scipy's has the smaller Newton step; None where nothing changes.
+
+    The matrix sign iteration and the Schur method reach the same residual on an
+    ill-conditioned equation but not the same accuracy, and which is nearer depends on
+    rounding: a triple integrator in a random basis (γ_min 1583.1335685 by a 50-digit
+    solution of the same rounded data) gave 1583.16579 with XLA's elemental emitters and
+    1583.13356 without (scipy: 1583.13355). Newton's step picks the nearer one."""
+    out, changed = [], False
+    for eq, mine in zip(_care_data(Gs), (X, Z), strict=True):
+        scale = max(np.linalg.norm(mine), np.finfo(float).tiny)
+        theirs = _scipy_care(*eq)
+        if theirs is not None and np.linalg.norm(theirs - mine) > _CARE_AGREE * scale:
+            if _newton_step(*eq, theirs) < _newton_step(*eq, mine):
+                mine, changed = theirs, True
+        out.append(mine)
+    return tuple(out) if changed else None
 
 
 def ncfsyn(
@@ -915,11 +972,14 @@ def ncfsyn(
         return _ncfsyn_static(Gs, W1s, W2s, factor)
     exact = omega is None
 
-    def synthesis(margin: bool):
-        res = jax.device_get(_lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=margin))
+    def synthesis(margin: bool, XZ=None):
+        res = jax.device_get(
+            _lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=margin, XZ=XZ)
+        )
         Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
         return res, Reason(int(res.reason)), Kinf, float(res.margin), float(res.omega_peak)
 
+    XZ = None  # jaxmode's own solutions; scipy's where they are taken below
     res, reason, Kinf, b, w_peak = synthesis(margin=not exact)
     if reason == Reason.RICCATI_NO_CONVERGENCE:
         # the matrix sign iteration resolves a Hamiltonian eigenvalue near 0 poorly: integrators
@@ -929,11 +989,12 @@ def ncfsyn(
         # one at −192 rad/s, scipy's miss it too and ncfsyn still raises
         XZ = _scipy_care_pair(Gs)
         if XZ is not None:
-            res = jax.device_get(
-                _lsdp_jit(Gs, factor, omega, care_tol=_NCFSYN_CARE_TOL, margin=not exact, XZ=XZ)
-            )
-            Kinf = SS(*(jnp.asarray(M) for M in res.Kinf))
-            reason, b, w_peak = Reason(int(res.reason)), float(res.margin), float(res.omega_peak)
+            res, reason, Kinf, b, w_peak = synthesis(margin=not exact, XZ=XZ)
+    elif reason == Reason.OK:
+        # both solutions pass the residual test; where they differ, the more accurate one
+        XZ = _more_accurate_pair(Gs, np.asarray(res.X), np.asarray(res.Z))
+        if XZ is not None:
+            res, reason, Kinf, b, w_peak = synthesis(margin=not exact, XZ=XZ)
     if exact and reason == Reason.OK:
         # one system: the margin from the closed four-block itself (AB13DD), which also
         # decides its stability (a grid point on an undamped mode of Gs made the loop of
@@ -944,7 +1005,7 @@ def ncfsyn(
 
         b, w_peak = ncfmargin(Gs, Kinf, sign=+1)
         if not b > 0:
-            res, reason, Kinf, b, w_peak = synthesis(margin=True)
+            res, reason, Kinf, b, w_peak = synthesis(margin=True, XZ=XZ)
     if reason != Reason.OK:
         exc = ValueError if reason == Reason.NOT_STABILIZABLE else RuntimeError
         raise exc(f"ncfsyn failed ({reason.name}): {_REASON_TEXT[reason]}")

@@ -624,7 +624,10 @@ def test_two_realizations_of_one_plant_with_a_slow_pole():
     # det(I + G2~ G1) has a mirror pair of zeros within rounding of the axis (±7e-7 j, 3e-14
     # off it): nugap(G1, G2) reads them as on the axis and says 1, the safe error (counting
     # them either side turned a true 1 into 0.913 elsewhere; a review, 2026-12-24), and
-    # nugap_certify no longer calls that 1 proven. The other order's zeros are decided: ~0
+    # nugap_certify no longer calls that 1 proven. Which order's zeros come out decided (then
+    # ~0) depends on the CPU's rounding: the machine of 2026-12-24 decided G2 → G1, an AVX-512
+    # machine of the same day neither. Either answer is ~0 or the safe 1, never one between,
+    # and a 1 is never called proven
     A = np.diag([-1.1081743735023419e-07, -3.2045706544065860e02])
     B = np.array(
         [[0.2284654457079825, 0.11266938480610143], [-0.5082536014848729, -0.29868210051896954]]
@@ -643,9 +646,11 @@ def test_two_realizations_of_one_plant_with_a_slow_pole():
         jm.ss(T @ A @ np.linalg.inv(T), T @ B, C @ np.linalg.inv(T), np.zeros((2, 2)))
         for T in (T1, T2)
     )
-    assert jm.nugap(G1, G2)[0] in (1.0,) or jm.nugap(G1, G2)[0] < 1e-6
-    assert not jm.nugap_certify(G1, [G2]).proven
-    assert jm.nugap(G2, G1)[0] < 1e-6
+    for Ga, Gb in ((G1, G2), (G2, G1)):
+        v = jm.nugap(Ga, Gb)[0]
+        assert v == 1.0 or v < 1e-6
+        cert = jm.nugap_certify(Ga, [Gb])
+        assert cert.bound < 1e-6 if cert.proven else cert.bound == 1.0 or cert.bound < 1e-6
 
 
 @pytest.mark.parametrize("seed", [3, 9, 11])
