@@ -734,6 +734,23 @@ def _markdown(res: dict, name: str) -> str:
             " of 5). A paper candidate that violates max ν-gap < b(Ps, K∞) under our plant set "
             "is counted here.",
         ]
+        aimed = {t["target"] for t in res.get("targets") or []}
+        missed = [
+            c["name"]
+            for c in res["paper_candidates"]
+            if c["feasible"] and not c["weakly_dominated_by_front"] and c["name"] not in aimed
+        ]
+        if missed:
+            # the hypervolume hardly sees the corner such a design sits in (K2: overshoot
+            # 8.7e-5 %, e_ss 2.9e-4), so a search for HV alone does not go there; a target
+            # spends part of the same budget on it (README "Beating K2 inside the budget")
+            flags = " ".join(f"--target {n}" for n in missed)
+            L += [
+                "",
+                f"Not weakly dominated although feasible: {', '.join(missed)}. "
+                f"`jaxmode design {flags}` gives part of the same budget to a search toward "
+                f"{'it' if len(missed) == 1 else 'them'} (`[mode] targets`).",
+            ]
         L += [
             "",
             "### The paper's own Table IV (as printed; headers garbled)",

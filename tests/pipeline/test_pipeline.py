@@ -208,6 +208,17 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     assert "Compilation cache:" in report and "XLA CPU emitters:" in report
     assert "ν-gap: 64 perturbed plants on 4097 frequencies" in report
     assert "Target K4 (searched inside the budget with" in report
+    # feasible paper candidates the front misses are named with the flag that aims at them,
+    # the ones already aimed at (K4 here) left out
+    missed = [
+        c["name"]
+        for c in saved["paper_candidates"]
+        if c["feasible"] and not c["weakly_dominated_by_front"] and c["name"] != "K4"
+    ]
+    assert missed, "a 2-generation design dominates every feasible paper candidate?"
+    flags = " ".join(f"--target {n}" for n in missed)
+    assert f"Not weakly dominated although feasible: {', '.join(missed)}. " in report
+    assert f"`jaxmode design {flags}` gives part of the same budget" in report
     assert re.search(r"Target \(0\.0\d+, .*: not reached; .* the front does not\.", report)
     assert out["validation"]["monte_carlo"]["stable"] == 64
     # the verdict proved with no grid (robust._nugapproof): the brackets hold the stages' values
