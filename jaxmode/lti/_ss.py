@@ -100,8 +100,23 @@ class SS(NamedTuple):
         return control.ss2tf(self.to_control())
 
 
+def _real_array(name: str, M) -> np.ndarray:
+    """``M`` as a float64 array. A complex matrix is refused by name: cast to float it would
+    silently lose its imaginary part (``nugap(1j, 0)`` gave 0 where the ν-gap is 0.7071)."""
+    try:
+        arr = np.asarray(M)
+    except (TypeError, ValueError) as err:  # ragged nested lists
+        raise ValueError(f"{name} is not a numeric matrix ({err})") from None
+    if np.iscomplexobj(arr):
+        raise TypeError(f"{name} is complex; only real systems are supported")
+    try:
+        return arr.astype(float)
+    except (TypeError, ValueError) as err:
+        raise TypeError(f"{name} has non-numeric entries ({err})") from None
+
+
 def _check_matrix(name: str, M, rows: int | None = None, cols: int | None = None) -> np.ndarray:
-    M = np.asarray(M, dtype=float)
+    M = _real_array(name, M)
     if M.ndim != 2:
         raise ValueError(f"{name} must be a 2-D matrix, got shape {M.shape}")
     if rows is not None and M.shape[0] != rows:
@@ -165,12 +180,24 @@ def as_ss(sys) -> SS:
             raise ValueError(f"only continuous-time systems are supported, got dt={sys.dt}")
         return ss(sys.A, sys.B, sys.C, sys.D)
     if isinstance(sys, int | float | np.ndarray | list | tuple) or isinstance(sys, jax.Array):
-        K = np.atleast_2d(np.asarray(sys, dtype=float))
+        K = np.atleast_2d(_real_array("a static gain", sys))
         if K.ndim != 2:
             raise ValueError(f"a static gain must be a scalar or 2-D array, got shape {K.shape}")
         p, m = K.shape
         return ss(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0)), K)
     raise TypeError(f"cannot interpret {type(sys).__name__} as an LTI system")
+
+
+def as_checked_ss(sys) -> SS:
+    """:func:`as_ss`, and for a concrete one-system :class:`SS` the checks of :func:`ss`
+    (shapes, finite, real): what the single-system entry points (``ncfsyn``, ``nugap``,
+    ``ncfmargin``) take from a user, who may build ``SS(A, B, C, D)`` directly. :func:`as_ss`
+    itself passes an ``SS`` through, as batched code keeps failures in it as data (NaN)."""
+    S = as_ss(sys)
+    if isinstance(sys, SS) and not any(isinstance(M, jax.core.Tracer) for M in sys):
+        if all(np.ndim(M) == 2 for M in sys):
+            return ss(*sys)
+    return S
 
 
 def static_gain(K: Array) -> SS:

@@ -44,7 +44,7 @@ from ..lti._hessfr import evalfr_jw, hessenberg
 from ..lti._peak import sup_over_frequency
 from ..lti._riccati import CareInfo, CareStatus, care, is_hurwitz
 from ..lti._smallla import sigma_max
-from ..lti._ss import SS, as_ss, series, static_gain
+from ..lti._ss import SS, as_checked_ss, series, static_gain
 
 Array = jax.Array
 
@@ -165,7 +165,12 @@ def _clean_ss(G: SS, keep: Array) -> SS:
 def _check_factor(factor) -> float:
     if isinstance(factor, jax.core.Tracer):
         raise TypeError("factor must be a static Python float (it selects the formula)")
-    factor = float(factor)
+    if isinstance(factor, str | bool):  # float("2") would pass
+        raise TypeError(f"factor must be a number >= 1, got {factor!r}")
+    try:
+        factor = float(factor)
+    except (TypeError, ValueError):
+        raise TypeError(f"factor must be a number >= 1, got {factor!r}") from None
     if not np.isfinite(factor) or factor < 1.0:
         raise ValueError(f"factor must be a finite number >= 1, got {factor}")
     return factor
@@ -790,7 +795,7 @@ _REASON_TEXT = {
 
 def _as_system(name: str, sys) -> SS:
     try:
-        return as_ss(sys)
+        return as_checked_ss(sys)
     except (TypeError, ValueError) as exc:
         raise type(exc)(f"{name}: {exc}") from None
 
@@ -965,8 +970,16 @@ def ncfsyn(
         raise ValueError(f"W2 must have {p} inputs (the outputs of G), got {W2s.ninputs}")
     if omega is not None:
         omega = np.asarray(omega, dtype=float)
-        if omega.ndim != 1 or omega.size < 3 or np.any(omega < 0) or np.any(np.diff(omega) <= 0):
-            raise ValueError("omega must be a 1-D increasing grid of >= 3 non-negative values")
+        if (
+            omega.ndim != 1
+            or omega.size < 3
+            or not np.all(np.isfinite(omega))
+            or np.any(omega < 0)
+            or np.any(np.diff(omega) <= 0)
+        ):
+            raise ValueError(
+                "omega must be a 1-D increasing grid of >= 3 finite non-negative values"
+            )
     Gs = series(series(W1s, Gss), W2s)
     if Gs.nstates == 0:
         return _ncfsyn_static(Gs, W1s, W2s, factor)

@@ -70,7 +70,7 @@ import scipy.linalg
 
 from ..lti import _pairs, _smallla
 from ..lti._peak import sup_over_frequency
-from ..lti._ss import SS, as_ss
+from ..lti._ss import SS, as_checked_ss, as_ss
 
 Array = jax.Array
 
@@ -618,7 +618,7 @@ def nugap_population(
 
 def _as_checked_ss(G, name: str) -> SS:
     try:
-        S = as_ss(G)
+        S = as_checked_ss(G)
     except (TypeError, ValueError) as err:
         raise type(err)(f"{name}: {err}") from err
     if S.ninputs == 0 or S.noutputs == 0:

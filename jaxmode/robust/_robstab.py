@@ -321,7 +321,8 @@ def robstab(
     TypeError
         If ``sys`` is not an uncertain state-space model.
     ValueError
-        For a bad ``omega``, ``complexify``, ``n_directions`` or ``k_max``.
+        For a bad ``omega``, ``complexify``, ``n_directions``, ``k_max``, ``n_iter``, ``seed``
+        or ``polish_iter``.
 
     Examples
     --------
@@ -342,6 +343,11 @@ def robstab(
         raise ValueError(f"n_directions must be a positive int, got {n_directions!r}")
     if not (np.isfinite(k_max) and k_max > 1e-3):
         raise ValueError(f"k_max must be a finite number > 1e-3, got {k_max!r}")
+    # checked here, not by optax's schedule or numpy's SeedSequence deep below
+    for name, v, low in (("n_iter", n_iter, 1), ("seed", seed, 0), ("polish_iter", polish_iter, 0)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < low:
+            kind = "a positive int" if low else "a non-negative int"
+            raise ValueError(f"{name} must be {kind}, got {v!r}")
 
     A0, Bw, Cz, Dzw, blocks, params = sys.stability_lft()
     names = [n for n, _ in blocks]
