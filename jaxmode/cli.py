@@ -214,7 +214,8 @@ def design(
     finally:
         if bar is not None:
             bar.close()
-    typer.echo("validating the selected design (simulations, Monte Carlo, μ) ...")
+    what = "simulations, Monte Carlo" if no_mu else "simulations, Monte Carlo, μ"
+    typer.echo(f"validating the selected design ({what}) ...")
     res = validate_and_report(result, out_dir, robust=not no_mu)
     sel = res["selected"]
     typer.echo(

@@ -129,7 +129,7 @@ def ureal(name: str, nominal, *, percent=None, plusminus=None, range=None) -> UM
             # something to take the absolute value of silently
             if not a[0] > 0:
                 raise ValueError(
-                    f"ureal {name!r}: {what} must be positive (a ± width), got {a[0]!r}; "
+                    f"ureal {name!r}: {what} must be positive (a ± width), got {float(a[0])}; "
                     f"give ({what}_minus, {what}_plus) as a pair for an asymmetric range"
                 )
             return -a[0], a[0]
@@ -151,9 +151,10 @@ def ureal(name: str, nominal, *, percent=None, plusminus=None, range=None) -> UM
     if not all(np.isfinite([nom, lo, hi])):
         raise ValueError(f"ureal {name!r}: nominal and range must be finite")
     if not lo < nom < hi:
+        hint = " (a percent of a zero nominal is an empty range)" if nom == 0 else ""
         raise ValueError(
-            f"ureal {name!r}: need lo < nominal < hi, got [{lo}, {hi}] around {nom} "
-            "(a percent of a zero nominal is an empty range)"
+            f"ureal {name!r}: need lo < nominal < hi, got [{float(lo)}, {float(hi)}] around "
+            f"{float(nom)}{hint}"
         )
     par = UReal(name, nom, float(lo), float(hi))
     return UMat(
