@@ -3,7 +3,6 @@
 import control
 import jax
 import jax.numpy as jnp
-import mpmath
 import numpy as np
 import pytest
 
@@ -431,37 +430,6 @@ def test_margin_b_is_invariant_under_a_state_scaling():
     np.testing.assert_allclose(margins, margins[0], rtol=1e-9)
 
 
-def _gamma_min_50_digits(A, B, C, d: float) -> float:
-    """γ_min = sqrt(1 + λmax(XZ)) of a SISO plant ``(A, B, C, d)``, every step at 50 digits
-    from the float64 data: each Riccati solution from the stable invariant subspace ``[U1;
-    U2]`` of its Hamiltonian, ``X = U2 U1⁻¹`` (Laub 1979), by mpmath's eigenvectors. (The
-    data's own rounding matters: the same computation from ``A − B d C/(1 + d²)`` rounded to
-    float64 first moves this plant's γ_min by 1.2e-8.)"""
-    n = A.shape[0]
-    with mpmath.workdps(50):
-        A, B, C = (mpmath.matrix(M.tolist()) for M in (A, B, C))
-        r = 1 + mpmath.mpf(d) ** 2
-        At = A - B * C * (mpmath.mpf(d) / r)  # the cross terms eliminated (S = R = 1 + d²)
-
-        def care(a, g, q):
-            H = mpmath.matrix(2 * n, 2 * n)
-            for i in range(n):
-                for j in range(n):
-                    H[i, j], H[i, n + j] = a[i, j], -g[i, j]
-                    H[n + i, j], H[n + i, n + j] = -q[i, j], -a[j, i]
-            E, V = mpmath.eig(H)
-            stable = [k for k in range(2 * n) if mpmath.re(E[k]) < 0]
-            assert len(stable) == n
-            U1 = mpmath.matrix([[V[i, k] for k in stable] for i in range(n)])
-            U2 = mpmath.matrix([[V[n + i, k] for k in stable] for i in range(n)])
-            return U2 * mpmath.inverse(U1)
-
-        X = care(At, B * B.T / r, C.T * C / r)
-        Z = care(At.T, C.T * C / r, B * B.T / r)
-        lam = max(mpmath.re(e) for e in mpmath.eig(X * Z, left=False, right=False))
-        return float(mpmath.sqrt(1 + lam))
-
-
 def test_ncfsyn_falls_back_to_scipy_riccati_solutions_that_pass_its_test():
     # a triple integrator (and two stable modes) in a random basis, γ_min ≈ 1583: jaxmode's
     # matrix sign iteration missed ncfsyn's residual tolerance and ncfsyn raised
@@ -469,7 +437,7 @@ def test_ncfsyn_falls_back_to_scipy_riccati_solutions_that_pass_its_test():
     # test and are taken. On another CPU the same day the iteration passed the test with X 4e-5
     # off and γ_min 1583.16579; where the two solutions differ, the one with the smaller Newton
     # step is taken. References: γ_min of the modal form (jaxmode and scipy agree there), and
-    # γ_min of these rounded matrices at 50 digits (_gamma_min_50_digits)
+    # γ_min of these rounded matrices at 50 digits (_gamma_min_mp)
     A = np.zeros((5, 5))
     A[0, 1] = A[1, 2] = 1.0
     A[3:, 3:] = [
@@ -499,7 +467,7 @@ def test_ncfsyn_falls_back_to_scipy_riccati_solutions_that_pass_its_test():
     assert info.gamma_min == pytest.approx(modal, rel=1e-7) and modal == pytest.approx(
         1583.1336, rel=1e-7
     )
-    exact = _gamma_min_50_digits(T @ A @ Ti, T @ B, C @ Ti, float(D[0, 0]))
+    exact = _gamma_min_mp(control.ss(T @ A @ Ti, T @ B, C @ Ti, D))
     assert exact == pytest.approx(modal, rel=1e-8)
     assert info.gamma_min == pytest.approx(exact, rel=2e-8)  # 2e-5 off before
     assert info.margin > 0
