@@ -837,39 +837,48 @@ def _care_parts(a, b, q, r, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return a - b @ RiSt, b @ np.linalg.solve(r, b.T), q - s @ RiSt
 
 
-def _scipy_care(a, b, q, r, s) -> np.ndarray | None:
-    """One of :func:`lsdp`'s Riccati equations by scipy (host; Arnold & Laub's Schur method),
-    or None when it raises or misses :data:`_NCFSYN_CARE_TOL` by the relative residual of
+def _care_residual(parts, X) -> tuple[np.ndarray, float]:
+    """The residual of ``parts`` (:func:`_care_parts`) at ``X`` and the scale of its relative
+    size, as :func:`jaxmode.lti._riccati.care` measures them."""
+    At, G, Qt = parts
+    AX, XGX = At.T @ X, X @ G @ X
+    scale = 2.0 * np.linalg.norm(AX) + np.linalg.norm(XGX) + np.linalg.norm(Qt)
+    return AX + AX.T - XGX + Qt, scale
+
+
+def _scipy_care(eq, parts) -> np.ndarray | None:
+    """One of :func:`lsdp`'s Riccati equations, ``eq = (a, b, q, r, s)`` with ``parts`` its
+    :func:`_care_parts`, by scipy (host; Arnold & Laub's Schur method), or None when it raises
+    or misses :data:`_NCFSYN_CARE_TOL` by the relative residual of
     :func:`jaxmode.lti._riccati.care`."""
+    a, b, q, r, s = eq
     try:
         X = scipy.linalg.solve_continuous_are(a, b, q, r, s=s)
     except (np.linalg.LinAlgError, ValueError):
         return None
-    At, G, Qt = _care_parts(a, b, q, r, s)
-    AX, XGX = At.T @ X, X @ G @ X
-    res = np.linalg.norm(AX + AX.T - XGX + Qt)
-    scale = 2.0 * np.linalg.norm(AX) + np.linalg.norm(XGX) + np.linalg.norm(Qt)
+    res, scale = _care_residual(parts, X)
+    At, G, _ = parts
     stable = np.all(np.linalg.eigvals(At - G @ X).real < 0)
-    if not (np.all(np.isfinite(X)) and stable and res <= _NCFSYN_CARE_TOL * scale):
+    if not (np.all(np.isfinite(X)) and stable and np.linalg.norm(res) <= _NCFSYN_CARE_TOL * scale):
         return None
     return 0.5 * (X + X.T)
 
 
 def _scipy_care_pair(Gs: SS) -> tuple[np.ndarray, np.ndarray] | None:
     """X and Z of :func:`lsdp` by scipy (:func:`_scipy_care`), or None when either fails."""
-    X, Z = (_scipy_care(*eq) for eq in _care_data(Gs))
+    X, Z = (_scipy_care(eq, _care_parts(*eq)) for eq in _care_data(Gs))
     return None if X is None or Z is None else (X, Z)
 
 
-def _newton_step(a, b, q, r, s, X) -> float:
+def _newton_step(parts, X) -> float:
     """Relative size ``‖ΔX‖/‖X‖`` of one Newton–Kleinman step from ``X`` (Kleinman, IEEE TAC
-    13(1), 1968): ``(Ã − GX)ᵀΔX + ΔX(Ã − GX) = −Res(X)``. Newton converges quadratically, so
-    near the solution the step estimates ``X``'s forward error, which the residual does not:
-    for an ill-conditioned equation two solutions with the same relative residual (2e-9, at
-    the rounding floor of storing X) can be 4e-5 apart (``inf`` where the solve fails)."""
-    At, G, Qt = _care_parts(a, b, q, r, s)
-    AX = At.T @ X
-    res = AX + AX.T - X @ G @ X + Qt
+    13(1), 1968) on ``parts`` (:func:`_care_parts`): ``(Ã − GX)ᵀΔX + ΔX(Ã − GX) = −Res(X)``.
+    Newton converges quadratically, so near the solution the step estimates ``X``'s forward
+    error, which the residual does not: for an ill-conditioned equation two solutions with
+    the same relative residual (2e-9, at the rounding floor of storing X) can be 4e-5 apart
+    (``inf`` where the solve fails)."""
+    At, G, _ = parts
+    res, _ = _care_residual(parts, X)
     try:
         dX = scipy.linalg.solve_continuous_lyapunov((At - G @ X).T, -res)
     except (np.linalg.LinAlgError, ValueError):
@@ -896,9 +905,10 @@ def _more_accurate_pair(Gs: SS, X: np.ndarray, Z: np.ndarray):
     out, changed = [], False
     for eq, mine in zip(_care_data(Gs), (X, Z), strict=True):
         scale = max(np.linalg.norm(mine), np.finfo(float).tiny)
-        theirs = _scipy_care(*eq)
+        parts = _care_parts(*eq)
+        theirs = _scipy_care(eq, parts)
         if theirs is not None and np.linalg.norm(theirs - mine) > _CARE_AGREE * scale:
-            if _newton_step(*eq, theirs) < _newton_step(*eq, mine):
+            if _newton_step(parts, theirs) < _newton_step(parts, mine):
                 mine, changed = theirs, True
         out.append(mine)
     return tuple(out) if changed else None
