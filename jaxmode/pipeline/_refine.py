@@ -50,6 +50,7 @@ import optax
 from ..moo._archive import nondominated_mask, reduce_front
 from ._design import hv_reference, normalized_hv
 from ._problem import Problem
+from ._report import md_cell
 from ._surrogates import SurrogateSettings, barrier, chunked, make_value_and_jacobian
 from ._targets import achievement
 
@@ -798,7 +799,7 @@ def write_refine_report(
     if ent.any():
         md += [
             "| refined point | "
-            + " | ".join(" ".join(lab.replace("|", "\\|").split()) for lab in labels)
+            + " | ".join(md_cell(lab) for lab in labels)
             + " | dominates originals |",
             "|---" * (len(names) + 2) + "|",
         ]

@@ -317,7 +317,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "xla_fast_compile": fast_compile_info(),
         "nugap_grid": _nugap_grid(problem),
         "objective_names": list(OBJECTIVE_NAMES),
-        "objective_labels": list(objective_labels(cfg, problem)),
+        "objective_labels": list(labels),
         "hv_reference": result.hv_ref.tolist(),
         "runs": runs,
         "front": {
@@ -570,14 +570,19 @@ def objective_labels(cfg, problem) -> tuple[str, ...]:
     )
 
 
+def md_cell(text: str) -> str:
+    """``text`` as one markdown table cell: a bare ``|`` would end the cell and a line break
+    the table."""
+    return " ".join(text.replace("|", "\\|").split())
+
+
 def _table_header(name: str, labels) -> str:
     """The objectives-and-robustness table's header: the paper's Table IV columns for the UUV,
     ``labels`` (:func:`objective_labels`) for any other plant."""
     if name == "uuv":
         labels = ["t_s(θ) [s]", "OS(θ) [%]", "e_ss(θ) [rad]", "max t_s(u,w,q) [s]", "max δT"]
     else:
-        # a bare "|" ends a cell, a line break the table
-        labels = [" ".join(lab.replace("|", "\\|").split()) for lab in labels]
+        labels = [md_cell(lab) for lab in labels]
     return "| | " + " | ".join(labels) + " | γ_min | max δν | b(Ps,K∞) | feasible |"
 
 
