@@ -193,11 +193,13 @@ def as_checked_ss(sys) -> SS:
     (shapes, finite, real): what the single-system entry points (``ncfsyn``, ``nugap``,
     ``ncfmargin``) take from a user, who may build ``SS(A, B, C, D)`` directly. :func:`as_ss`
     itself passes an ``SS`` through, as batched code keeps failures in it as data (NaN)."""
-    S = as_ss(sys)
-    if isinstance(sys, SS) and not any(isinstance(M, jax.core.Tracer) for M in sys):
-        if all(np.ndim(M) == 2 for M in sys):
-            return ss(*sys)
-    return S
+    if (
+        isinstance(sys, SS)
+        and not any(isinstance(M, jax.core.Tracer) for M in sys)
+        and all(np.ndim(M) == 2 for M in sys)
+    ):
+        return ss(*sys)
+    return as_ss(sys)
 
 
 def static_gain(K: Array) -> SS:
