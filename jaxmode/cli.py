@@ -27,6 +27,13 @@ def _fail(msg: str) -> None:
     raise typer.Exit(2)
 
 
+def _at_least(flag: str, value: int | None, lo: int, note: str = "") -> None:
+    """``flag``'s value, if given, is ≥ ``lo`` (checked before anything runs; typer's own
+    ``min=`` words its message by version and leaves the value out)."""
+    if value is not None and value < lo:
+        _fail(f"{flag} must be ≥ {lo}{note}, got {value}")
+
+
 _CACHE_HELP = (
     "Keep compiled programs on disk (JAX's persistent compilation cache, in "
     "$JAXMODE_CACHE_DIR, else $XDG_CACHE_HOME/jaxmode, else ~/.cache/jaxmode), so that a "
@@ -119,8 +126,22 @@ def design(
     folder receives results.json, report.md, figures/*.png and checkpoint.npz (saved after
     every generation; --resume continues from it).
     """
-    from .pipeline._config import ConfigError, default_config, load_config, with_overrides
+    from .pipeline._config import (
+        MODE_MINIMUMS,
+        ConfigError,
+        default_config,
+        load_config,
+        with_overrides,
+    )
 
+    # the flags' ranges, before anything is loaded or printed (the config's upper bounds
+    # follow, through with_overrides)
+    flags = {"--runs": ("runs", runs), "--generations": ("generations", generations),
+             "--pop": ("pop_size", pop_size), "--seed": ("seed", seed),
+             "--target-trials": ("target_trials", target_trials)}  # fmt: skip
+    for flag, (key, value) in flags.items():
+        _at_least(flag, value, MODE_MINIMUMS[key], f" (mode.{key})")
+    _at_least("--devices", devices, 0, " (0: all devices)")
     _setup_cache(cache)
     try:
         cfg = load_config(config) if config is not None else default_config()
@@ -155,6 +176,13 @@ def design(
             cfg = with_overrides(cfg, mode=mode_over, selection=sel_over)
     except (ConfigError, FileNotFoundError) as exc:
         _fail(str(exc))
+
+    if devices:
+        import jax
+
+        have = len(jax.devices())
+        if devices > have:
+            _fail(f"--devices must be ≤ {have} (the devices available), got {devices}")
 
     from .pipeline._design import design as run_design
     from .pipeline._report import validate_and_report
@@ -259,7 +287,8 @@ def _parse_target(text: str, cfg, problem) -> tuple[np.ndarray, str]:
         if cfg.name != "uuv":
             _fail(f"--target {name}: paper candidates are defined for the UUV design only")
         theta = uuv.paper_candidates()[uuv.CANDIDATE_NAMES.index(name.upper())]
-        F = np.asarray(problem.evaluate(theta[None]).F)[0]
+        # the paper's design, wherever this design's [weights] bounds put its box
+        F = np.asarray(problem.evaluate(theta[None], check_bounds=False).F)[0]
         if not np.all(np.isfinite(F)):
             _fail(f"--target {name}: its objectives are not finite for this design's settings")
         return F, f"{name.upper()} {np.array2string(F, precision=4)}"
@@ -337,6 +366,27 @@ def refine(
 
     if not results_dir.strip():
         _fail("RESULTS_DIR is empty: pass a design's results folder (e.g. results/uuv)")
+    # the flags, before anything is read or printed (refine's own checks name its Python
+    # parameters, and ran after the header)
+    _at_least("--starts", starts, 0, " (0 starts from every front member)")
+    _at_least("--steps", steps, 0, " (0: none, with --target)")
+    _at_least("--search-rounds", search_rounds, 0)
+    _at_least("--search-offspring", search_offspring, 1)
+    if not (np.isfinite(lr) and lr > 0):
+        _fail(f"--lr: the step size must be a finite number > 0, got {lr}")
+    if scalarization not in ("chebyshev", "sum"):
+        _fail(f"--scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
+    if target is not None and scalarization != "chebyshev":
+        _fail("--target needs --scalarization chebyshev")
+    if search_rounds is None:
+        search_rounds = 60 if target is not None else 0
+    elif search_rounds > 0 and target is None:
+        _fail("--search-rounds needs --target (the search approaches it)")
+    if steps == 0 and search_rounds == 0:
+        _fail(
+            "--steps 0 leaves nothing to do: give --steps ≥ 1, or --target (whose search "
+            "rounds then run alone)"
+        )
     results_dir = Path(results_dir)
     _setup_cache(cache)
     path = results_dir / "results.json"
@@ -369,12 +419,6 @@ def refine(
             _fail(f"--weightings: every weight must be a finite number, got {weightings!r}")
         if W.ndim == 2 and np.any(W.sum(axis=1) <= 0):
             _fail(f"--weightings: each row needs a positive sum, got {weightings!r}")
-    if starts < 0:
-        _fail(f"--starts: must be ≥ 0 (0 starts from every front member), got {starts}")
-    if not (np.isfinite(lr) and lr > 0):
-        _fail(f"--lr: the step size must be a finite number > 0, got {lr}")
-    if scalarization not in ("chebyshev", "sum"):
-        _fail(f"--scalarization must be 'chebyshev' or 'sum', got {scalarization!r}")
 
     from .pipeline._problem import Problem
     from .pipeline._refine import gain_text, write_refine_report
@@ -401,12 +445,6 @@ def refine(
     target_F, target_name = None, None
     if target is not None:
         target_F, target_name = _parse_target(target, cfg, problem)
-        if scalarization != "chebyshev":
-            _fail("--target needs --scalarization chebyshev")
-    if search_rounds is None:
-        search_rounds = 60 if target is not None else 0
-    elif search_rounds > 0 and target is None:
-        _fail("--search-rounds needs --target (the search approaches it)")
 
     def progress(info: dict) -> None:
         if quiet:

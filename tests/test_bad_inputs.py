@@ -5,6 +5,8 @@ impossible settings, raises an error that names the argument — no traceback fr
 no silent wrong number. Keep this table and the README's in step.
 """
 
+import functools
+
 import control
 import jax.numpy as jnp
 import numpy as np
@@ -21,6 +23,16 @@ K2 = jm.static_gain(jnp.array([[-2.0, 2.0]]))
 
 def _ucl():
     return jm.uss([[jm.ureal("a", -1.0, percent=50)]], [[1.0]], [[1.0]])
+
+
+@functools.cache
+def _tiny_problem():
+    """A first-order plant, 2 perturbed plants, 8 frequencies: built in about a second."""
+    cfg = jm.config_from_dict(
+        {"name": "tiny", "plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]]},
+         "uncertainty": {"n_plants": 2}}
+    )  # fmt: skip
+    return jm.Problem.from_config(cfg, omega=np.logspace(-1.0, 1.0, 8))
 
 
 # (entry point, what is wrong, call, exception, message regex)
@@ -125,6 +137,32 @@ ROWS = [
     ("load_config", "hv_reference subnormal", lambda: jm.with_overrides(
         jm.default_config(), selection={"hv_reference": [20.0, 100.0, 0.2, 20.0, 1e-310]}),
      jm.ConfigError, r"selection.hv_reference: every entry must be ≥ 2.23e-308 \(a subnormal"),
+    ("load_config", "horizon 1e300", lambda: jm.config_from_dict(
+        {"simulation": {"horizon": 1e300}}), jm.ConfigError,
+     r"simulation.horizon: 1e\+300 s is too long for this plant: .* slowest time constant "
+     r"\(3.32 s.* the horizon must be ≤ 4.7e\+08 s"),
+    ("load_config", "horizon of an integrator", lambda: jm.config_from_dict(
+        {"name": "integ", "plant": {"A": [[0.0]], "B": [[1.0]], "C": [[1.0]]},
+         "simulation": {"horizon": 1e13}}), jm.ConfigError,
+     r"simulation.horizon: 1e\+13 s is too long for 2000 steps: .* stability test"),
+    ("load_config", "n_plants 1e8", lambda: jm.config_from_dict(
+        {"uncertainty": {"n_plants": 1e8}}), jm.ConfigError,
+     r"uncertainty.n_plants: must be ≤ 10000 \(each perturbed plant"),
+    ("load_config", "n_steps 1e6", lambda: jm.config_from_dict(
+        {"simulation": {"n_steps": 10**6}}), jm.ConfigError,
+     "simulation.n_steps: must be ≤ 100000"),
+    ("design", "population 30 000", lambda: jm.with_overrides(
+        jm.default_config(), mode={"pop_size": 30000}), jm.ConfigError,
+     r"mode.pop_size / archive_size / runs: .* 26.9 GiB, above the 8 GiB allowed; .* "
+     "mode.pop_size must be ≤ 16344"),
+    ("load_config", "tracked output of two states", lambda: jm.config_from_dict(
+        {"name": "two", "plant": {"A": [[-1.0, 0.0], [0.0, -2.0]], "B": [[1.0], [1.0]],
+                                  "C": [[1.0, 1.0]]}}), jm.ConfigError,
+     r"simulation.track: output 0 must be one plant state times a nonzero gain \(y = c·x_i\), "
+     r"but row 0 of C, \[1.0, 1.0\], has 2 nonzero entries"),
+    ("Problem.evaluate", "theta outside the bounds", lambda: _tiny_problem().evaluate(
+        np.array([[1.0, 1.0, 1.0, 1.0], [1.0, 600.0, 1.0, 1.0]])), ValueError,
+     r"theta\[1, 1\] = 600 lies outside parameter 1's bounds \[0, 500\]"),
     ("load_config", "missing", lambda: jm.load_config("/nonexistent.toml"), FileNotFoundError,
      "config file not found"),
     ("load_config", "type", lambda: jm.load_config(3), TypeError,
@@ -153,6 +191,14 @@ CLI_ROWS = [
     ("bad --rule", ["design", "--rule", "best"], "selection.rule"),
     ("missing --config", ["design", "--config", "{dir}/none.toml"], "config file not found"),
     ("refine of a non-folder", ["refine", "{file}"], "is not a folder"),
+    ("--devices -1", ["design", "--devices", "-1"],
+     "--devices must be ≥ 0 (0: all devices), got -1"),
+    ("--devices 1000000", ["design", "--devices", "1000000"], "--devices must be ≤ "),
+    ("--pop 2", ["design", "--pop", "2"], "--pop must be ≥ 4 (mode.pop_size), got 2"),
+    ("refine --steps -3", ["refine", "{dir}", "--steps", "-3"],
+     "--steps must be ≥ 0 (0: none, with --target), got -3"),
+    ("refine --steps 0 alone", ["refine", "{dir}", "--steps", "0"],
+     "--steps 0 leaves nothing to do"),
     ("integrators on proportional inputs", ["design", "--config", "{dir}/four.toml",
      "--out", "{dir}/out"], "weights.integrators: inputs [0, 2] have proportional columns"),
 ]  # fmt: skip

@@ -19,7 +19,7 @@ The file format (every table and key optional; omitted ones take the UUV default
     percent = 30.0
     exact_A = [[3, 2]]      # 0-based (row, col) of nonzero A entries that are exact (kinematics)
     B_column_groups = [[0], [1, 2]]   # columns sharing one factor (default: one per column)
-    n_plants = 64           # perturbed plants in the ν-gap constraint set
+    n_plants = 64           # perturbed plants in the ν-gap constraint set (≤ 10 000)
     seed = 0
 
     [weights]               # diagonal lead/lag W1 (3 parameters per input), gains W2
@@ -34,8 +34,8 @@ The file format (every table and key optional; omitted ones take the UUV default
     [simulation]
     track = 2               # index of the tracked output (θ for the UUV)
     step = 0.2              # reference step amplitude
-    horizon = 20.0          # seconds
-    n_steps = 2000
+    horizon = 20.0          # seconds (its finest step, 5e-6 of it, must resolve the plant)
+    n_steps = 2000          # ≤ 100 000
 
     [mode]
     engine = "default"      # or "spmode": the paper's algorithm (rand/1/bin, CR 0.5, F 0.5)
@@ -48,7 +48,7 @@ The file format (every table and key optional; omitted ones take the UUV default
     generations = 65        # evaluations, spent as one run of 80 × (65 + 1); with engine =
                             # "spmode" the defaults are the paper's 6 runs × 10 (README
                             # "Search engine": HV 0.689 → 0.701 at equal evaluations)
-    pop_size = 80
+    pop_size = 80           # runs × (2 pop_size + archive_size)² × 8 bytes ≤ 8 GiB
     CR = 0.5                # spmode only (the default engine self-adapts F and CR)
     F = 0.5
     alpha = 50
@@ -298,6 +298,117 @@ def _matrix(key: str, value: Any) -> np.ndarray:
 #: and seeds become int64 keys.
 MAX_SIZE, MAX_SEED = 2**31 - 1, 2**63 - 1
 
+# Upper bounds of the size settings: generous for real use, below what exhausts the memory of
+# a large machine or never ends (a review, 2026-12-25: n_plants = 1e8 hung in
+# ParametricSet.sample, with 1e8 × (n² + n m) × 8 bytes of plants still to come). Memory is
+# the product of the sizes × 8 bytes (16 for complex):
+#: ``uncertainty.n_plants``: building the problem holds about 3 MB a perturbed plant of the
+#: UUV (its responses on the ν-gap's 4 097-point zoom grid, solved on the host as
+#: ``n_plants × 4 097 × n² `` complex numbers), measured 3.4 GB for 1 000 plants: 10 000 take
+#: about 30 GB. The paper uses 64, benchmarks/scaling.py at most 256.
+MAX_PLANTS = 10_000
+#: ``simulation.n_steps``: the simulation stage keeps every sample of a chunk of 16
+#: candidates, ``16 × n_steps × (closed-loop states, outputs, inputs) × 8`` bytes and its
+#: copies: measured, 16 UUV candidates took 0.22 GB more at 50 000 steps than at 2 000 (4.6 KB
+#: a step), so 0.46 GB at the bound for each chunk running (one a CPU). Default 2 000.
+MAX_STEPS = 100_000
+#: ``mode.runs``: the runs are vmapped, one state each (the paper: 6).
+MAX_RUNS = 1_000
+#: ``mode.generations``: the histories ``hv`` and ``feasible`` are ``[runs, generations + 1]``
+#: arrays, written to the checkpoint after every generation (default 65).
+MAX_GENERATIONS = 100_000
+#: ``mode.pop_size`` and ``mode.archive_size``: the engine's survival and archive compare every
+#: pair of a pool of at most ``2 · pop_size + archive_size`` designs in float64, for all runs
+#: at once (``runs × pool² × 8`` bytes a matrix; three such live at once: survival of a pool of
+#: 8 000 measured 1.7 GB). 8 GiB a matrix admits one run of 16 000 (the default: 80); a
+#: population of 10 000, the largest benchmarks/scaling.py evaluates, takes 3.2 GB a matrix.
+MAX_PAIRWISE_BYTES = 8 * 2**30
+
+# The time grid of a configured horizon h and n_steps N (pipeline._problem._sim_settings):
+# N // 20 steps of h · _FINEST, N // 20 of h · 10 _FINEST, then N − N // 10 of
+# h · _LAST_SPAN / (N − N // 10). The UUV's default grid (20 s, 2 000) has the same finest step
+_FINEST = 5e-6
+_LAST_SPAN = 0.99
+#: ``−ln`` of the smallest normal float64 (708.4): ``exp(−x)`` underflows beyond it.
+_LN_TINY = -math.log(float(np.finfo(np.float64).tiny))
+#: The simulation's stability tolerance (``SimSettings.stab_tol``, 1/s): poles with
+#: ``Re ≥ −_STAB_TOL`` count as unstable.
+_STAB_TOL = 1e-6
+
+
+def grid_segments(horizon: float, n_steps: int) -> tuple[tuple[float, int], ...]:
+    """The graded time grid ``((step, count), ...)`` of a configured horizon and step count:
+    5 % of the steps at 5e-6 of the horizon, 5 % at 5e-5, the rest spanning 99 % of it."""
+    h, N = float(horizon), int(n_steps)
+    last = N - N // 10
+    return ((h * _FINEST, N // 20), (h * 10 * _FINEST, N // 20), (h * _LAST_SPAN / last, last))
+
+
+def _check_horizon(plant: PlantConfig, horizon: float, n_steps: int) -> None:
+    """Refuse a horizon whose time grid cannot simulate the plant (a review, 2026-12-25:
+    ``horizon = 1e300`` designed to "no feasible candidate", and 1e9 s gave the five UUV
+    candidates one settling time, 4 900 s, and one overshoot, 12.5 %).
+
+    1. The grid's finest step must not carry every plant mode beyond float64: over a step of
+       ``h`` a mode ``λ`` moves by ``exp(λ h)``, which underflows (or overflows) once
+       ``|λ| h > 708``. Past that for the slowest mode the exact zero-order hold holds nothing
+       of the plant's response from one sample to the next, at every step of the grid.
+    2. The stability test reads ``exp(−stab_tol · h)`` (1e-6 1/s) on the longest step: beyond
+       708 / 1e-6 s it underflows, and a loop with a pole just right of the tolerance counts
+       as stable. This one binds a plant with no time constant (integrators only).
+    """
+    finest = horizon * _FINEST
+    lam = np.abs(np.linalg.eigvals(plant.A))
+    lam = lam[lam > 0]
+    if lam.size:
+        tau = 1.0 / float(lam.min())
+        if finest > _LN_TINY * tau:
+            raise ConfigError(
+                f"simulation.horizon: {horizon:g} s is too long for this plant: the time "
+                f"grid's finest step, horizon × {_FINEST:g} = {finest:.3g} s, is "
+                f"{finest / tau:.3g} times the plant's slowest time constant ({tau:.3g} s, "
+                f"1/|λ| of its slowest mode): every mode moves by exp(λ·step) with "
+                f"|λ|·step > {_LN_TINY:.0f} from one sample to the next, which under- or "
+                "overflows float64 (or turns over 100 times), so the samples resolve nothing of "
+                f"the response; the horizon must be ≤ {_LN_TINY * tau / _FINEST:.3g} s"
+            )
+    longest = grid_segments(horizon, n_steps)[-1][0]
+    if _STAB_TOL * longest > _LN_TINY:
+        limit = _LN_TINY / _STAB_TOL * (n_steps - n_steps // 10) / _LAST_SPAN
+        raise ConfigError(
+            f"simulation.horizon: {horizon:g} s is too long for {n_steps} steps: the time "
+            f"grid's longest step ({longest:.3g} s) exceeds {_LN_TINY / _STAB_TOL:.3g} s, "
+            f"where the stability test's exp(−{_STAB_TOL:g}·step) underflows float64 and a "
+            f"loop with a pole just right of −{_STAB_TOL:g} 1/s counts as stable; the "
+            f"horizon must be ≤ {limit:.3g} s (or raise simulation.n_steps)"
+        )
+
+
+def tracked_state(plant: PlantConfig, track: int) -> tuple[int, float]:
+    """``(i, c)`` of a tracked output ``y = c · x_i`` (``c ≠ 0``, no feedthrough).
+
+    The objectives of eq. 34 are read on one plant state (its settling time, overshoot and
+    steady-state error; the other states are the off-axis ones), so the tracked output must be
+    one state, in any units (a sensor in degrees: ``C = [[57.3]]``): the problem measures that
+    state in the output's units (:meth:`jaxmode.Problem.from_config`).
+    """
+    row, drow = np.asarray(plant.C[track], float), np.asarray(plant.D[track], float)
+    nz = np.flatnonzero(row)
+    if len(nz) != 1:
+        raise ConfigError(
+            f"simulation.track: output {track} must be one plant state times a nonzero gain "
+            f"(y = c·x_i), but row {track} of C, {row.tolist()}, has {len(nz)} nonzero "
+            "entries: the objectives of eq. 34 are read on one plant state (the others are "
+            "its off-axis states); realize the plant with that output as a state"
+        )
+    if np.any(drow != 0):
+        raise ConfigError(
+            f"simulation.track: output {track} has a feedthrough (row {track} of D, "
+            f"{drow.tolist()}, is nonzero): the tracked output must be a plant state times a "
+            "gain (y = c·x_i), as the objectives of eq. 34 are read on that state"
+        )
+    return int(nz[0]), float(row[nz[0]])
+
 
 def _number(
     key: str,
@@ -306,7 +417,10 @@ def _number(
     lo: float | None = None,
     integer: bool = False,
     hi: float | None = None,
+    why: str = "",
 ) -> float:
+    """``value`` checked: a finite number (an integer with ``integer``) in ``[lo, hi]``;
+    ``why`` follows the upper bound in the message."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{key}: expected a number, got {value!r}")
     if not math.isfinite(value):
@@ -318,7 +432,7 @@ def _number(
     if hi is None and integer:
         hi = MAX_SIZE
     if hi is not None and value > hi:
-        raise ConfigError(f"{key}: must be ≤ {hi}, got {value!r}")
+        raise ConfigError(f"{key}: must be ≤ {hi}{why}, got {value!r}")
     return int(value) if integer else float(value)
 
 
@@ -505,6 +619,48 @@ def _targets(value: Any, name: str) -> tuple:
     return tuple(out)
 
 
+#: The least value of each integer key of ``[mode]`` (the CLI's flags check theirs by it).
+MODE_MINIMUMS = {
+    "runs": 1,
+    "generations": 1,
+    "pop_size": 4,
+    "alpha": 1,
+    "archive_size": len(OBJECTIVE_NAMES),  # the engine's spherical pruning needs n_obj
+    "reduce_to": 1,
+    "seed": 0,
+    "target_trials": 1,
+}
+
+
+def _check_pairwise(md: ModeConfig) -> None:
+    """``runs × (2 · pop_size + archive_size)² × 8`` bytes ≤ :data:`MAX_PAIRWISE_BYTES`."""
+    pool = 2 * md.pop_size + md.archive_size
+    need = md.runs * pool**2 * 8
+    if need <= MAX_PAIRWISE_BYTES:
+        return
+    side = math.isqrt(MAX_PAIRWISE_BYTES // (8 * md.runs))  # the largest pool allowed
+    least_pop, least_archive = MODE_MINIMUMS["pop_size"], MODE_MINIMUMS["archive_size"]
+    if (side - md.archive_size) // 2 >= least_pop:
+        fix = (
+            f"with runs = {md.runs} and archive_size = {md.archive_size}, mode.pop_size must "
+            f"be ≤ {(side - md.archive_size) // 2}"
+        )
+    elif side - 2 * md.pop_size >= least_archive:
+        fix = (
+            f"with runs = {md.runs} and pop_size = {md.pop_size}, mode.archive_size must be "
+            f"≤ {side - 2 * md.pop_size}"
+        )
+    else:
+        pool_min = 2 * least_pop + least_archive
+        fix = f"mode.runs must be ≤ {MAX_PAIRWISE_BYTES // (8 * pool_min**2)}"
+    raise ConfigError(
+        f"mode.pop_size / archive_size / runs: the engine compares every pair of a pool of "
+        f"2·pop_size + archive_size designs for each run at once, runs × pool² × 8 bytes = "
+        f"{md.runs} × {pool}² × 8 = {need / 2**30:.3g} GiB, above the "
+        f"{MAX_PAIRWISE_BYTES / 2**30:g} GiB allowed; {fix}"
+    )
+
+
 def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     """Build and validate a :class:`DesignConfig` from a parsed TOML dictionary."""
     if not isinstance(raw, dict):
@@ -605,9 +761,11 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
             groups.append(tuple(g))
         unc = replace(unc, B_column_groups=tuple(groups))
     if "n_plants" in u:
-        unc = replace(
-            unc, n_plants=_number("uncertainty.n_plants", u["n_plants"], lo=1, integer=True)
+        why = " (each perturbed plant holds about 3 MB of frequency responses)"
+        n_pl = _number(
+            "uncertainty.n_plants", u["n_plants"], lo=1, integer=True, hi=MAX_PLANTS, why=why
         )
+        unc = replace(unc, n_plants=n_pl)
     if "seed" in u:
         unc = replace(
             unc, seed=_number("uncertainty.seed", u["seed"], lo=0, integer=True, hi=MAX_SEED)
@@ -669,29 +827,34 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
             sim_raw.get("n_steps", cfg.simulation.n_steps),
             lo=20,  # the graded time grid's 20 segments take one step each at least
             integer=True,
+            hi=MAX_STEPS,
+            why=" (the simulation keeps every sample of 16 candidates at a time)",
         ),
     )
     if sim.step == 0:
         raise ConfigError("simulation.step: the reference step must be nonzero")
+    tracked_state(cfg.plant, track)
+    _check_horizon(cfg.plant, sim.horizon, sim.n_steps)
 
     mo = raw.get("mode", {})
     md = cfg.mode
-    ints = {
-        "runs": 1,
-        "generations": 1,
-        "pop_size": 4,
-        "alpha": 1,
-        "archive_size": len(OBJECTIVE_NAMES),  # the engine's spherical pruning needs n_obj
-        "reduce_to": 1,
-        "seed": 0,
-        "target_trials": 1,
-    }
+    ints = MODE_MINIMUMS
     kw: dict[str, Any] = {}
     from_engine: set[str] = set()
+    # counts: MAX_SIZE, _number's default; pop_size and archive_size by their pairwise
+    # memory, below
+    his = {
+        "seed": (MAX_SEED, ""),
+        "runs": (MAX_RUNS, " (every run's population and archive are held at once)"),
+        "generations": (
+            MAX_GENERATIONS,
+            " (the [runs, generations + 1] histories are saved after every generation)",
+        ),
+    }
     for k, lo in ints.items():
         if k in mo:
-            hi = MAX_SEED if k == "seed" else None  # counts: MAX_SIZE, _number's default
-            kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True, hi=hi)
+            hi, why = his.get(k, (None, ""))
+            kw[k] = _number(f"mode.{k}", mo[k], lo=lo, integer=True, hi=hi, why=why)
     for k in ("CR", "F"):
         if k in mo:
             v = _number(f"mode.{k}", mo[k], lo=0.0)
@@ -723,6 +886,7 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
     if "targets" in mo:
         kw["targets"] = _targets(mo["targets"], name)
     md = replace(md, **kw)
+    _check_pairwise(md)
     if md.targets and md.target_trials >= md.pop_size:
         raise ConfigError(
             f"mode.target_trials ({md.target_trials}) must be below mode.pop_size "

@@ -62,7 +62,7 @@ from ..robust._perturb import ParametricSet
 from ..robust._weights import LeadLagWeights, PaperWeights, WeightStructure
 from ..timedomain._objectives import SimSettings, step_objectives
 from ..timedomain._simulate import closed_loop
-from ._config import DesignConfig, default_config
+from ._config import DesignConfig, default_config, grid_segments, tracked_state
 from ._exported import StoredStage, static_fingerprint
 from ._xlaflags import fusion_emitter_options, low_opt_options
 
@@ -226,7 +226,13 @@ class Problem:
 
     @staticmethod
     def from_config(cfg: DesignConfig | None = None, omega=None) -> Problem:
-        """Build the problem of a :class:`DesignConfig` (default: the paper's UUV case)."""
+        """Build the problem of a :class:`DesignConfig` (default: the paper's UUV case).
+
+        A tracked output ``y = c · x_i`` with ``c ≠ 1`` (``C = [[57.3]]``: degrees of a state
+        in radians) makes ``data.plant`` measure ``x_i`` in the output's units (``c · x_i``),
+        so that the objectives, read on that state, are the output's; the controllers and
+        the ν-gap do not depend on state coordinates.
+        """
         cfg = default_config() if cfg is None else cfg
         if not isinstance(cfg, DesignConfig):
             hint = " (read a file with jaxmode.load_config)" if isinstance(cfg, str) else ""
@@ -234,14 +240,28 @@ class Problem:
                 f"Problem.from_config: expected a DesignConfig, got {type(cfg).__name__}{hint}"
             )
         pc = cfg.plant
-        P = ss(pc.A, pc.B, pc.C, pc.D)
+        A, B, C = (np.asarray(M, float) for M in (pc.A, pc.B, pc.C))
+        i, c = tracked_state(pc, cfg.simulation.track)
+        if c != 1.0:
+            # the tracked output is c·x_i (a sensor in other units, C = [[57.3]] for degrees):
+            # x_i is measured in the output's units, x̃_i = c·x_i, so that the objectives read
+            # on it are the output's (its steady-state error in the reference's units) and the
+            # reports plot it against the reference. A change of state coordinates: the
+            # input-output behaviour, hence the controller and the ν-gap, is the same, and so
+            # is the parametric set (entry-wise factors commute with a diagonal scaling)
+            A, B, C = A.copy(), B.copy(), C.copy()
+            A[i, :] *= c
+            A[:, i] /= c
+            B[i, :] *= c
+            C[:, i] /= c
+        P = ss(A, B, C, pc.D)
         m, p = pc.B.shape[1], pc.C.shape[0]
         if (m, p) == (3, 3) and cfg.weights.integrators == (False, False, True):
             weights: WeightStructure = PaperWeights()
         else:
             weights = LeadLagWeights(n_inputs=m, n_outputs=p, integrators=cfg.weights.integrators)
         unc = cfg.uncertainty
-        pset = ParametricSet.from_exact(pc.A, pc.B, unc.percent, unc.exact_A, unc.B_column_groups)
+        pset = ParametricSet.from_exact(A, B, unc.percent, unc.exact_A, unc.B_column_groups)
         Ai, Bi = pset.sample(unc.n_plants, unc.seed)
         # The ν-gap on the fine zoom grid where its kernel applies (≤ 3 outputs and kept input
         # columns, make_data); a grid the caller gives is evaluated on every point instead.
@@ -249,7 +269,7 @@ class Problem:
         omega = np.asarray(DEFAULT_NUGAP_OMEGA if omega is None else omega, float)
         data = make_data(P, Ai, Bi, omega, zoom=zoom)
         _check_integrators(cfg.weights.integrators, data.cols)
-        sim = _sim_settings(cfg, pc.C)
+        sim = _sim_settings(cfg)
         return Problem(
             weights=weights,
             bounds=(np.asarray(cfg.weights.lower, float), np.asarray(cfg.weights.upper, float)),
@@ -339,16 +359,39 @@ class Problem:
             StoredStage(n, f, fp, o) for n, f, o in zip(names, self._stages, opts, strict=True)
         )
 
-    def evaluate(self, theta) -> Evaluation:
+    def evaluate(self, theta, *, check_bounds: bool = True) -> Evaluation:
         """Evaluate a population ``theta [pop, n_params]`` (batched, jitted stages).
+
+        ``check_bounds=False`` evaluates points outside :attr:`bounds` too (the paper's
+        candidates on a design whose ``[weights]`` bounds exclude them: a report's comparison,
+        a target); the search never leaves them.
 
         Raises
         ------
         ValueError
-            If ``theta`` is not ``[pop, n_params]`` or is empty. Non-finite entries are
-            evaluated (as infeasible candidates), not rejected.
+            If ``theta`` is not ``[pop, n_params]`` or is empty, or (``check_bounds``) a
+            finite entry lies outside :attr:`bounds` (by more than 1e-9 of the box's width: a
+            log search's ``exp(z) − s`` can sit a rounding step beyond its bound). Non-finite
+            entries are evaluated (as infeasible candidates), not rejected.
         """
-        return self.evaluate_traced(self._checked_theta(theta))
+        theta = self._checked_theta(theta)
+        if check_bounds:
+            self._check_bounds(theta)
+        return self.evaluate_traced(theta)
+
+    def _check_bounds(self, theta: Array) -> None:
+        """Host: every finite entry of ``theta`` inside :attr:`bounds` (within rounding)."""
+        th = np.asarray(theta)
+        lo, hi = (np.asarray(b, float) for b in self.bounds)
+        tol = 1e-9 * (hi - lo)
+        out = np.isfinite(th) & ((th < lo - tol) | (th > hi + tol))
+        if out.any():
+            r, j = (int(k) for k in np.argwhere(out)[0])
+            raise ValueError(
+                f"theta[{r}, {j}] = {th[r, j]:g} lies outside parameter {j}'s bounds "
+                f"[{lo[j]:g}, {hi[j]:g}] (weights.lower / upper; {int(out.any(axis=1).sum())} "
+                f"of {th.shape[0]} rows outside); pass check_bounds=False to evaluate it anyway"
+            )
 
     def _checked_theta(self, theta) -> Array:
         theta = jnp.asarray(theta, jnp.float64)
@@ -595,34 +638,23 @@ def _check_integrators(integrators, cols) -> None:
             )
 
 
-def _sim_settings(cfg: DesignConfig, C: np.ndarray) -> SimSettings:
-    """Objective settings: the tracked output must be a plant state (a unit row of C)."""
-    track = cfg.simulation.track
-    row = C[track]
-    nz = np.flatnonzero(row)
-    if len(nz) != 1 or row[nz[0]] != 1.0:
-        raise ValueError(
-            f"simulation.track: output {track} is not a single plant state (row {row} of C); "
-            "the objectives of eq. 34 are read on plant states"
-        )
-    tracked_state = int(nz[0])
-    n = C.shape[1]
-    off = tuple(i for i in range(n) if i != tracked_state)
+def _sim_settings(cfg: DesignConfig) -> SimSettings:
+    """Objective settings: the tracked output is one plant state times a gain
+    (:func:`~jaxmode.pipeline._config.tracked_state`, checked by the config)."""
+    tracked, _ = tracked_state(cfg.plant, cfg.simulation.track)
+    n = cfg.plant.A.shape[0]
+    off = tuple(i for i in range(n) if i != tracked)
     h = cfg.simulation.horizon
     N = cfg.simulation.n_steps
     if cfg.name == "uuv" and (h, N) == (20.0, 2000):
         segments = SimSettings().segments  # the graded default grid (fast modes resolved)
     else:
         # the same grading scaled to the requested horizon and sample count
-        segments = (
-            (h * 5e-6, N // 20),
-            (h * 5e-5, N // 20),
-            (h * 0.99 / (N - N // 10), N - N // 10),
-        )
+        segments = grid_segments(h, N)
     return SimSettings(
         r_amplitude=cfg.simulation.step,
         segments=segments,
-        tracked_state=tracked_state,
+        tracked_state=tracked,
         offaxis_states=off,
     ).validated(n_states=n, n_ref=1)
 

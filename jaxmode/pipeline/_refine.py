@@ -430,7 +430,9 @@ def refine(
         raise ValueError(f"chunk must be a positive integer, got {chunk}")
     true_evals = 0
     if F0 is None or G0 is None:
-        ev0 = jax.tree_util.tree_map(np.asarray, problem.evaluate(X0))
+        # theta0 as given: a point beyond the bounds is evaluated as it is (its start is
+        # clipped into them below)
+        ev0 = jax.tree_util.tree_map(np.asarray, problem.evaluate(X0, check_bounds=False))
         F0, G0, ok0 = ev0.F, ev0.G, ev0.ok
         true_evals += len(X0)
     else:

@@ -32,6 +32,16 @@ from ._xlaflags import fast_compile_info
 
 #: Validation grid: 10 ms steps (exact ZOH, so only the plots' resolution depends on it).
 VALIDATION_DT = 0.01
+#: ... or at most this many steps over a longer horizon (beyond 200 s): the Monte Carlo keeps
+#: 64 plants × samples × (plant and controller states, outputs, inputs: about 26 floats for
+#: the UUV) × 8 bytes, 0.27 GB at the bound (a horizon of 1e6 s asked for 1e8 samples of
+#: 10 ms before, 2026-12-25).
+VALIDATION_STEPS = 20_000
+
+
+def validation_dt(horizon: float) -> float:
+    """The step of the step-response and Monte Carlo validations over ``horizon``."""
+    return max(VALIDATION_DT, float(horizon) / VALIDATION_STEPS)
 
 
 #: Rows removed by the objective limits that report.md names (results.json has all).
@@ -109,12 +119,12 @@ def constraint_dominated(front_F: np.ndarray, f: np.ndarray, feasible: bool) -> 
     return bool(len(front_F) > 0 and (not feasible or weakly_dominated(front_F, f)))
 
 
-def _sim_batch(problem, K2, r, d=None, Bd=None, plants=None):
+def _sim_batch(problem, K2, r, d=None, Bd=None, plants=None, dt=VALIDATION_DT):
     """Simulate controllers ``K2`` (batched) on the nominal plant or on ``plants`` (batched)."""
     P = problem.data.plant
 
     def one(K, plant):
-        return simulate(plant, K, r, d, VALIDATION_DT, Bd=Bd)
+        return simulate(plant, K, r, d, dt, Bd=Bd)
 
     if plants is None:
         return jax.jit(jax.vmap(lambda K: one(K, P)))(K2)
@@ -138,7 +148,8 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
     paper = None
     if is_uuv:
         Kp = uuv.paper_candidates()
-        evp = jax.tree_util.tree_map(np.asarray, problem.evaluate(Kp))
+        # the paper's designs, wherever this design's [weights] bounds put its box
+        evp = jax.tree_util.tree_map(np.asarray, problem.evaluate(Kp, check_bounds=False))
         paper = [
             {
                 **_candidate(evp, i, Kp[i], n),
@@ -155,11 +166,12 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
     thetas = result.front_x[red]
     syn = problem.synthesize(thetas)
     r_amp = problem.sim.r_amplitude
-    t_step = np.arange(0, problem.sim.horizon + VALIDATION_DT / 2, VALIDATION_DT)
+    dt_step = validation_dt(problem.sim.horizon)
+    t_step = np.arange(0, problem.sim.horizon + dt_step / 2, dt_step)
     r_step = jnp.full((len(t_step), 1), r_amp, jnp.float64)
-    step = _sim_batch(problem, syn.K2dof, r_step)
+    step = _sim_batch(problem, syn.K2dof, r_step, dt=dt_step)
     state_labels = list(cfg.plant.state_names)
-    panels = [(problem.sim.tracked_state, f"{state_labels[problem.sim.tracked_state]}")] + [
+    panels = [(problem.sim.tracked_state, tracked_label(cfg, problem))] + [
         (i, state_labels[i]) for i in problem.sim.offaxis_states
     ]
     if is_uuv:
@@ -247,7 +259,9 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             jnp.broadcast_to(P.C, (64, *P.C.shape)),
             jnp.broadcast_to(P.D, (64, *P.D.shape)),
         )
-        mc = jax.tree_util.tree_map(np.asarray, _sim_batch(problem, K_sel, r_step, plants=plants))
+        mc = jax.tree_util.tree_map(
+            np.asarray, _sim_batch(problem, K_sel, r_step, plants=plants, dt=dt_step)
+        )
         curves = {f"_{k}": mc.x[k] for k in range(64)}
         curves[f"{sel_name} nominal"] = np.asarray(step.x[ks])
         figs["monte_carlo"] = _plots.plot_time_series(
@@ -540,6 +554,16 @@ def _fmt(v: float, nd: int = 4) -> str:
     return f"{v:.{nd}f}"
 
 
+def tracked_label(cfg, problem) -> str:
+    """The tracked variable's name: its state's, or the output's where the output is the
+    state times a gain other than 1 (the problem measures the state in the output's units,
+    :meth:`Problem.from_config`)."""
+    i, track = problem.sim.tracked_state, cfg.simulation.track
+    if cfg.plant.C[track, i] == 1.0:
+        return cfg.plant.state_names[i]
+    return cfg.plant.output_names[track]
+
+
 def objective_labels(cfg, problem) -> tuple[str, ...]:
     """Names of the five objectives (eq. 34) for tables and figures: the paper's for the UUV,
     and for any other plant the ones its own state and input names give (a pendulum's report
@@ -557,7 +581,7 @@ def objective_labels(cfg, problem) -> tuple[str, ...]:
     if cfg.name == "uuv":
         return _plots.OBJECTIVE_LABELS
     names = list(cfg.plant.state_names)
-    y = names[problem.sim.tracked_state]
+    y = tracked_label(cfg, problem)
     others = ",".join(names[i] for i in problem.sim.offaxis_states) or "–"
     inputs = cfg.plant.input_names
     u = ",".join(inputs) if len(inputs) <= 3 else "u"

@@ -123,7 +123,12 @@ class ParametricSet:
         return np.concatenate([corner, interior], axis=0)
 
     def sample(self, n: int, seed: int = 0, corners: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
-        """``n`` perturbed plants as stacked ``(A [n, nx, nx], B [n, nx, nu])``."""
+        """``n`` perturbed plants as stacked ``(A [n, nx, nx], B [n, nx, nu])``.
+
+        One plant at a time on the host: ``n`` is what the caller asks for (a design's
+        ``uncertainty.n_plants`` is bounded by the config, ``MAX_PLANTS``)."""
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be a positive integer (plants to draw), got {n!r}")
         pairs = [self.apply(d) for d in self.deltas(n, seed, corners)]
         return np.stack([a for a, _ in pairs]), np.stack([b for _, b in pairs])
 

@@ -23,12 +23,14 @@ from jaxmode.pipeline._config import (
 from jaxmode.plants import uuv
 from jaxmode.robust._perturb import ParametricSet
 
+# Skogestad's distillation column G0 / (75 s + 1), realized with the outputs as states (the
+# tracked output must be one state: C = G0 and B = I / 75 is refused since 2026-12-25)
 DISTILLATION = """
 name = "column"
 [plant]
 A = [[-0.0133, 0.0], [0.0, -0.0133]]
-B = [[0.0133, 0.0], [0.0, 0.0133]]
-C = [[0.878, -0.864], [1.082, -1.096]]
+B = [[0.0116774, -0.0114912], [0.0143906, -0.0145768]]
+C = [[1.0, 0.0], [0.0, 1.0]]
 [weights]
 integrators = [true, true]
 """
@@ -143,6 +145,17 @@ def test_toml_file(tmp_path):
         ),
         ({"selection": {"hv_reference": [1.0] * 4 + [float("inf")]}}, "non-finite"),
         ({"selection": {"hv_reference": [1.0] * 4 + [1e-310]}}, "subnormal"),
+        # a review's sizes and horizons (2026-12-25): hangs, memory blow-ups and a design
+        # ending "no feasible candidate" before
+        ({"mode": {"runs": 5000}}, r"mode.runs: must be ≤ 1000 \(every run"),
+        ({"mode": {"generations": 10**6}}, "mode.generations: must be ≤ 100000"),
+        ({"mode": {"runs": 6, "pop_size": 10000}}, "18 GiB, .* mode.pop_size must be ≤ 6648"),
+        ({"mode": {"archive_size": 50000}}, "mode.archive_size must be ≤ 32608"),
+        ({"simulation": {"horizon": 1e9}}, r"finest step, horizon × 5e-06 = 5e\+03 s"),
+        (
+            {"plant": {"A": [[-1.0]], "B": [[1.0]], "C": [[1.0]], "D": [[0.5]]}},
+            r"simulation.track: output 0 has a feedthrough \(row 0 of D, \[0.5\]",
+        ),
     ],
 )
 def test_bad_config_names_the_key(raw, message):
@@ -351,3 +364,14 @@ def test_hv_reference_is_the_configured_one_and_resumes_old_checkpoints():
     spelled = config_from_dict({**raw, "selection": {"hv_reference": default}})
     assert _fingerprinted(spelled.to_dict(), np.array(default)) == _fingerprinted(base.to_dict())
     assert "hv_reference" in _fingerprinted(cfg.to_dict(), np.array(default))["selection"]
+
+
+def test_sizes_and_horizons_real_use_needs_are_accepted():
+    """The bounds of 2026-12-25 leave room: 10 000 plants or candidates (benchmarks/scaling.py
+    evaluates 10 000), 100 000 steps, a horizon of days for the UUV, a scaled tracked output."""
+    assert config_from_dict({"uncertainty": {"n_plants": 10_000}}).uncertainty.n_plants == 10_000
+    assert config_from_dict({"mode": {"pop_size": 10_000}}).mode.pop_size == 10_000
+    assert config_from_dict({"simulation": {"n_steps": 100_000}}).simulation.n_steps == 100_000
+    assert config_from_dict({"simulation": {"horizon": 1e6}}).simulation.horizon == 1e6
+    plant = {"A": [[-1.0]], "B": [[1.0]], "C": [[57.3]]}
+    assert config_from_dict({"name": "deg", "plant": plant}).plant.C[0, 0] == 57.3

@@ -20,7 +20,8 @@ from jaxmode.pipeline._refine import feasible_mask
 from jaxmode.pipeline._surrogates import chunked, make_value_and_jacobian
 from jaxmode.plants import uuv
 
-#: Feasible UUV candidates: paper K2 and K4 (Table III) and a point near K4.
+#: Feasible UUV candidates: paper K2 and K4 (Table III) and a point near K4 (two of its
+#: parameters beyond the upper bound 500: evaluated with check_bounds=False).
 K = uuv.paper_candidates()
 CANDIDATES = np.stack([K[1], K[3], K[3] * np.linspace(0.9, 1.1, 12)])
 
@@ -37,7 +38,7 @@ def jac(prob):
 
 
 def test_surrogates_track_the_true_objectives(prob, jac):
-    ev = prob.evaluate(CANDIDATES)
+    ev = prob.evaluate(CANDIDATES, check_bounds=False)
     F = np.asarray(ev.F)
     assert jac.ok.all()
     # settling times within 0.3 s (the soft exit time is T* − 1/λ, λ = 10/s), e_ss exact up to
@@ -107,7 +108,7 @@ def test_refine_rejects_bad_input(prob):
 
 def test_refine_toward_a_target(prob):
     """A target anchors the Chebyshev scalarization and picks the starts nearest to it."""
-    F = np.asarray(prob.evaluate(CANDIDATES).F)
+    F = np.asarray(prob.evaluate(CANDIDATES, check_bounds=False).F)
     w = np.full((1, 5), 0.2)
     # a target more than twice as bad as K4 in every objective (plus 5 % of the reference
     # point: K4's overshoot is 0): the scalarization starts below zero (every log ratio below
@@ -134,7 +135,7 @@ def test_refine_toward_a_target(prob):
 
 def test_search_toward_a_target(prob):
     """The derivative-free phase: true evaluations only, moves toward the target."""
-    ev = prob.evaluate(CANDIDATES)
+    ev = prob.evaluate(CANDIDATES, check_bounds=False)
     F, G = np.asarray(ev.F), np.asarray(ev.G)
     ref = hv_reference(prob)
     delta = 1e-3 * ref
@@ -292,7 +293,7 @@ def test_cli_refine_bad_input(tmp_path):
         (["--weightings", "nan,1,1,1,1"], "--weightings: every weight must be a finite"),
         (["--lr", "inf"], "--lr: the step size must be a finite number > 0"),
         (["--weightings", "0,0,0,0,0"], "--weightings: each row needs a positive sum"),
-        (["--starts", "-1"], "--starts: must be ≥ 0"),
+        (["--starts", "-1"], "--starts must be ≥ 0"),
     ):
         out = runner.invoke(app, ["refine", str(tmp_path), *args])
         assert out.exit_code == 2 and message in out.output, out.output

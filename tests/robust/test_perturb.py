@@ -64,3 +64,10 @@ def test_the_default_design_uses_the_uuv_set():
     np.testing.assert_array_equal(
         A, uuv.perturbed_plants(cfg.uncertainty.n_plants, cfg.uncertainty.seed)[0]
     )
+
+
+def test_sample_names_a_bad_count():
+    ps = uuv.parametric_set()
+    for n in (0, 2.5, "4", True):
+        with pytest.raises(ValueError, match="n must be a positive integer"):
+            ps.sample(n)
