@@ -201,7 +201,8 @@ def resolve_targets(cfg, problem) -> tuple[np.ndarray, tuple[str, ...]]:
                 f"mode.targets: {names[0]} has {K.shape[1]} parameters (Table III), this "
                 f"design {np.shape(problem.bounds[0])[0]}: give {n_obj} objective values"
             )
-        cand_F = np.asarray(problem.evaluate(K).F)
+        # the candidates as given, inside the design's [weights] bounds or not
+        cand_F = np.asarray(problem.evaluate(K, check_bounds=False).F)
     for t in entries:
         if isinstance(t, str):
             key = t.strip().upper()

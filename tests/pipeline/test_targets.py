@@ -5,6 +5,7 @@ update. The design loop's side is in test_pipeline.py."""
 import numpy as np
 import pytest
 
+import jaxmode as jm
 from jaxmode.pipeline import _targets as T
 
 
@@ -137,3 +138,32 @@ def test_a_stalled_step_starts_again():
         np.full(2, 1e-3), sigma0=0.3, generation=1,
     )  # fmt: skip
     assert new.sigma[0, 0] == 0.3
+
+
+def test_a_paper_target_outside_the_configured_box_is_still_evaluated():
+    """``targets = ["K2"]`` on a UUV design whose ``[weights]`` box excludes K2 (its second
+    parameter is 448.6, the box here ends at 400): ``Problem.evaluate`` refuses such a θ by
+    default, and the target's evaluation asks for it explicitly. The problem stands in for
+    the UUV's with the real bounds check and objectives read off θ (no compile)."""
+    from types import SimpleNamespace
+
+    from jaxmode.pipeline._config import config_from_dict
+    from jaxmode.pipeline._problem import Problem
+
+    class Boxed:
+        n_obj, hv_ref = 5, None
+        bounds = (np.zeros(12), np.full(12, 400.0))
+        sim = SimpleNamespace(horizon=20.0, r_amplitude=0.2)
+
+        def evaluate(self, theta, *, check_bounds=True):
+            if check_bounds:
+                Problem._check_bounds(self, theta)
+            return SimpleNamespace(F=np.asarray(theta)[:, :5] / 100.0)
+
+    K2 = np.asarray(jm.uuv.paper_candidates())[1:2]
+    with pytest.raises(ValueError, match=r"outside parameter 1's bounds \[0, 400\]"):
+        Boxed().evaluate(K2)
+    cfg = config_from_dict({"mode": {"targets": ["K2"]}})
+    values, labels = T.resolve_targets(cfg, Boxed())
+    assert labels == ("K2",)
+    np.testing.assert_array_equal(values[0], K2[0, :5] / 100.0)
