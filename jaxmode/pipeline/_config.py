@@ -299,7 +299,7 @@ def _matrix(key: str, value: Any) -> np.ndarray:
 MAX_SIZE, MAX_SEED = 2**31 - 1, 2**63 - 1
 
 # Upper bounds of the size settings: generous for real use, below what exhausts the memory of
-# a large machine or never ends (a review, 2026-12-25: n_plants = 1e8 hung in
+# a large machine or never ends (a review, 2026-12-24: n_plants = 1e8 hung in
 # ParametricSet.sample, with 1e8 × (n² + n m) × 8 bytes of plants still to come). Memory is
 # the product of the sizes × 8 bytes (16 for complex):
 #: ``uncertainty.n_plants``: building the problem holds about 3 MB a perturbed plant of the
@@ -345,7 +345,7 @@ def grid_segments(horizon: float, n_steps: int) -> tuple[tuple[float, int], ...]
 
 
 def _check_horizon(plant: PlantConfig, horizon: float, n_steps: int) -> None:
-    """Refuse a horizon whose time grid cannot simulate the plant (a review, 2026-12-25:
+    """Refuse a horizon whose time grid cannot simulate the plant (a review, 2026-12-24:
     ``horizon = 1e300`` designed to "no feasible candidate", and 1e9 s gave the five UUV
     candidates one settling time, 4 900 s, and one overshoot, 12.5 %).
 

@@ -35,7 +35,7 @@ VALIDATION_DT = 0.01
 #: ... or at most this many steps over a longer horizon (beyond 200 s): the Monte Carlo keeps
 #: 64 plants × samples × (plant and controller states, outputs, inputs: about 26 floats for
 #: the UUV) × 8 bytes, 0.27 GB at the bound (a horizon of 1e6 s asked for 1e8 samples of
-#: 10 ms before, 2026-12-25).
+#: 10 ms before, 2026-12-24).
 VALIDATION_STEPS = 20_000
 
 

@@ -24,7 +24,7 @@ from jaxmode.plants import uuv
 from jaxmode.robust._perturb import ParametricSet
 
 # Skogestad's distillation column G0 / (75 s + 1), realized with the outputs as states (the
-# tracked output must be one state: C = G0 and B = I / 75 is refused since 2026-12-25)
+# tracked output must be one state: C = G0 and B = I / 75 is refused since 2026-12-24)
 DISTILLATION = """
 name = "column"
 [plant]
@@ -145,7 +145,7 @@ def test_toml_file(tmp_path):
         ),
         ({"selection": {"hv_reference": [1.0] * 4 + [float("inf")]}}, "non-finite"),
         ({"selection": {"hv_reference": [1.0] * 4 + [1e-310]}}, "subnormal"),
-        # a review's sizes and horizons (2026-12-25): hangs, memory blow-ups and a design
+        # a review's sizes and horizons (2026-12-24): hangs, memory blow-ups and a design
         # ending "no feasible candidate" before
         ({"mode": {"runs": 5000}}, r"mode.runs: must be ≤ 1000 \(every run"),
         ({"mode": {"generations": 10**6}}, "mode.generations: must be ≤ 100000"),
@@ -367,7 +367,7 @@ def test_hv_reference_is_the_configured_one_and_resumes_old_checkpoints():
 
 
 def test_sizes_and_horizons_real_use_needs_are_accepted():
-    """The bounds of 2026-12-25 leave room: 10 000 plants or candidates (benchmarks/scaling.py
+    """The bounds of 2026-12-24 leave room: 10 000 plants or candidates (benchmarks/scaling.py
     evaluates 10 000), 100 000 steps, a horizon of days for the UUV, a scaled tracked output."""
     assert config_from_dict({"uncertainty": {"n_plants": 10_000}}).uncertainty.n_plants == 10_000
     assert config_from_dict({"mode": {"pop_size": 10_000}}).mode.pop_size == 10_000

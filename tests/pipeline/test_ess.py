@@ -68,7 +68,7 @@ def _lightly_damped(c: float) -> Problem:
 
 def test_a_scaled_tracked_output_has_the_objectives_of_the_state():
     """A tracked output that is a state in other units (``C = [[57.3]]``: degrees of a state in
-    radians) was refused when the problem was built (2026-12-25). The loop and the ν-gap see
+    radians) was refused when the problem was built (2026-12-24). The loop and the ν-gap see
     inputs and outputs only: with the output weight divided by the same 57.3 the shaped plant
     is the unscaled one, and for the same reference step the output follows the unscaled
     state's response, the input 57.3 times smaller. So the settling times, the overshoot,
