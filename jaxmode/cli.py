@@ -109,11 +109,13 @@ def design(
         "--target",
         help="A design to beat, searched inside the budget (repeatable): a paper candidate "
         "K1..K5 (UUV) or 5 comma-separated objective values. Each generation gives "
-        "--target-trials of its trials to an evolution strategy toward each target not yet "
-        "reached.",
+        "--target-trials of its trials to an evolution strategy; the targets not yet reached "
+        "share them in turn.",
     ),
     target_trials: int | None = typer.Option(
-        None, help="With --target: trials of each generation given to the targets (default 8)."
+        None,
+        help="With --target: trials of each generation given to the targets, shared in turn "
+        "(default 8).",
     ),
     cache: bool = typer.Option(True, "--cache/--no-cache", help=_CACHE_HELP),
 ) -> None:
@@ -452,7 +454,9 @@ def refine(
         if info.get("phase") == "search":
             typer.echo(
                 f"  search round {info['step']:3d}/{info['steps']}  best achievement value "
-                f"{info['best']:+.5f} (≤ 0: target reached)  ({info['seconds']:.1f} s)",
+                f"{info['best']:+.5f} ("
+                + ("target reached" if info["best"] <= 0 else "not reached: it must be ≤ 0")
+                + f")  ({info['seconds']:.1f} s)",
                 err=True,
             )
         else:
@@ -514,8 +518,13 @@ def refine(
 
 
 @app.command()
-def info() -> None:
+def info(
+    cache: bool = typer.Option(True, "--cache/--no-cache", help=_CACHE_HELP),
+) -> None:
     """Print the embedded UUV model and the γ_min of the paper's five candidates."""
+    # the synthesis of the five candidates compiles for tens of seconds: a second call loads
+    # it from the cache (a review: 76 s, then 44 s, without one)
+    _setup_cache(cache)
     import jax
 
     import jaxmode as jm

@@ -158,16 +158,23 @@ def plot_time_series(
     return _save(fig, path)
 
 
-def plot_hv_history(history: np.ndarray, path: str | Path) -> Path:
-    """Hypervolume of each run's archive per generation, ``history [runs, generations]``."""
+def plot_hv_history(history: np.ndarray, path: str | Path, front_hv: float | None = None) -> Path:
+    """Hypervolume of each run's archive per generation, ``history [runs, generations]``.
+
+    The engine's archive is a bounded subset of what the search evaluated (its truncation can
+    lower its HV from one generation to the next); ``front_hv``, the HV of the front of every
+    evaluated design that the report gives, is drawn beside it so the two are not confused."""
     history = np.atleast_2d(np.asarray(history, float))
     fig, ax = plt.subplots(figsize=(6, 3.5))
     gens = np.arange(1, history.shape[1] + 1)
     for r, h in enumerate(history):
-        ax.plot(gens, h, marker="o", ms=3, label=f"run {r + 1}")
+        ax.plot(gens, h, marker="o", ms=3, label=f"run {r + 1}: engine archive")
+    if front_hv is not None and np.isfinite(front_hv):
+        ax.axhline(front_hv, color="k", ls="--", lw=1,
+                   label=f"final front, every evaluated design: {front_hv:.4f}")  # fmt: skip
     ax.set_xlabel("generation")
     ax.set_ylabel("hypervolume (normalized objectives)")
-    ax.set_title("Archive hypervolume per generation")
+    ax.set_title("Hypervolume per generation (engine archive, Monte Carlo)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     return _save(fig, path)

@@ -289,7 +289,10 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             figs["mu"] = robust_res.pop("figure")
 
     # HV history (per run) and the front
-    figs["hv"] = _plots.plot_hv_history(np.asarray(result.state.hv), fig / "hv_history.png").name
+    front_hv = normalized_hv(front.F, result.hv_ref)
+    figs["hv"] = _plots.plot_hv_history(
+        np.asarray(result.state.hv), fig / "hv_history.png", front_hv=front_hv
+    ).name
     marks = (
         {
             n: paper[i] and np.array([paper[i]["objectives"][k] for k in OBJECTIVE_NAMES])
@@ -340,7 +343,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
             "gamma_min": front.gamma_min.tolist(),
             "nugap_max": front.nugap.tolist(),
             "margin": front.margin.tolist(),
-            "hv": normalized_hv(front.F, result.hv_ref),
+            "hv": front_hv,
         },
         # [selection] limits: the front rows removed before the reduction, and why
         "limits": {
@@ -369,6 +372,16 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "paper_candidates": paper,
         "validation": validation,
         "robstab": robust_res,
+        # why there is no μ analysis (None where there is one): the report says it
+        "mu_skipped": None
+        if robust_res is not None
+        else (
+            "--no-mu"
+            if not robust
+            else "μ analysis runs on the UUV design's parametric model only"
+            if not is_uuv
+            else "no parametric uncertainty"
+        ),
         "figures": {k: f"figures/{v}" for k, v in figs.items()},
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -439,7 +452,10 @@ def _proof_line(pr: dict | None, sel: dict) -> str:
         f"{sel['margin']:.6f})"
     )
     if pr["robust_proven"]:
-        return head + ": robust stability for every plant of the set is proven."
+        return (
+            head + f": robust stability is proven for each of the {pr['n_plants']} sampled plants "
+            "(the ±% box between them is μ analysis's question)."
+        )
     why = (
         "a bracket did not close"
         if not (pr["nugap_proven"] and pr["margin_lower"] > 0)
@@ -637,8 +653,9 @@ def _markdown(res: dict, name: str) -> str:
         "the initial population included), "
         + (f"CR {s['CR']}, F {s['F']}, " if s.get("engine", "spmode") == "spmode" else "")
         + f"α {s['alpha']}, archive {s['archive_size']}, "
-        f"reduced to {s['reduce_to']}; seed {s['seed']}. Total time "
-        f"{res['timings']['total_s']:.1f} s (first generation incl. compile "
+        f"reduced to {s['reduce_to']}; seed {s['seed']}. The search took "
+        f"{res['timings']['total_s']:.1f} s, setup included (the validation and this report "
+        "after it are not counted; first generation incl. compile "
         f"{res['timings']['first_generation_s']:.1f} s).",
         "",
         _cache_line(res.get("compilation_cache")),
@@ -668,8 +685,8 @@ def _markdown(res: dict, name: str) -> str:
         )
         L += [
             f"Target {t['target']} (searched inside the budget with {t['trials']} of its "
-            f"trials): {when}; best achievement value {t['achievement']:+.4f} (≤ 0: at least "
-            "as good in every objective); the front "
+            f"trials): {when}; best achievement value {t['achievement']:+.4f} (a value ≤ 0 is at "
+            "least as good in every objective); the front "
             + ("weakly dominates it." if t["weakly_dominated_by_front"] else "does not."),
             "",
         ]
@@ -701,8 +718,10 @@ def _markdown(res: dict, name: str) -> str:
         else:
             L += [f"Objective limits ({spec}) removed no front member.", ""]
     sel = res["selected"]
+    n_pl = (res.get("nugap_grid") or {}).get("n_plants")
+    sampled = f"each of the {n_pl} sampled perturbed plants" if n_pl else "every sampled plant"
     verdict = (
-        "robustly stable for every plant of the perturbed set: max δν "
+        f"robustly stable for {sampled} by the ν-gap test: max δν "
         f"{sel['nugap_max']:.3f} < b(Ps, K∞) {sel['margin']:.3f}"
         if sel["nugap_max"] < sel["margin"]
         else "NOT guaranteed robust by the ν-gap test "
@@ -719,6 +738,18 @@ def _markdown(res: dict, name: str) -> str:
     rs = res.get("robstab")
     if rs:
         L += ["", f"μ analysis (robstab): {rs.get('report', '')}"]
+        tv = rs.get("paper_table_v")
+        if tv:
+            L += [
+                "",
+                f"The paper's Table V, for its own selected design and uncertainty model: "
+                f"stability margin between {tv['lower']:g} and {tv['upper']:g} (it tolerates "
+                f"{100 * tv['lower']:.1f} % of its modeled uncertainty); here, for "
+                f"{sel['name']} and the ±{res['settings']['uncertainty']['percent']:g} % set "
+                f"above: between {rs['lower']:.4g} and {rs['upper']:.4g}.",
+            ]
+    elif res.get("mu_skipped"):
+        L += ["", f"μ analysis: not run ({res['mu_skipped']})."]
     mc = res["validation"].get("monte_carlo")
     if mc:
         L += [
@@ -797,7 +828,8 @@ def _markdown(res: dict, name: str) -> str:
             "",
             "RRNC is reproduced exactly by γ_min. The time-domain columns are not "
             "reproducible from the paper's data, and RRVG matches the ν-gap of the UNshaped "
-            "plants, not the shaped-plant constraint used here (see DESIGN.md).",
+            'plants, not the shaped-plant constraint used here (README, "Definitions and '
+            'modelling choices").',
         ]
     L += ["", "## Figures", ""]
     for k, v in res["figures"].items():

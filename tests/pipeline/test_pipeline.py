@@ -227,7 +227,13 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     assert pr["nugap_attained"] <= pr["nugap_bound"] <= pr["nugap_attained"] * (1 + 3e-6)
     assert abs(pr["nugap_attained"] - sel["nugap_max"]) < 1e-6
     assert pr["margin_lower"] <= sel["margin"] + 1e-9 <= pr["margin_attained"] + 2e-9
-    assert "robust stability for every plant of the set is proven" in report
+    assert "robust stability is proven for each of the 64 sampled plants" in report
+    assert "robustly stable for each of the 64 sampled perturbed plants by the ν-gap" in report
+    # robust=False: the report says why there is no μ analysis, and nothing claims one
+    assert saved["mu_skipped"] == "--no-mu" and saved["robstab"] is None
+    assert "μ analysis: not run (--no-mu)." in report and "robstab):" not in report
+    # the time given is the search's, named as such
+    assert "The search took " in report and "Total time" not in report
 
 
 def test_resume_gives_the_same_archive(problem, tmp_path):
