@@ -43,7 +43,8 @@ def hypervolume(F, ref, valid=None) -> float:
 
     Examples
     --------
-    >>> hypervolume([[0.0, 1.0], [1.0, 0.0]], ref=[2.0, 2.0])
+    >>> import jaxmode as jm
+    >>> jm.hypervolume([[0.0, 1.0], [1.0, 0.0]], ref=[2.0, 2.0])
     3.0
     """
     F = np.asarray(F, dtype=np.float64)

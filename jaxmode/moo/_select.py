@@ -53,9 +53,12 @@ def select(F: np.ndarray, rule: str = "knee", priorities: Sequence[float] | None
 
     Examples
     --------
-    >>> select(np.array([[0.0, 1.0], [0.4, 0.4], [1.0, 0.0]]))
+    >>> import numpy as np
+    >>> import jaxmode as jm
+    >>> F = np.array([[0.0, 1.0], [0.4, 0.4], [1.0, 0.0]])
+    >>> jm.select(F)
     1
-    >>> select(np.array([[0.0, 1.0], [0.4, 0.4], [1.0, 0.0]]), "priorities", [1.0, 0.1])
+    >>> jm.select(F, "priorities", [1.0, 0.1])
     0
     """
     if rule not in RULES:

@@ -219,8 +219,31 @@ class DesignConfig:
 
 
 def default_config() -> DesignConfig:
-    """The paper's UUV case and budget (5 280 evaluations: one run of 80 × 66 generations
-    for the default engine, the paper's 6 runs × 11 for ``engine = "spmode"``)."""
+    """The paper's UUV case and budget of 5 280 evaluations.
+
+    The evaluations of the initial population count: the default engine spends the budget as
+    one run of population 80, the initial population and then 65 generations, 1 × 80 × (65 + 1)
+    evaluations; with ``engine = "spmode"`` (:func:`with_overrides`, or ``[mode] engine`` in a
+    file) the defaults are the paper's 6 runs × 80 × (10 + 1).
+
+    Returns
+    -------
+    DesignConfig
+        The UUV's nominal plant and every other table at its default (the module notes list
+        them).
+
+    Examples
+    --------
+    >>> import jaxmode as jm
+    >>> md = jm.default_config().mode
+    >>> md.engine, md.runs, md.pop_size, md.generations
+    ('default', 1, 80, 65)
+    >>> md.runs * md.pop_size * (md.generations + 1)  # the initial population counts
+    5280
+    >>> md = jm.with_overrides(jm.default_config(), mode={"engine": "spmode"}).mode
+    >>> md.runs, md.pop_size, md.generations, md.runs * md.pop_size * (md.generations + 1)
+    (6, 80, 10, 5280)
+    """
     P = uuv.nominal_plant()
     plant = PlantConfig(
         A=np.asarray(P.A),
@@ -544,10 +567,11 @@ def with_overrides(
 
     Examples
     --------
-    >>> cfg = with_overrides(default_config(), mode={"generations": 3})
+    >>> import jaxmode as jm
+    >>> cfg = jm.with_overrides(jm.default_config(), mode={"generations": 3})
     >>> cfg.mode.generations, cfg.mode.runs
     (3, 1)
-    >>> cfg = with_overrides(default_config(), mode={"engine": "spmode"})
+    >>> cfg = jm.with_overrides(jm.default_config(), mode={"engine": "spmode"})
     >>> cfg.mode.runs, cfg.mode.generations
     (6, 10)
     """
@@ -962,12 +986,57 @@ def config_from_dict(raw: dict[str, Any]) -> DesignConfig:
 def load_config(path: str | Path) -> DesignConfig:
     """Read and validate a TOML design file.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A UTF-8 TOML file in the format of the module notes: every table and key is
+        optional, and those left out take the UUV defaults of :func:`default_config`.
+
+    Returns
+    -------
+    DesignConfig
+        The validated configuration (:func:`config_from_dict` of the file's tables).
+
     Raises
     ------
+    TypeError
+        If ``path`` is not a ``str`` or path-like object.
     FileNotFoundError
         If the file does not exist.
     ConfigError
-        For a syntax error or any invalid key (the message names it).
+        If ``path`` is a folder or cannot be read as UTF-8 text, for a TOML syntax error, or
+        for any unknown or invalid key (the message names it).
+
+    Examples
+    --------
+    >>> import pathlib
+    >>> import shutil
+    >>> import tempfile
+    >>> import jaxmode as jm
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> path = folder / "design.toml"
+    >>> _ = path.write_text('''
+    ... [mode]
+    ... generations = 3
+    ... [selection]
+    ... rule = "priorities"
+    ... priorities = [4, 1, 1, 1, 1]
+    ... ''', encoding="utf-8")
+    >>> cfg = jm.load_config(path)
+    >>> cfg.name, cfg.mode.runs, cfg.mode.generations, cfg.selection.rule
+    ('uuv', 1, 3, 'priorities')
+    >>> cfg.selection.priorities
+    (4.0, 1.0, 1.0, 1.0, 1.0)
+    >>> _ = path.write_text('''
+    ... [mode]
+    ... generation = 3
+    ... ''', encoding="utf-8")
+    >>> try:
+    ...     jm.load_config(path)
+    ... except jm.ConfigError as exc:
+    ...     print(exc)  # doctest: +ELLIPSIS
+    unknown key mode.'generation' (known: ['CR', 'F', ...])
+    >>> shutil.rmtree(folder)
     """
     if not isinstance(path, str | os.PathLike):
         raise TypeError(f"load_config: path must be a str or Path, got {type(path).__name__}")

@@ -373,6 +373,18 @@ class Problem:
             finite entry lies outside :attr:`bounds` (by more than 1e-9 of the box's width: a
             log search's ``exp(z) − s`` can sit a rounding step beyond its bound). Non-finite
             entries are evaluated (as infeasible candidates), not rejected.
+
+        Examples
+        --------
+        The paper's five candidates (Table III) on the UUV problem. Skipped when doctests
+        run: building the problem takes seconds and the first evaluation compiles the stages
+        for tens of seconds.
+
+        >>> import jaxmode as jm
+        >>> prob = jm.Problem.from_config()  # doctest: +SKIP
+        >>> ev = prob.evaluate(jm.uuv.paper_candidates())  # doctest: +SKIP
+        >>> ev.F.shape, ev.G.shape, ev.ok.tolist()  # doctest: +SKIP
+        ((5, 5), (5, 2), [True, True, True, True, True])
         """
         theta = self._checked_theta(theta)
         if check_bounds:

@@ -140,7 +140,8 @@ def ncfmargin(P, K, sign: int = -1) -> tuple[float, float]:
     Examples
     --------
     >>> import control
-    >>> b, w = ncfmargin(control.tf([1.0], [1.0, 1.0]), 1.0)  # 1/(s+1) with u = -y
+    >>> import jaxmode as jm
+    >>> b, w = jm.ncfmargin(control.tf([1.0], [1.0, 1.0]), 1.0)  # 1/(s+1) with u = -y
     >>> round(b, 6), w  # b(ω)² = (4 + ω²) / (2 (2 + ω²)) decreases to 1/2 as ω → ∞
     (0.707107, inf)
     """

@@ -945,10 +945,13 @@ def nugap(G1, G2, omega=None) -> tuple[float, float]:
     Examples
     --------
     >>> import control
-    >>> v, w = nugap(control.tf([1.0], [1.0, -0.001]), control.tf([1.0], [1.0, 0.001]))
-    >>> round(v, 4)  # MATLAB's gapmetric documentation example
+    >>> import jaxmode as jm
+    >>> G1 = control.tf([1.0], [1.0, -0.001])  # MATLAB's gapmetric documentation example
+    >>> G2 = control.tf([1.0], [1.0, 0.001])
+    >>> v, w = jm.nugap(G1, G2)
+    >>> round(v, 4)
     0.002
-    >>> nugap(control.tf([1.0], [1.0, 10.0]), control.tf([1.0], [1.0, -10.0]))[0]
+    >>> jm.nugap(control.tf([1.0], [1.0, 10.0]), control.tf([1.0], [1.0, -10.0]))[0]
     1.0
     """
     S1 = _as_checked_ss(G1, "G1")

@@ -101,10 +101,11 @@ def closed_loop(
 
     Examples
     --------
+    >>> import jax.numpy as jnp
     >>> import jaxmode as jm
     >>> P = jm.ss([[0.0]], [[1.0]], [[1.0]])          # integrator
     >>> K = jm.static_gain(jnp.array([[-2.0, 2.0]]))  # u = 2 (r - y)
-    >>> cl = closed_loop(P, K)
+    >>> cl = jm.closed_loop(P, K)
     >>> float(cl.sys.A[0, 0])
     -2.0
     """
@@ -290,10 +291,11 @@ def simulate(
 
     Examples
     --------
+    >>> import jax.numpy as jnp
     >>> import jaxmode as jm
-    >>> P = jm.ss([[0.0]], [[1.0]], [[1.0]])
-    >>> K = jm.static_gain(jnp.array([[-2.0, 2.0]]))
-    >>> res = simulate(P, K, jnp.ones((101, 1)), None, 0.01)
+    >>> P = jm.ss([[0.0]], [[1.0]], [[1.0]])          # integrator
+    >>> K = jm.static_gain(jnp.array([[-2.0, 2.0]]))  # u = 2 (r - y)
+    >>> res = jm.simulate(P, K, jnp.ones((101, 1)), None, 0.01)  # unit step, 1 s
     >>> round(float(res.y[-1, 0]), 4)  # 1 - exp(-2)
     0.8647
     """
