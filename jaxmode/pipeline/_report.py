@@ -454,7 +454,7 @@ def _proof_line(pr: dict | None, sel: dict) -> str:
     if pr["robust_proven"]:
         return (
             head + f": robust stability is proven for each of the {pr['n_plants']} sampled plants "
-            "(the ±% box between them is μ analysis's question)."
+            "(whether the whole uncertainty box between them is stable is μ analysis's question)."
         )
     why = (
         "a bracket did not close"

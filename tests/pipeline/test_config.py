@@ -375,3 +375,23 @@ def test_sizes_and_horizons_real_use_needs_are_accepted():
     assert config_from_dict({"simulation": {"horizon": 1e6}}).simulation.horizon == 1e6
     plant = {"A": [[-1.0]], "B": [[1.0]], "C": [[57.3]]}
     assert config_from_dict({"name": "deg", "plant": plant}).plant.C[0, 0] == 57.3
+
+
+def test_the_readme_example_config_loads(tmp_path):
+    """README's "Another plant" TOML loads as written (a review found it out of step: a 20 s
+    horizon for a 75 s plant and an actuator reference point below every design's peak)."""
+    from pathlib import Path
+
+    from jaxmode.pipeline._config import load_config
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Another plant") :]
+    start = section.index("```toml\n") + len("```toml\n")
+    body = section[start : section.index("\n```", start)]
+    path = tmp_path / "column.toml"
+    path.write_text(body, encoding="utf-8")
+    cfg = load_config(path)
+    assert cfg.name == "column" and cfg.simulation.horizon == 80.0
+    assert len(cfg.mode.targets) == 1 and cfg.selection.hv_reference == (80.0, 10.0, 1.0, 80.0, 20.0)
+    # the target's settling times lie inside the horizon, where they can bind
+    assert max(cfg.mode.targets[0][0], cfg.mode.targets[0][3]) < cfg.simulation.horizon
