@@ -154,6 +154,32 @@ def feasible_mask(F: np.ndarray, G: np.ndarray, ok: np.ndarray | None = None) ->
     return m if ok is None else m & np.asarray(ok, bool)
 
 
+def _first_of_each_point(entered: np.ndarray, cF: np.ndarray, kept_F: np.ndarray) -> np.ndarray:
+    """``entered`` less the candidates whose objective vector another entered candidate
+    (earlier in order) or a kept original point already has: non-dominance lets copies of one
+    point all survive, and a review found three copies counted as three that "entered" (two
+    starts reaching one bound of the box give the same design). ``cF [n_cand, n_obj]``."""
+    entered = np.array(entered, bool)
+    seen = {tuple(f) for f in np.asarray(kept_F, float)}
+    for i in np.flatnonzero(entered):
+        key = tuple(np.asarray(cF[i], float))
+        if key in seen:
+            entered[i] = False
+        else:
+            seen.add(key)
+    return entered
+
+
+def _limits_broken(F: np.ndarray, settings: dict | None) -> list[list[str]]:
+    """Per row of ``F``, the names of the design's ``[selection] limits`` it breaks (the
+    settings of its results.json; none without limits)."""
+    from ._config import OBJECTIVE_NAMES
+
+    lim = dict((settings or {}).get("selection", {}).get("limits") or {})
+    cols = {k: OBJECTIVE_NAMES.index(k) for k in lim if k in OBJECTIVE_NAMES}
+    return [[k for k, j in cols.items() if f[j] > lim[k]] for f in np.asarray(F, float)]
+
+
 def _dominates(Fa: np.ndarray, Fb: np.ndarray) -> np.ndarray:
     """``[len(Fa), len(Fb)]``: row a dominates row b (minimization)."""
     le = np.all(Fa[:, None, :] <= Fb[None, :, :], axis=-1)
@@ -601,6 +627,7 @@ def refine(
     pool_valid = np.concatenate([np.ones(len(Fo), bool), cfeas])
     nd = np.asarray(nondominated_mask(jnp.asarray(pool_F), jnp.asarray(pool_valid))) & pool_valid
     keep_o, entered = nd[: len(Fo)], nd[len(Fo) :]
+    entered = _first_of_each_point(entered, cF, Fo[keep_o])
     dom = _dominates(np.where(cfeas[:, None], cF, np.inf), Fo) & cfeas[:, None]
     front_x = np.concatenate([Xo[keep_o], cx[entered]])
     front_F = np.concatenate([Fo[keep_o], cF[entered]])
@@ -690,6 +717,11 @@ def write_refine_report(
     labels = OBJECTIVE_LABELS if labels is None else tuple(labels)
     names = list(OBJECTIVE_NAMES)
     ent = res.entered
+    # the design's [selection] limits: an entered point beyond them is no design to keep
+    broken = _limits_broken(res.candidates_F[ent], settings)
+    n_beyond = sum(bool(b) for b in broken)
+    lim = dict((settings or {}).get("selection", {}).get("limits") or {})
+    limit_spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim.items())
     data = {
         "objective_names": names,
         "hv_reference": res.hv_ref.tolist(),
@@ -721,8 +753,9 @@ def write_refine_report(
                 "G": res.candidates_G[i].tolist(),
                 "member": int(res.candidates_member[i]),
                 "dominates_original": np.flatnonzero(res.dominates[i]).tolist(),
+                "beyond_limits": broken[k],
             }
-            for i in np.flatnonzero(ent)
+            for k, i in enumerate(np.flatnonzero(ent))
         ],
         "history": np.where(np.isfinite(res.history), res.history, None).tolist(),
     }
@@ -788,7 +821,13 @@ def write_refine_report(
         + f"{len(res.candidates_x)} refined iterates re-evaluated, "
         f"{int(res.candidates_feasible.sum())} feasible",
         f"- {res.n_entered} entered the front ({len(res.front_x)} points now); they dominate "
-        f"{res.n_dominated_originals} of the {len(res.original_x)} original points",
+        f"{res.n_dominated_originals} of the {len(res.original_x)} original points"
+        + (
+            f"; {n_beyond} of them break the design's objective limits ({limit_spec}), which "
+            "its selection would remove"
+            if n_beyond
+            else ""
+        ),
         "",
         "![front before/after](refine.png)",
         "",
@@ -802,14 +841,14 @@ def write_refine_report(
         md += [
             "| refined point | "
             + " | ".join(md_cell(lab) for lab in labels)
-            + " | dominates originals |",
-            "|---" * (len(names) + 2) + "|",
+            + " | dominates originals | beyond the limits |",
+            "|---" * (len(names) + 3) + "|",
         ]
         for k, i in enumerate(np.flatnonzero(ent)[:30]):
             md.append(
                 f"| R{k + 1} | "
                 + " | ".join(f"{v:.4g}" for v in res.candidates_F[i])
-                + f" | {int(res.dominates[i].sum())} |"
+                + f" | {int(res.dominates[i].sum())} | {', '.join(broken[k]) or '—'} |"
             )
     (out / "refine.md").write_text("\n".join(md) + "\n")
     return data

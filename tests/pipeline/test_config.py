@@ -392,6 +392,7 @@ def test_the_readme_example_config_loads(tmp_path):
     path.write_text(body, encoding="utf-8")
     cfg = load_config(path)
     assert cfg.name == "column" and cfg.simulation.horizon == 80.0
-    assert len(cfg.mode.targets) == 1 and cfg.selection.hv_reference == (80.0, 10.0, 1.0, 80.0, 20.0)
+    assert len(cfg.mode.targets) == 1
+    assert cfg.selection.hv_reference == (80.0, 10.0, 1.0, 80.0, 20.0)
     # the target's settling times lie inside the horizon, where they can bind
     assert max(cfg.mode.targets[0][0], cfg.mode.targets[0][3]) < cfg.simulation.horizon

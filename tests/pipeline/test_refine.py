@@ -363,4 +363,25 @@ def test_refine_report_with_a_zero_hv_and_a_plants_own_labels(tmp_path):
     write_refine_report(res, tmp_path, labels=labels)
     md = (tmp_path / "refine.md").read_text()
     assert "| refined point | t_s(phi) [s] | overshoot(phi) [%] | \\|e_ss(phi)\\| |" in md
-    assert "max \\|u1\\| | dominates originals |" in md
+    assert "max \\|u1\\| | dominates originals | beyond the limits |" in md
+    # the design's [selection] limits: an entered point beyond them is named as such
+    settings = {"selection": {"limits": [["ts_theta", 1.5], ["overshoot", 30.0]]}}
+    saved = write_refine_report(res, tmp_path, settings=settings, labels=labels)
+    md = (tmp_path / "refine.md").read_text()
+    assert res.candidates_F[0, 0] > 1.5 and res.candidates_F[0, 1] < 30.0
+    assert saved["entered"][0]["beyond_limits"] == ["ts_theta"]
+    assert "1 of them break the design's objective limits (ts_theta ≤ 1.5, overshoot ≤ 30)" in md
+    assert md.rstrip().endswith("| ts_theta |")
+
+
+def test_copies_of_one_point_enter_the_front_once():
+    """Refined candidates with one objective vector count once, and not at all where a kept
+    original point has it (a review: three copies counted as three that entered)."""
+    from jaxmode.pipeline._refine import _first_of_each_point, _limits_broken
+
+    cF = np.array([[1.0, 2.0], [1.0, 2.0], [0.5, 3.0], [1.0, 2.0], [2.0, 1.0], [0.5, 3.0]])
+    entered = np.array([True, True, True, False, True, True])
+    kept = np.array([[2.0, 1.0], [9.0, 9.0]])
+    got = _first_of_each_point(entered, cF, kept)
+    np.testing.assert_array_equal(got, [True, False, True, False, False, False])
+    assert _limits_broken(cF[:2], None) == [[], []]
