@@ -227,7 +227,11 @@ def design(
 
     def progress(info: dict) -> None:
         if bar is not None:
-            bar.update(1)
+            g = info.get("generation")
+            if g is not None and bar.n == 0 and g > 0:  # a resume: say so, start the bar there
+                bar.write(f"resumed from the checkpoint: generations 0-{g - 1} done before")
+            # generation g done (0: the initial population) of generations + 1
+            bar.update(1 if g is None else g + 1 - bar.n)
             # the archive's HV (the front of every evaluated design, larger, is scored at
             # the end); the front's size shows how it grows
             post = {"archive_hv": f"{info['hv']:.4f}", "feasible": f"{info['feasible']:.0%}"}
@@ -239,6 +243,9 @@ def design(
 
     try:
         result = run_design(cfg, checkpoint=ckpt, resume=resume, progress=progress, devices=devices)
+        if bar is not None and bar.n == 0 and resume:  # the checkpoint held the finished run
+            bar.write("resumed from the checkpoint: every generation was done before")
+            bar.update(bar.total)
     except (ValueError, RuntimeError) as exc:
         _fail(str(exc))
     finally:
