@@ -620,10 +620,48 @@ def _table_header(name: str, labels) -> str:
     """The objectives-and-robustness table's header: the paper's Table IV columns for the UUV,
     ``labels`` (:func:`objective_labels`) for any other plant."""
     if name == "uuv":
-        labels = ["t_s(θ) [s]", "OS(θ) [%]", "e_ss(θ) [rad]", "max t_s(u,w,q) [s]", "max δT"]
+        labels = ["t_s(θ) [s]", "OS(θ) [%]", "e_ss(θ) [rad]", "max t_s(u,w,q) [s]", "max δT [N]"]
     else:
         labels = [md_cell(lab) for lab in labels]
     return "| | " + " | ".join(labels) + " | γ_min | max δν | b(Ps,K∞) | feasible |"
+
+
+def _rule_text(sel: dict) -> str:
+    """The selection rule in words (jaxmode/moo/_select.py)."""
+    if sel["rule"] == "knee":
+        return (
+            "knee: the reduced candidate nearest the ideal point, each objective scaled to "
+            "[0, 1] over the reduced candidates"
+        )
+    w = ", ".join(f"{v:g}" for v in sel.get("priorities", ()))
+    return f"priorities ({w}): the least priority-weighted sum of the scaled objectives"
+
+
+def _beyond_paper(res: dict) -> str:
+    """For the UUV: the objectives in which the selected design is worse than every feasible
+    paper candidate (a review: the knee pick needed 6.1e4 N of thrust where the paper's
+    feasible designs need at most 3 982 N, and the report said nothing). Empty otherwise."""
+    paper = [c for c in res.get("paper_candidates") or [] if c and c.get("feasible")]
+    if not paper:
+        return ""
+    sel, labels = res["selected"]["objectives"], res["objective_labels"]
+    parts = []
+    for key, lab in zip(res["objective_names"], labels, strict=True):
+        worst = max(paper, key=lambda c: c["objectives"][key])
+        if sel[key] > worst["objectives"][key]:
+            parts.append(
+                f"{lab} {sel[key]:.4g} against at most {worst['objectives'][key]:.4g} "
+                f"({worst['name']})"
+            )
+    if not parts:
+        return ""
+    hint = (
+        " `[selection] limits` (for example `max_du`) removes such designs before the "
+        "selection; the paper states no thruster limit."
+        if any(p.startswith(labels[4]) for p in parts)
+        else ""
+    )
+    return f"It is worse than every feasible paper candidate in: {'; '.join(parts)}.{hint}"
 
 
 def _markdown(res: dict, name: str) -> str:
@@ -730,8 +768,11 @@ def _markdown(res: dict, name: str) -> str:
     L += [
         "## Verdict",
         "",
-        f"Selected design **{sel['name']}** (rule: {sel['rule']}). It is {verdict}.",
+        f"Selected design **{sel['name']}** (rule: {_rule_text(sel)}). It is {verdict}.",
     ]
+    beyond = _beyond_paper(res)
+    if beyond:
+        L += ["", beyond]
     proof = _proof_line(res["validation"].get("proof"), sel)
     if proof:
         L += ["", proof]

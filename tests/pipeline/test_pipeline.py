@@ -686,3 +686,38 @@ def test_a_custom_plants_report_names_its_own_states_and_inputs():
     assert objective_labels(default_config(), None) == OBJECTIVE_LABELS
     uuv_head = _table_header("uuv", OBJECTIVE_LABELS)
     assert "max t_s(u,w,q) [s]" in uuv_head and "e_ss(θ) [rad]" in uuv_head
+
+
+def test_report_says_where_the_selection_is_worse_than_every_feasible_paper_design():
+    """A review: the default design's knee pick needs 6.1e4 N of thrust where the paper's
+    feasible designs need at most 3 982 N, and the report said nothing; nor what "knee" is."""
+    from jaxmode.pipeline._report import _beyond_paper, _rule_text
+
+    names = ["ts_theta", "overshoot", "ess", "ts_offaxis", "max_du"]
+    labels = ["t_s(θ) [s]", "overshoot(θ) [%]", "|e_ss(θ)|", "max t_s(u,w,q) [s]", "max |δT| [N]"]
+
+    def cand(name, feasible, *F):
+        return {"name": name, "feasible": feasible, "objectives": dict(zip(names, F, strict=True))}
+
+    res = {
+        "objective_names": names,
+        "objective_labels": labels,
+        "paper_candidates": [
+            cand("K1", False, 11.2, 5.6, 0.14, 13.0, 9e5),  # infeasible: not a yardstick
+            cand("K2", True, 2.5, 1e-4, 3e-4, 10.3, 3460.0),
+            cand("K5", True, 3.0, 1.2, 0.04, 11.1, 3982.0),
+        ],
+        "selected": {"objectives": dict(zip(names, (0.35, 0.0, 3e-4, 7.6, 61146.6), strict=True))},
+    }
+    line = _beyond_paper(res)
+    assert line.startswith("It is worse than every feasible paper candidate in: max |δT| [N] ")
+    assert "6.115e+04 against at most 3982 (K5)" in line and "`[selection] limits`" in line
+    res["selected"]["objectives"]["max_du"] = 3000.0
+    assert _beyond_paper(res) == ""
+    res["paper_candidates"] = []  # another plant: no paper to compare with
+    res["selected"]["objectives"]["max_du"] = 1e9
+    assert _beyond_paper(res) == ""
+    assert _rule_text({"rule": "knee"}).startswith("knee: the reduced candidate nearest")
+    assert _rule_text({"rule": "priorities", "priorities": [1, 0.5]}).startswith(
+        "priorities (1, 0.5)"
+    )
