@@ -182,8 +182,8 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         {n: np.asarray(step.x[i]) for i, n in enumerate(names)},
         fig / "fig4_step_responses.png",
         panels,
-        f"Responses of the {len(names)} reduced candidates to a {r_amp:g} reference step "
-        "(cf. paper Figure 4)",
+        f"Responses of the {len(names)} reduced candidates to a {r_amp:g}"
+        + (" rad reference step (cf. paper Figure 4)" if is_uuv else " reference step"),
         reference=np.full(len(t_step), r_amp),
     ).name
 
@@ -324,6 +324,11 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
                 "feasible_history": np.asarray(result.state.feasible[r]).tolist(),
             }
         )
+    # a figure an earlier run wrote into this folder and this one did not (fig10_mu.png after
+    # a --no-mu rerun: a review found it beside the new results) goes
+    for old in fig.glob("*.png"):
+        if old.name not in figs.values():
+            old.unlink()
     results = {
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "settings": cfg.to_dict(),
@@ -529,8 +534,9 @@ def _nugap_line(g: dict | None) -> str:
         f"ν-gap: {g['n_plants']} perturbed plants on {g['points']} frequencies ({lo:g} to "
         f"{hi:g} rad/s): one in {g['stride']} for all plants, every one around the peaks and "
         "in the fastest phase steps (jaxmode/robust/_nugapzoom.py): equal to the dense grid "
-        "to 6.4e-15 on 2 000 tested UUV candidates (2.0e-11 on another 2 000), measured, not "
-        "proven. Until 2026-12-20 the "
+        "to 6.4e-15 on 2 000 UUV candidates tested (2.0e-11 on another 2 000), measured on the "
+        "UUV, not proven (the grid-free proof under the verdict checks the selected design). "
+        "Until 2026-12-20 the "
         "grid had 256 points, up to 2.2e-4 below this one where δν < 0.5 "
         "(`python -m benchmarks.nugap_zoom`)."
     )
@@ -624,6 +630,24 @@ def _table_header(name: str, labels) -> str:
     else:
         labels = [md_cell(lab) for lab in labels]
     return "| | " + " | ".join(labels) + " | γ_min | max δν | b(Ps,K∞) | feasible |"
+
+
+def _theta_text(res: dict, n_par: int) -> str:
+    """What θ1…θn are (a review: never said): the paper's eq. 35 for the UUV, the lead/lag
+    structure of ``[weights]`` for a plant of a configuration file."""
+    if res.get("settings", {}).get("name", "uuv") == "uuv" and n_par == 12:
+        return (
+            "θ are the weights of eq. 35: W1 = diag[θ1 (s+θ2)/(s+θ3), θ4 (s+θ5)/(s+θ6), "
+            "θ7 (s+θ8)/(s (s+θ9))], W2 = diag[θ10, θ11, θ12]."
+        )
+    plant = res.get("settings", {}).get("plant", {})
+    m, p = np.shape(plant.get("B", [[]]))[1], np.shape(plant.get("C", [[]]))[0]
+    if n_par == 3 * m + p:
+        return (
+            f"θ holds W1's diagonal, three parameters k (s+z)/(s+p) per input ({m}; s (s+p) in "
+            f"the denominator where `weights.integrators` is true), then W2's {p} diagonal gains."
+        )
+    return ""
 
 
 def _rule_text(sel: dict) -> str:
@@ -799,14 +823,23 @@ def _markdown(res: dict, name: str) -> str:
             f"{res['settings']['uncertainty']['percent']:g} % plants give a stable loop.",
         ]
     if "pitch_mse_disturbance" in res["validation"]:
+        v = res["validation"]
+        mse = v["pitch_mse_disturbance"]
         L += [
             "",
-            "Pitch mean-square deviation caused by the wave disturbance: "
-            f"{res['validation']['pitch_mse_disturbance']:.3e} rad² "
-            "(the paper reports 0.280, units unstated).",
+            f"Pitch mean-square deviation caused by the wave disturbance: {mse:.3e} rad² (RMS "
+            f"{np.degrees(np.sqrt(mse)):.3g}°; the square command's own tracking error has a "
+            f"mean square of {v.get('pitch_mse_tracking', float('nan')):.3e} rad²). The paper "
+            "reports 0.280 with no unit, a size neither figure has in rad² or deg², and puts "
+            'V_w "in forward velocity" without its matrix in the model. Here it is a current '
+            "on u (the hydrodynamic terms see u − V_w), so θ sees only what the loop leaves of "
+            "a disturbance in the u channel.",
         ]
     n_par = len(sel["theta"])
-    L += ["", f"## Reduced candidates (Table III form: decision parameters θ1…θ{n_par})", ""]
+    form = "Table III form: " if name == "uuv" else ""
+    L += ["", f"## Reduced candidates ({form}decision parameters θ1…θ{n_par})", ""]
+    theta_text = _theta_text(res, n_par)
+    L += [theta_text, ""] if theta_text else []
     L += ["| | " + " | ".join(f"θ{i + 1}" for i in range(n_par)) + " |", "|---" * (n_par + 1) + "|"]
     for c in res["reduced"]:
         L += [f"| {c['name']} | " + " | ".join(f"{v:.2f}" for v in c["theta"]) + " |"]

@@ -164,7 +164,11 @@ def test_design_end_to_end_and_schema(problem, tmp_path):
     for i in range(len(F)):
         others = np.delete(F, i, axis=0)
         assert not np.any(np.all(others <= F[i], axis=1) & np.any(others < F[i], axis=1))
+    # a μ figure from an earlier run in this folder: this --no-mu report removes it
+    (tmp_path / "out" / "figures").mkdir(parents=True)
+    (tmp_path / "out" / "figures" / "fig10_mu.png").write_bytes(b"stale")
     out = validate_and_report(res, tmp_path / "out", robust=False)
+    assert not (tmp_path / "out" / "figures" / "fig10_mu.png").exists()
     saved = json.loads((tmp_path / "out" / "results.json").read_text())
     for key in (
         "settings",
