@@ -4,8 +4,11 @@ Every key of a TOML file is checked here, on the host, before anything is compil
 key, a wrong shape, bounds upside down, a non-finite number or an unstable/unstabilizable nominal
 plant stops at once with a :class:`ConfigError` that names the key and the problem.
 
-The file format (every table and key optional; omitted ones take the UUV defaults)::
+The file format (every table and key optional: an omitted one takes the UUV default, except
+where the plant decides it: with a ``[plant]`` table the integrators, ``exact_A``,
+``B_column_groups``, ``track`` and ``[selection] limits`` follow that plant (see each key))::
 
+    name = "column"         # identifier of the design (default "uuv", "custom" with a [plant])
     [plant]                 # continuous-time nominal plant dx = A x + B u, y = C x + D u
     A = [[...], ...]
     B = [[...], ...]

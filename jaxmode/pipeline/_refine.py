@@ -794,13 +794,16 @@ def write_refine_report(
     axes[3].set_ylabel("normalized hypervolume")
     axes[3].set_title(gain_text(res))
     fig.suptitle(
-        f"Gradient refinement: {res.n_entered} refined points entered, "
+        f"{'Gradient refinement' if res.surrogate_evaluations else 'Search toward the target'}: "
+        f"{res.n_entered} refined points entered, "
         f"{res.n_dominated_originals} originals dominated"
     )
     _save(fig, out / "refine.png")
 
     md = [
-        "# Gradient refinement of the Pareto front",
+        "# Gradient refinement of the Pareto front"
+        if res.surrogate_evaluations
+        else "# Search toward a target from the Pareto front (no gradient steps)",
         "",
         f"- hypervolume (normalized, reference point {[float(v) for v in res.hv_ref]}): "
         f"**{res.hv_before:.6f} → {res.hv_after:.6f}** ({gain_text(res)})",
