@@ -51,12 +51,24 @@ def plot_front(
     allF = [F] + [np.atleast_2d(v) for v in (marks or {}).values()]
     allF += [np.atleast_2d(v) for v in (highlight or {}).values()]
     stack = np.concatenate([a[np.all(np.isfinite(a), axis=1)] for a in allF], axis=0)
+    # per objective: the symlog threshold where it spans more than 300 × (None: linear)
+    lin: list[float | None] = []
+    for col in range(k):
+        vals = stack[:, col]
+        pos = vals[vals > 0]
+        wide = pos.size and vals.min() >= 0 and pos.max() / max(pos.min(), 1e-300) > 300
+        lin.append(max(pos.min(), 1e-6) if wide else None)
     fig, axes = plt.subplots(k, k, figsize=(2.4 * k, 2.4 * k))
     for i in range(k):
         for j in range(k):
             ax = axes[i, j]
             if i == j:
-                ax.hist(F[:, i][np.isfinite(F[:, i])], bins=15, color="0.6")
+                v = F[:, i][np.isfinite(F[:, i])]
+                bins = 15
+                if lin[i] is not None and v.size and v.max() > lin[i]:
+                    # on a log axis, bins equal in log (15 linear bins drew one block)
+                    bins = np.concatenate([[0.0], np.geomspace(lin[i], v.max(), 15)])
+                ax.hist(v, bins=bins, color="0.6")
             else:
                 ax.scatter(F[:, j], F[:, i], s=9, color="0.45", label="front")
                 for n, (name, v) in enumerate((highlight or {}).items()):
@@ -76,12 +88,12 @@ def plot_front(
             for axis, col in ((ax.xaxis, j), (ax.yaxis, i)):
                 if i == j and axis is ax.yaxis:
                     continue
-                vals = stack[:, col]
-                pos = vals[vals > 0]
-                if pos.size and vals.min() >= 0 and pos.max() / max(pos.min(), 1e-300) > 300:
+                if lin[col] is not None:
                     (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)(
-                        "symlog", linthresh=max(pos.min(), 1e-6)
+                        "symlog", linthresh=lin[col]
                     )
+                    # at most about five decades labelled: eight decades of overshoot overlapped
+                    axis.get_major_locator().numticks = 5
             if i == k - 1:
                 ax.set_xlabel(labels[j], fontsize=8)
             if j == 0:
