@@ -124,9 +124,8 @@ def design(
     With no options: the paper's UUV pitch-control case at the paper's budget of 5 280
     evaluations, one run of population 80 over 65 generations (with --engine spmode the
     paper's own 6 runs × 10 generations × 80, CR 0.5, α 50, 50 kept), 5 designs after the
-    reduction. The results
-    folder receives results.json, report.md, figures/*.png and checkpoint.npz (saved after
-    every generation; --resume continues from it).
+    reduction. The results folder receives results.json, report.md, figures/*.png and
+    checkpoint.npz (saved after every generation; --resume continues from it).
     """
     from .pipeline._config import (
         MODE_MINIMUMS,
