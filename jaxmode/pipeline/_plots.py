@@ -112,22 +112,40 @@ def plot_parallel(
     highlight: Mapping[str, np.ndarray] | None = None,
     labels: Sequence[str] = OBJECTIVE_LABELS,
 ) -> Path:
-    """Parallel-coordinates view of a front, each objective normalized to [0, 1]."""
+    """Parallel-coordinates view of a front, each objective normalized to [0, 1].
+
+    An objective ≥ 0 spanning more than 300 × (as in :func:`plot_front`) is normalized on
+    ``log10(f + t)``, ``t`` its smallest positive value: linearly, a thrust peak of 6e5 N put
+    every design below 6e4 N into the bottom tenth (its axis label says "log")."""
     F = np.asarray(F, float)
+    labels = list(labels)
     allF = np.concatenate([F] + [np.atleast_2d(v) for v in (highlight or {}).values()])
-    lo = np.nanmin(np.where(np.isfinite(allF), allF, np.nan), axis=0)
-    hi = np.nanmax(np.where(np.isfinite(allF), allF, np.nan), axis=0)
+    fin = np.where(np.isfinite(allF), allF, np.nan)
+    shift = np.full(F.shape[1], np.nan)  # NaN: linear
+    for c in range(F.shape[1]):
+        col = fin[:, c][np.isfinite(fin[:, c])]
+        pos = col[col > 0]
+        if pos.size and col.min() >= 0 and pos.max() / pos.min() > 300:
+            shift[c] = pos.min()
+            labels[c] = f"{labels[c]} (log)"
+
+    def scale(X):
+        X = np.asarray(X, float)
+        return np.where(np.isnan(shift), X, np.log10(np.maximum(X, 0.0) + np.nan_to_num(shift)))
+
+    fin = scale(fin)
+    lo, hi = np.nanmin(fin, axis=0), np.nanmax(fin, axis=0)
     span = np.where(hi > lo, hi - lo, 1.0)
     fig, ax = plt.subplots(figsize=(8, 4))
     xs = np.arange(F.shape[1])
     # one collection for the whole front (a plot call per row took 3.6 s for 1 962 rows)
-    segs = np.stack([np.broadcast_to(xs, F.shape), (F - lo) / span], axis=-1)
+    segs = np.stack([np.broadcast_to(xs, F.shape), (scale(F) - lo) / span], axis=-1)
     ax.add_collection(LineCollection(list(segs), colors="0.7", linewidths=0.8))
     ax.set_xlim(xs[0] - 0.1, xs[-1] + 0.1)
     ax.set_ylim(-0.05, 1.05)
     for n, (name, v) in enumerate((highlight or {}).items()):
         for row in np.atleast_2d(v):
-            ax.plot(xs, (row - lo) / span, color=_COLORS[n % 10], lw=2, label=name)
+            ax.plot(xs, (scale(row) - lo) / span, color=_COLORS[n % 10], lw=2, label=name)
     ax.set_xticks(xs, labels, fontsize=8)
     ax.set_ylabel("normalized objective (0 = best on the front)")
     if highlight:
