@@ -34,6 +34,15 @@ def _save(fig, path: str | Path) -> Path:
     return path
 
 
+def _wide_floor(vals: np.ndarray) -> float | None:
+    """The smallest positive value of finite ``vals`` that are ≥ 0 and span more than 300 ×
+    (the figures draw such an objective on a log scale); None otherwise."""
+    pos = vals[vals > 0]
+    if pos.size and vals.min() >= 0 and pos.max() / pos.min() > 300:
+        return float(pos.min())
+    return None
+
+
 def plot_front(
     F: np.ndarray,
     path: str | Path,
@@ -52,12 +61,8 @@ def plot_front(
     allF += [np.atleast_2d(v) for v in (highlight or {}).values()]
     stack = np.concatenate([a[np.all(np.isfinite(a), axis=1)] for a in allF], axis=0)
     # per objective: the symlog threshold where it spans more than 300 × (None: linear)
-    lin: list[float | None] = []
-    for col in range(k):
-        vals = stack[:, col]
-        pos = vals[vals > 0]
-        wide = pos.size and vals.min() >= 0 and pos.max() / max(pos.min(), 1e-300) > 300
-        lin.append(max(pos.min(), 1e-6) if wide else None)
+    lin = [_wide_floor(stack[:, col]) for col in range(k)]
+    lin = [None if t is None else max(t, 1e-6) for t in lin]
     fig, axes = plt.subplots(k, k, figsize=(2.4 * k, 2.4 * k))
     for i in range(k):
         for j in range(k):
@@ -123,10 +128,9 @@ def plot_parallel(
     fin = np.where(np.isfinite(allF), allF, np.nan)
     shift = np.full(F.shape[1], np.nan)  # NaN: linear
     for c in range(F.shape[1]):
-        col = fin[:, c][np.isfinite(fin[:, c])]
-        pos = col[col > 0]
-        if pos.size and col.min() >= 0 and pos.max() / pos.min() > 300:
-            shift[c] = pos.min()
+        t = _wide_floor(fin[:, c][np.isfinite(fin[:, c])])
+        if t is not None:
+            shift[c] = t
             labels[c] = f"{labels[c]} (log)"
 
     def scale(X):

@@ -269,7 +269,7 @@ class Problem:
         omega = np.asarray(DEFAULT_NUGAP_OMEGA if omega is None else omega, float)
         data = make_data(P, Ai, Bi, omega, zoom=zoom)
         _check_integrators(cfg.weights.integrators, data.cols)
-        sim = _sim_settings(cfg)
+        sim = _sim_settings(cfg, i)
         return Problem(
             weights=weights,
             bounds=(np.asarray(cfg.weights.lower, float), np.asarray(cfg.weights.upper, float)),
@@ -650,10 +650,9 @@ def _check_integrators(integrators, cols) -> None:
             )
 
 
-def _sim_settings(cfg: DesignConfig) -> SimSettings:
-    """Objective settings: the tracked output is one plant state times a gain
-    (:func:`~jaxmode.pipeline._config.tracked_state`, checked by the config)."""
-    tracked, _ = tracked_state(cfg.plant, cfg.simulation.track)
+def _sim_settings(cfg: DesignConfig, tracked: int) -> SimSettings:
+    """Objective settings; ``tracked`` is the plant state the tracked output reads
+    (:func:`~jaxmode.pipeline._config.tracked_state`)."""
     n = cfg.plant.A.shape[0]
     off = tuple(i for i in range(n) if i != tracked)
     h = cfg.simulation.horizon

@@ -170,12 +170,15 @@ def _first_of_each_point(entered: np.ndarray, cF: np.ndarray, kept_F: np.ndarray
     return entered
 
 
-def _limits_broken(F: np.ndarray, settings: dict | None) -> list[list[str]]:
-    """Per row of ``F``, the names of the design's ``[selection] limits`` it breaks (the
-    settings of its results.json; none without limits)."""
+def _design_limits(settings: dict | None) -> dict[str, float]:
+    """The design's ``[selection] limits`` from the settings of its results.json."""
+    return dict((settings or {}).get("selection", {}).get("limits") or {})
+
+
+def _limits_broken(F: np.ndarray, lim: dict[str, float]) -> list[list[str]]:
+    """Per row of ``F``, the names of the limits ``lim`` (:func:`_design_limits`) it breaks."""
     from ._config import OBJECTIVE_NAMES
 
-    lim = dict((settings or {}).get("selection", {}).get("limits") or {})
     cols = {k: OBJECTIVE_NAMES.index(k) for k in lim if k in OBJECTIVE_NAMES}
     return [[k for k, j in cols.items() if f[j] > lim[k]] for f in np.asarray(F, float)]
 
@@ -718,9 +721,9 @@ def write_refine_report(
     names = list(OBJECTIVE_NAMES)
     ent = res.entered
     # the design's [selection] limits: an entered point beyond them is no design to keep
-    broken = _limits_broken(res.candidates_F[ent], settings)
+    lim = _design_limits(settings)
+    broken = _limits_broken(res.candidates_F[ent], lim)
     n_beyond = sum(bool(b) for b in broken)
-    lim = dict((settings or {}).get("selection", {}).get("limits") or {})
     limit_spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim.items())
     data = {
         "objective_names": names,

@@ -24,7 +24,7 @@ from ..timedomain._signals import current_input_matrix, square_pitch, wave_distu
 from ..timedomain._simulate import simulate
 from . import _plots
 from ._cache import cache_info
-from ._config import OBJECTIVE_NAMES
+from ._config import OBJECTIVE_NAMES, tracked_state
 from ._design import DesignResult, normalized_hv
 from ._exported import stored_counts
 from ._problem import EvalReason, Problem
@@ -282,11 +282,16 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         }
 
     # μ analysis of the selected design (Figure 10, Table V)
-    robust_res = None
-    if robust and is_uuv and problem.parametric is not None:
+    robust_res, mu_skipped = None, None  # mu_skipped: why there is none (the report says it)
+    if not robust:
+        mu_skipped = "--no-mu"
+    elif not is_uuv:
+        mu_skipped = "μ analysis runs on the UUV design's parametric model only"
+    elif problem.parametric is None:
+        mu_skipped = "no parametric uncertainty"
+    else:
         robust_res = _robust_stability(problem, result.selected_x, fig, sel_name)
-        if robust_res is not None:
-            figs["mu"] = robust_res.pop("figure")
+        figs["mu"] = robust_res.pop("figure")
 
     # HV history (per run) and the front
     front_hv = normalized_hv(front.F, result.hv_ref)
@@ -377,16 +382,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
         "paper_candidates": paper,
         "validation": validation,
         "robstab": robust_res,
-        # why there is no μ analysis (None where there is one): the report says it
-        "mu_skipped": None
-        if robust_res is not None
-        else (
-            "--no-mu"
-            if not robust
-            else "μ analysis runs on the UUV design's parametric model only"
-            if not is_uuv
-            else "no parametric uncertainty"
-        ),
+        "mu_skipped": mu_skipped,
         "figures": {k: f"figures/{v}" for k, v in figs.items()},
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -469,7 +465,7 @@ def _proof_line(pr: dict | None, sel: dict) -> str:
     return head + f": robust stability is NOT proven ({why})."
 
 
-def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict | None:
+def _robust_stability(problem: Problem, theta, fig_dir: Path, name: str) -> dict:
     """robstab of the uncertain closed loop (the problem's own parametric set, as a USS) with
     the design's final controller."""
     import matplotlib.pyplot as plt
@@ -580,10 +576,9 @@ def tracked_label(cfg, problem) -> str:
     """The tracked variable's name: its state's, or the output's where the output is the
     state times a gain other than 1 (the problem measures the state in the output's units,
     :meth:`Problem.from_config`)."""
-    i, track = problem.sim.tracked_state, cfg.simulation.track
-    if cfg.plant.C[track, i] == 1.0:
-        return cfg.plant.state_names[i]
-    return cfg.plant.output_names[track]
+    track = cfg.simulation.track
+    i, c = tracked_state(cfg.plant, track)
+    return cfg.plant.state_names[i] if c == 1.0 else cfg.plant.output_names[track]
 
 
 def objective_labels(cfg, problem) -> tuple[str, ...]:
@@ -632,10 +627,10 @@ def _table_header(name: str, labels) -> str:
     return "| | " + " | ".join(labels) + " | γ_min | max δν | b(Ps,K∞) | feasible |"
 
 
-def _theta_text(res: dict, n_par: int) -> str:
-    """What θ1…θn are (a review: never said): the paper's eq. 35 for the UUV, the lead/lag
-    structure of ``[weights]`` for a plant of a configuration file."""
-    if res.get("settings", {}).get("name", "uuv") == "uuv" and n_par == 12:
+def _theta_text(res: dict, name: str, n_par: int) -> str:
+    """What θ1…θn are (a review: never said): the paper's eq. 35 for the UUV (``name``), the
+    lead/lag structure of ``[weights]`` for a plant of a configuration file."""
+    if name == "uuv" and n_par == 12:
         return (
             "θ are the weights of eq. 35: W1 = diag[θ1 (s+θ2)/(s+θ3), θ4 (s+θ5)/(s+θ6), "
             "θ7 (s+θ8)/(s (s+θ9))], W2 = diag[θ10, θ11, θ12]."
@@ -669,10 +664,11 @@ def _beyond_paper(res: dict) -> str:
     if not paper:
         return ""
     sel, labels = res["selected"]["objectives"], res["objective_labels"]
-    parts = []
+    parts, keys = [], []
     for key, lab in zip(res["objective_names"], labels, strict=True):
         worst = max(paper, key=lambda c: c["objectives"][key])
         if sel[key] > worst["objectives"][key]:
+            keys.append(key)
             parts.append(
                 f"{lab} {sel[key]:.4g} against at most {worst['objectives'][key]:.4g} "
                 f"({worst['name']})"
@@ -682,7 +678,7 @@ def _beyond_paper(res: dict) -> str:
     hint = (
         " `[selection] limits` (for example `max_du`) removes such designs before the "
         "selection; the paper states no thruster limit."
-        if any(p.startswith(labels[4]) for p in parts)
+        if "max_du" in keys
         else ""
     )
     return f"It is worse than every feasible paper candidate in: {'; '.join(parts)}.{hint}"
@@ -838,7 +834,7 @@ def _markdown(res: dict, name: str) -> str:
     n_par = len(sel["theta"])
     form = "Table III form: " if name == "uuv" else ""
     L += ["", f"## Reduced candidates ({form}decision parameters θ1…θ{n_par})", ""]
-    theta_text = _theta_text(res, n_par)
+    theta_text = _theta_text(res, name, n_par)
     L += [theta_text, ""] if theta_text else []
     L += ["| | " + " | ".join(f"θ{i + 1}" for i in range(n_par)) + " |", "|---" * (n_par + 1) + "|"]
     for c in res["reduced"]:

@@ -377,11 +377,11 @@ def test_refine_report_with_a_zero_hv_and_a_plants_own_labels(tmp_path):
 def test_copies_of_one_point_enter_the_front_once():
     """Refined candidates with one objective vector count once, and not at all where a kept
     original point has it (a review: three copies counted as three that entered)."""
-    from jaxmode.pipeline._refine import _first_of_each_point, _limits_broken
+    from jaxmode.pipeline._refine import _design_limits, _first_of_each_point, _limits_broken
 
     cF = np.array([[1.0, 2.0], [1.0, 2.0], [0.5, 3.0], [1.0, 2.0], [2.0, 1.0], [0.5, 3.0]])
     entered = np.array([True, True, True, False, True, True])
     kept = np.array([[2.0, 1.0], [9.0, 9.0]])
     got = _first_of_each_point(entered, cF, kept)
     np.testing.assert_array_equal(got, [True, False, True, False, False, False])
-    assert _limits_broken(cF[:2], None) == [[], []]
+    assert _limits_broken(cF[:2], _design_limits(None)) == [[], []]
