@@ -44,10 +44,6 @@ def validation_dt(horizon: float) -> float:
     return max(VALIDATION_DT, float(horizon) / VALIDATION_STEPS)
 
 
-#: Rows removed by the objective limits that report.md names (results.json has all).
-_LIST_REMOVED = 12
-
-
 def _versions() -> dict[str, str]:
     import control
     import scipy
@@ -684,6 +680,43 @@ def _beyond_paper(res: dict) -> str:
     return f"It is worse than every feasible paper candidate in: {'; '.join(parts)}.{hint}"
 
 
+def _limits_text(lim: dict, obj, n_front: int) -> list[str]:
+    """report.md's paragraph on the ``[selection] limits``: how many front members each limit
+    removed and the range of the values that broke it (a front of every evaluated design may
+    lose hundreds; ``results.json["limits"]`` lists each with its row of the front).
+
+    Examples
+    --------
+    >>> lim = {"limits": {"overshoot": 30.0}, "removed": [
+    ...     {"row": 2, "limit": "overshoot", "objectives": [1.0, 38.3, 0.0, 2.0, 9.0]},
+    ...     {"row": 5, "limit": "overshoot", "objectives": [1.0, 52.7, 0.0, 2.0, 9.0]}]}
+    >>> line = _limits_text(lim, ["ts_theta", "overshoot", "ess", "ts_offaxis", "max_du"], 9)[0]
+    >>> line.split(": ")[1]
+    '2 by overshoot (38.3 to 52.7); results.json (limits) lists each with its row of the front.'
+    """
+    if not lim.get("limits"):
+        return []
+    spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim["limits"].items())
+    rm = lim["removed"]
+    if lim.get("all_removed"):
+        return [f"Objective limits ({spec}) remove every front member: they were ignored.", ""]
+    if not rm:
+        return [f"Objective limits ({spec}) removed no front member.", ""]
+    parts = []
+    for k in lim["limits"]:
+        vals = [r["objectives"][obj.index(k)] for r in rm if r["limit"] == k]
+        if vals:
+            lo, hi = min(vals), max(vals)
+            span = f"{lo:.4g}" if lo == hi else f"{lo:.4g} to {hi:.4g}"
+            parts.append(f"{len(vals)} by {k} ({span})")
+    return [
+        f"Objective limits ({spec}) removed {len(rm)} of {n_front} front members before the "
+        f"reduction: {', '.join(parts)}; results.json (limits) lists each with its row of the "
+        "front.",
+        "",
+    ]
+
+
 def _markdown(res: dict, name: str) -> str:
     obj = res["objective_names"]
     head = _table_header(name, res["objective_labels"])
@@ -748,33 +781,7 @@ def _markdown(res: dict, name: str) -> str:
             + ("weakly dominates it." if t["weakly_dominated_by_front"] else "does not."),
             "",
         ]
-    lim = res.get("limits") or {}
-    if lim.get("limits"):
-        spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim["limits"].items())
-        rm = lim["removed"]
-        if lim.get("all_removed"):
-            L += [f"Objective limits ({spec}) remove every front member: they were ignored.", ""]
-        elif rm:
-            # by limit, then the first rows (a front of every evaluated design may lose
-            # hundreds; results.json lists them all)
-            by = {k: sum(r["limit"] == k for r in rm) for k in lim["limits"]}
-            counts = ", ".join(f"{n} by {k}" for k, n in by.items() if n)
-            rows = ", ".join(
-                f"row {r['row']} ({r['limit']} {r['objectives'][obj.index(r['limit'])]:.4g})"
-                for r in rm[:_LIST_REMOVED]
-            )
-            more = (
-                f", and {len(rm) - _LIST_REMOVED} more (results.json, limits)"
-                if len(rm) > _LIST_REMOVED
-                else ""
-            )
-            L += [
-                f"Objective limits ({spec}) removed {len(rm)} of {len(res['front']['F'])} front "
-                f"members before the reduction ({counts}): {rows}{more}.",
-                "",
-            ]
-        else:
-            L += [f"Objective limits ({spec}) removed no front member.", ""]
+    L += _limits_text(res.get("limits") or {}, obj, len(res["front"]["F"]))
     sel = res["selected"]
     n_pl = (res.get("nugap_grid") or {}).get("n_plants")
     sampled = f"each of the {n_pl} sampled perturbed plants" if n_pl else "every sampled plant"

@@ -725,3 +725,34 @@ def test_report_says_where_the_selection_is_worse_than_every_feasible_paper_desi
     assert _rule_text({"rule": "priorities", "priorities": [1, 0.5]}).startswith(
         "priorities (1, 0.5)"
     )
+
+
+def test_report_counts_the_members_each_objective_limit_removed_with_their_range():
+    """A review: the limits paragraph listed raw front rows ("row 2 (overshoot 38.29), row 5
+    …, and 1488 more"), which say nothing to a reader. It now counts by limit, with the range
+    of the values that broke it; results.json keeps the rows."""
+    from jaxmode.pipeline._report import _limits_text
+
+    names = ["ts_theta", "overshoot", "ess", "ts_offaxis", "max_du"]
+
+    def rm(row, limit, ts, os_):
+        return {"row": row, "limit": limit, "objectives": [ts, os_, 0.0, 5.0, 100.0]}
+
+    lim = {
+        "limits": {"ts_theta": 10.0, "overshoot": 30.0},
+        "removed": [
+            rm(2, "overshoot", 3.0, 38.29),
+            rm(4, "ts_theta", 12.27, 5.0),
+            rm(5, "overshoot", 4.0, 117.6),
+            rm(9, "overshoot", 20.0, 31.0),  # breaks both: counted under the one recorded
+        ],
+    }
+    line = _limits_text(lim, names, 20)[0]
+    assert line.startswith("Objective limits (ts_theta ≤ 10, overshoot ≤ 30) removed 4 of 20 ")
+    assert "1 by ts_theta (12.27), 3 by overshoot (31 to 117.6);" in line
+    assert "row" not in line.split(";")[0]
+    assert _limits_text({"limits": {"overshoot": 30.0}, "removed": []}, names, 5)[0].endswith(
+        "removed no front member."
+    )
+    assert "ignored" in _limits_text({**lim, "all_removed": True}, names, 4)[0]
+    assert _limits_text({}, names, 5) == []
