@@ -548,13 +548,25 @@ def plot_mu(result: RobStabResult, ax=None, title: str | None = None):
     ax.semilogx(w, ml, ".", ms=3, label="μ lower bound (power iteration)")
     if np.isfinite(result.upper) and result.upper > 0:
         wc = result.critical_frequency
-        wc_plot = wc if wc > w[0] else w[0]
-        ax.semilogx(
-            [wc_plot],
-            [1.0 / result.upper],
-            "rv",
-            label=f"destabilizing combination, ω = {wc:.3g} rad/s",
-        )
+        if wc > w[0]:
+            ax.semilogx(
+                [wc],
+                [1.0 / result.upper],
+                "rv",
+                label=f"destabilizing combination, ω = {wc:.3g} rad/s",
+            )
+        else:
+            # ω = 0 (or below the grid) has no place on a log axis: a marker pointing left at
+            # the axis's end, and a label that says so, not one read as ω = w[0]
+            ax.semilogx(
+                [w[0]],
+                [1.0 / result.upper],
+                "r<",
+                label=(
+                    f"destabilizing combination, ω = {wc:.3g} rad/s "
+                    f"(left of the axis; drawn at {w[0]:.3g})"
+                ),
+            )
     ax.set_xlabel("frequency ω [rad/s]")
     ax.set_ylabel("μ")
     ax.set_title(title or f"robust stability: margin in [{result.lower:.4g}, {result.upper:.4g}]")

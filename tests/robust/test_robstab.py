@@ -110,6 +110,17 @@ def test_uuv_closed_loop_with_paper_k2(tmp_path):
     assert (tmp_path / "mu.png").stat().st_size > 1000
 
 
+def test_plot_mu_says_when_the_critical_frequency_is_left_of_the_axis(small_results):
+    """ω = 0 has no place on a log axis: the marker was drawn at the grid's first frequency
+    with a label that read as that frequency (the report's fig10 for a DC-critical loop)."""
+    labels = {}
+    for name, (_, _, r) in small_results.items():
+        fig = jm.plot_mu(r)
+        labels[name] = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any("left of the axis" in t for t in labels["omega=0"])
+    assert not any("left of the axis" in t for t in labels["omega>0"])
+
+
 def test_polish_pass_keeps_the_smaller_valid_bound(small_results):
     # the second, longer D,G pass only ever lowers μ̄ (both passes are upper bounds), never
     # below the certified lower bound, and so never lowers the margin's lower bound
