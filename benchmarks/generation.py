@@ -252,15 +252,25 @@ def reference_candidate(prob: Problem, theta: np.ndarray) -> dict:
     }
 
 
-def time_reference(prob: Problem, thetas: np.ndarray) -> tuple[float, list[dict]]:
-    # one untimed call first: the reference evaluates the weights with jaxmode's own (eager)
-    # functions, whose first call in a process compiles their small programs; timed, that
-    # made the reference depend on XLA's compile speed (0.62 s a candidate with XLA's default
-    # CPU emitters, 0.50 s with the faster-compiling ones, 2026-12-17), not only on the loop
-    reference_candidate(prob, thetas[0])
+def time_reference(prob: Problem, thetas: np.ndarray) -> tuple[float, list[dict], float]:
+    """Seconds a candidate of the reference loop, warm; its results; and seconds a candidate of
+    the first pass over ``thetas``, which is not counted.
+
+    The first pass is untimed for the speed-up: the reference evaluates the weights with
+    jaxmode's own (eager) functions, whose first call in a process compiles their small
+    programs, and timed, that made the reference depend on XLA's compile speed (0.62 s a
+    candidate with XLA's default CPU emitters, 0.50 s with the faster-compiling ones,
+    2026-12-17), not only on the loop. Until 2026-12-17 the benchmark timed it: issue 18's
+    "63 ×" and its ≥ 200× check were measured so. Its time is reported beside the speed-up,
+    so the two protocols can be compared (README, "Where issue 18's checks stand").
+    """
+    t0 = time.perf_counter()
+    for th in thetas:
+        reference_candidate(prob, th)
+    first = (time.perf_counter() - t0) / len(thetas)
     t0 = time.perf_counter()
     res = [reference_candidate(prob, th) for th in thetas]
-    return (time.perf_counter() - t0) / len(thetas), res
+    return (time.perf_counter() - t0) / len(thetas), res, first
 
 
 def run(quick: bool) -> dict:
@@ -269,7 +279,7 @@ def run(quick: bool) -> dict:
     jx = time_jaxmode(prob, s["pop"], s["repeats"])
     # the reference subset: the paper's Table III candidates (feasible, representative work)
     th_ref = np.asarray(uuv.paper_candidates())[: s["n_ref"]]
-    t_ref, ref = time_reference(prob, np.asarray(th_ref))
+    t_ref, ref, t_first = time_reference(prob, np.asarray(th_ref))
     ev = prob.evaluate(th_ref)
     agree = {"max_rel_gamma_min": 0.0, "max_abs_nugap": 0.0, "max_abs_margin": 0.0}
     for k, r in enumerate(ref):
@@ -308,6 +318,10 @@ def run(quick: bool) -> dict:
         "reference_subset": len(th_ref),
         "reference_ms_per_generation_scaled": 1e3 * ref_gen,
         "speedup": ref_gen / jx["steady_s"],
+        # the reference's first pass, which compiles jaxmode's eager weight functions: the
+        # protocol before 2026-12-17 timed it (issue 18's 63 ×); not the speed-up
+        "reference_first_pass_ms_per_candidate": 1e3 * t_first,
+        "speedup_first_pass_timed": t_first * s["pop"] / jx["steady_s"],
         "agreement_on_subset": {k: float(v) for k, v in agree.items()},
     }
     st = out["settings"]
@@ -323,6 +337,11 @@ def run(quick: bool) -> dict:
         f"  reference {out['reference_ms_per_generation_scaled']:9.1f} ms/generation "
         f"(python-control/slycot/scipy loop timed on {len(th_ref)} candidates, scaled to "
         f"{st['pop']}) -> speed-up {out['speedup']:.0f}x"
+    )
+    print(
+        f"  (its first pass, which compiles jaxmode's eager weight functions and is not counted: "
+        f"{out['reference_first_pass_ms_per_candidate']:.0f} ms a candidate, "
+        f"{out['speedup_first_pass_timed']:.0f}x; timed so before 2026-12-17)"
     )
     print(f"  agreement on the subset: {out['agreement_on_subset']}")
     return out

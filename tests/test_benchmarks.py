@@ -40,6 +40,8 @@ def test_generation_quick(outputs):
         "reference_ms_per_candidate",
         "reference_ms_per_generation_scaled",
         "speedup",
+        "reference_first_pass_ms_per_candidate",
+        "speedup_first_pass_timed",
     ):
         assert _positive(r[k]), k
     s = r["settings"]
