@@ -261,8 +261,9 @@ def time_reference(prob: Problem, thetas: np.ndarray) -> tuple[float, list[dict]
     programs, and timed, that made the reference depend on XLA's compile speed (0.62 s a
     candidate with XLA's default CPU emitters, 0.50 s with the faster-compiling ones,
     2026-12-17), not only on the loop. Until 2026-12-17 the benchmark timed it: issue 18's
-    "63 ×" and its ≥ 200× check were measured so. Its time is reported beside the speed-up,
-    so the two protocols can be compared (README, "Where issue 18's checks stand").
+    "63 ×", from which its ≥ 200× check was set, was measured so. Its time is reported beside
+    the speed-up, so the two protocols can be compared (README, "Where issue 18's checks
+    stand").
     """
     t0 = time.perf_counter()
     for th in thetas:
