@@ -571,6 +571,7 @@ def plot_mu(result: RobStabResult, ax=None, title: str | None = None):
     ax.set_ylabel("μ")
     ax.set_title(title or f"robust stability: margin in [{result.lower:.4g}, {result.upper:.4g}]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    # below the axes: inside, matplotlib's "best" place covered the μ peak of the UUV's loop
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18), frameon=False)
     fig.tight_layout()
     return fig
