@@ -50,7 +50,7 @@ import optax
 from ..moo._archive import nondominated_mask, reduce_front
 from ._design import hv_reference, normalized_hv
 from ._problem import Problem
-from ._report import md_cell
+from ._report import limits_spec, md_cell
 from ._surrogates import SurrogateSettings, barrier, chunked, make_value_and_jacobian
 from ._targets import achievement
 
@@ -724,7 +724,7 @@ def write_refine_report(
     lim = _design_limits(settings)
     broken = _limits_broken(res.candidates_F[ent], lim)
     n_beyond = sum(bool(b) for b in broken)
-    limit_spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim.items())
+    limit_spec = limits_spec(lim)
     data = {
         "objective_names": names,
         "hv_reference": res.hv_ref.tolist(),

@@ -167,7 +167,7 @@ def validate_and_report(result: DesignResult, out_dir: str | Path, robust: bool 
     r_step = jnp.full((len(t_step), 1), r_amp, jnp.float64)
     step = _sim_batch(problem, syn.K2dof, r_step, dt=dt_step)
     state_labels = list(cfg.plant.state_names)
-    panels = [(problem.sim.tracked_state, tracked_label(cfg, problem))] + [
+    panels = [(problem.sim.tracked_state, tracked_label(cfg))] + [
         (i, state_labels[i]) for i in problem.sim.offaxis_states
     ]
     if is_uuv:
@@ -568,7 +568,7 @@ def _fmt(v: float, nd: int = 4) -> str:
     return f"{v:.{nd}f}"
 
 
-def tracked_label(cfg, problem) -> str:
+def tracked_label(cfg) -> str:
     """The tracked variable's name: its state's, or the output's where the output is the
     state times a gain other than 1 (the problem measures the state in the output's units,
     :meth:`Problem.from_config`)."""
@@ -594,7 +594,7 @@ def objective_labels(cfg, problem) -> tuple[str, ...]:
     if cfg.name == "uuv":
         return _plots.OBJECTIVE_LABELS
     names = list(cfg.plant.state_names)
-    y = tracked_label(cfg, problem)
+    y = tracked_label(cfg)
     others = ",".join(names[i] for i in problem.sim.offaxis_states) or "–"
     inputs = cfg.plant.input_names
     u = ",".join(inputs) if len(inputs) <= 3 else "u"
@@ -680,6 +680,11 @@ def _beyond_paper(res: dict) -> str:
     return f"It is worse than every feasible paper candidate in: {'; '.join(parts)}.{hint}"
 
 
+def limits_spec(limits: dict[str, float]) -> str:
+    """``[selection] limits`` as the reports write them: ``ts_theta ≤ 10, overshoot ≤ 30``."""
+    return ", ".join(f"{k} ≤ {v:g}" for k, v in limits.items())
+
+
 def _limits_text(lim: dict, obj, n_front: int) -> list[str]:
     """report.md's paragraph on the ``[selection] limits``: how many front members each limit
     removed and the range of the values that broke it (a front of every evaluated design may
@@ -696,7 +701,7 @@ def _limits_text(lim: dict, obj, n_front: int) -> list[str]:
     """
     if not lim.get("limits"):
         return []
-    spec = ", ".join(f"{k} ≤ {v:g}" for k, v in lim["limits"].items())
+    spec = limits_spec(lim["limits"])
     rm = lim["removed"]
     if lim.get("all_removed"):
         return [f"Objective limits ({spec}) remove every front member: they were ignored.", ""]
